@@ -1,0 +1,359 @@
+"""The step contract every StageGym task shares, written once.
+
+:class:`StageEnv` turns a simulator adapter into a StageGym task: it builds the observation
+dict (``rgb_<camera>`` uint8 HWC images, ``proprio`` float32, optional ``goal`` and
+``state``), validates actions, applies the action repeat and the horizon, computes the stage
+reward from the stage flags (each OR-ed with success), implements the reward modes and fills
+``info``. A backend adapter only implements the ``_sim_*`` hooks.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import inspect
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from stagegym.specs import BACKENDS, TaskSpec
+
+__all__ = [
+    "OBS_MODES",
+    "REWARD_MODES",
+    "SimulatorNotInstalledError",
+    "StageEnv",
+    "require_simulator",
+    "stage_reward",
+]
+
+REWARD_MODES = ("stages", "success", "dense")
+OBS_MODES = ("rgb", "state")
+
+
+class SimulatorNotInstalledError(ImportError):
+    """The simulator behind a task is not installed; the message names the pip extra."""
+
+
+def require_simulator(backend: str, task: str = "") -> Any:
+    """Import and return the simulator module of ``backend`` or raise a clear error."""
+    module, extra, label = BACKENDS[backend]
+    if module is None:
+        return None
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        who = f"{task} needs" if task else "This task needs"
+        raise SimulatorNotInstalledError(
+            f"{who} {label} ({module!r} failed to import: {exc}). "
+            f"Install it with: pip install 'stagegym[{extra}]'"
+        ) from exc
+
+
+def stage_reward(flags: Mapping[str, bool], stage_names: Sequence[str]) -> int:
+    """Number of stage conditions that hold, each OR-ed with success (``stage_names[-1]``).
+
+    Example:
+        >>> stage_reward({"grasped": False, "aligned": True, "success": False},
+        ...              ("grasped", "aligned", "success"))
+        1
+        >>> stage_reward({"grasped": False, "aligned": False, "success": True},
+        ...              ("grasped", "aligned", "success"))
+        3
+    """
+    success = bool(flags[stage_names[-1]])
+    return sum(bool(flags[name]) or success for name in stage_names)
+
+
+class StageEnv(gym.Env):
+    """Base class of every StageGym task (see the module docstring for the contract).
+
+    Subclasses set :attr:`task` and implement the ``_sim_*`` hooks. Constructor keywords:
+
+    - ``obs_mode``: ``"rgb"`` (cameras + proprio) or ``"state"`` (adds the privileged
+      ``state`` vector; ``cameras=()`` then skips rendering altogether).
+    - ``image_size``, ``cameras``: override the task table's defaults.
+    - ``reward_mode``: ``"stages"`` (default, ``r_t in {0..N}``), ``"success"`` (0/1) or
+      ``"dense"`` (the simulator's own dense reward).
+    - ``terminate_on_success``: end the episode (``terminated=True``) at success.
+    - ``render_mode``: ``"rgb_array"`` for a front view from :meth:`render`.
+
+    Example:
+        >>> import gymnasium as gym, stagegym
+        >>> env = gym.make("StageGym/ToyPickPlace-v0")
+        >>> obs, info = env.reset(seed=0)
+        >>> sorted(obs), obs["rgb_top"].shape, info["stage"]
+        (['proprio', 'rgb_hand', 'rgb_top'], (64, 64, 3), 0)
+        >>> env.unwrapped.num_stages
+        2
+    """
+
+    task: ClassVar[TaskSpec]
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+    #: cameras the adapter can render (defaults to the table's cameras)
+    available_cameras: ClassVar[tuple[str, ...] | None] = None
+    #: whether the task exposes a ``goal`` observation key (goal not visible in the images)
+    has_goal: ClassVar[bool] = False
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> StageEnv:
+        # Name a mistyped keyword (and the closest accepted one) instead of Python's terse
+        # "unexpected keyword argument" deep inside gym.make.
+        accepted = [
+            p.name
+            for p in inspect.signature(cls.__init__).parameters.values()
+            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name != "self"
+        ]
+        for key in kwargs:
+            if key not in accepted:
+                close = difflib.get_close_matches(key, accepted, n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise TypeError(
+                    f"{cls.task.id} got an unexpected keyword argument {key!r}.{hint} "
+                    f"Accepted: {', '.join(accepted)}"
+                )
+        return super().__new__(cls)
+
+    def __init__(
+        self,
+        *,
+        obs_mode: str = "rgb",
+        image_size: int | None = None,
+        cameras: Sequence[str] | None = None,
+        reward_mode: str = "stages",
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        spec = self.task
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        if isinstance(cameras, str):
+            cameras = (cameras,)
+        cameras = tuple(spec.cameras if cameras is None else cameras)
+        available = self.available_cameras or spec.cameras
+        unknown = [c for c in cameras if c not in available]
+        if unknown:
+            raise ValueError(
+                f"{spec.id}: unknown camera(s) {unknown}; available: {list(available)}"
+            )
+        if len(set(cameras)) != len(cameras):
+            raise ValueError(f"{spec.id}: duplicate cameras in {cameras}")
+        if not cameras and obs_mode != "state":
+            raise ValueError(f"{spec.id}: cameras=() needs obs_mode='state'")
+        image_size = int(spec.image_size if image_size is None else image_size)
+        if image_size < 8:
+            raise ValueError(f"{spec.id}: image_size must be >= 8, got {image_size}")
+
+        self.obs_mode = obs_mode
+        self.reward_mode = reward_mode
+        self.terminate_on_success = bool(terminate_on_success)
+        self.render_mode = render_mode
+        self.cameras = cameras
+        self.image_size = image_size
+        self.num_stages = spec.num_stages
+        self.stage_names = spec.stage_names
+        self.horizon = spec.horizon
+        self.action_repeat = spec.action_repeat
+
+        require_simulator(spec.backend, spec.id)
+        self._sim_build()
+
+        self.action_space = spaces.Box(-1.0, 1.0, (spec.action_dim,), np.float32)
+        obs_spaces: dict[str, spaces.Space] = {
+            f"rgb_{cam}": spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
+            for cam in cameras
+        }
+        obs_spaces["proprio"] = _vector_box(self._sim_proprio_dim())
+        if self.has_goal:
+            obs_spaces["goal"] = _vector_box(self._sim_goal_dim())
+        if obs_mode == "state":
+            obs_spaces["state"] = _vector_box(self._sim_state_dim())
+        self.observation_space = spaces.Dict(obs_spaces)
+
+        self._elapsed = 0
+        self._max_stage = 0
+        self._episode_seed: int | None = None
+        self._needs_reset = True
+
+    # ----------------------------------------------------------------- Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        # Every episode gets an explicit seed (drawn from the env's generator when none is
+        # given) so that demos can record it and replay the episode exactly.
+        if seed is None:
+            seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._episode_seed = int(seed)
+        self._sim_reset(self._episode_seed, options or {})
+        self._elapsed = 0
+        self._needs_reset = False
+        flags = self._flags()
+        stage = stage_reward(flags, self.stage_names)
+        self._max_stage = stage
+        return self._observe(), self._info(flags, stage)
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError(f"{self.task.id}: call reset() before step()")
+        action = self._check_action(action)
+        for _ in range(self.action_repeat):
+            self._sim_step(action)
+        self._elapsed += 1
+        flags = self._flags()
+        stage = stage_reward(flags, self.stage_names)
+        self._max_stage = max(self._max_stage, stage)
+        success = bool(flags["success"])
+        if self.reward_mode == "stages":
+            reward = float(stage)
+        elif self.reward_mode == "success":
+            reward = float(success)
+        else:
+            reward = float(self._sim_dense_reward())
+        terminated = self.terminate_on_success and success
+        truncated = self._elapsed >= self.horizon
+        return self._observe(), reward, terminated, truncated, self._info(flags, stage)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn(f"{self.task.id}: render() called with render_mode=None")
+            return None
+        return self._sim_render_front()
+
+    # ----------------------------------------------------------------- properties for tools
+    @property
+    def episode_seed(self) -> int | None:
+        """The seed of the current episode (drawn at reset when none was given)."""
+        return self._episode_seed
+
+    @property
+    def elapsed_steps(self) -> int:
+        return self._elapsed
+
+    def get_sim_state(self) -> np.ndarray:
+        """The simulator state as a flat float64 vector (for exact replay of demos)."""
+        return np.asarray(self._sim_get_state(), dtype=np.float64).ravel()
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        """Restore a state from :meth:`get_sim_state` (the episode must have been reset)."""
+        self._sim_set_state(np.asarray(state, dtype=np.float64))
+
+    def observe(self) -> dict[str, np.ndarray]:
+        """The observation of the current simulator state (e.g. after :meth:`set_sim_state`)."""
+        return self._observe()
+
+    def evaluate(self) -> dict[str, bool]:
+        """The stage flags of the current simulator state."""
+        return self._flags()
+
+    # ----------------------------------------------------------------- internals
+    def _check_action(self, action: Any) -> np.ndarray:
+        try:
+            arr = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{self.task.id}: action must be numeric, got {action!r}") from exc
+        expected = self.action_space.shape
+        if arr.shape != expected:
+            raise ValueError(
+                f"{self.task.id}: action has shape {arr.shape}, expected {expected}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{self.task.id}: action contains NaN or inf: {arr}")
+        return np.clip(arr, -1.0, 1.0)
+
+    def _flags(self) -> dict[str, bool]:
+        raw = self._sim_evaluate()
+        missing = [name for name in self.stage_names if name not in raw]
+        if missing:  # an adapter bug, not a user error
+            raise KeyError(f"{self.task.id}: adapter did not evaluate stage flags {missing}")
+        return {name: bool(raw[name]) for name in self.stage_names}
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        obs: dict[str, np.ndarray] = {}
+        if self.cameras:
+            images = self._sim_render_cameras()
+            for cam in self.cameras:
+                obs[f"rgb_{cam}"] = np.ascontiguousarray(images[cam], dtype=np.uint8)
+        obs["proprio"] = np.asarray(self._sim_proprio(), dtype=np.float32)
+        if self.has_goal:
+            obs["goal"] = np.asarray(self._sim_goal(), dtype=np.float32)
+        if self.obs_mode == "state":
+            obs["state"] = np.asarray(self._sim_privileged_state(), dtype=np.float32)
+        return obs
+
+    def _info(self, flags: dict[str, bool], stage: int) -> dict[str, Any]:
+        return {
+            "stage": int(stage),
+            "success": bool(flags["success"]),
+            "is_success": bool(flags["success"]),  # the key SB3's Monitor/EvalCallback read
+            "max_stage": int(self._max_stage),
+            "stage_flags": dict(flags),
+            "seed": self._episode_seed,
+        }
+
+    # ----------------------------------------------------------------- adapter hooks
+    def _sim_build(self) -> None:
+        """Create the simulator (called once from ``__init__``; cameras etc. are set)."""
+        raise NotImplementedError
+
+    def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
+        """Reset the simulator deterministically from ``seed``."""
+        raise NotImplementedError
+
+    def _sim_step(self, action: np.ndarray) -> None:
+        """Advance one control step (the base class applies the action repeat)."""
+        raise NotImplementedError
+
+    def _sim_evaluate(self) -> Mapping[str, bool]:
+        """Raw stage flags: one entry per ``stage_names`` (``success`` included)."""
+        raise NotImplementedError
+
+    def _sim_render_cameras(self) -> Mapping[str, np.ndarray]:
+        """Upright uint8 HWC images of ``self.cameras`` at ``self.image_size``."""
+        raise NotImplementedError
+
+    def _sim_render_front(self) -> np.ndarray:
+        """A front view for ``render()``."""
+        raise NotImplementedError
+
+    def _sim_proprio(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _sim_proprio_dim(self) -> int:
+        raise NotImplementedError
+
+    def _sim_goal(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _sim_goal_dim(self) -> int:
+        raise NotImplementedError
+
+    def _sim_privileged_state(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _sim_state_dim(self) -> int:
+        raise NotImplementedError
+
+    def _sim_dense_reward(self) -> float:
+        raise NotImplementedError
+
+    def _sim_get_state(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _sim_set_state(self, state: np.ndarray) -> None:
+        raise NotImplementedError
+
+
+def _vector_box(dim: int) -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, (int(dim),), np.float32)

@@ -1,0 +1,41 @@
+"""Registers every task of :data:`stagegym.specs.TASKS` with Gymnasium.
+
+Registration imports no simulator: each entry point is a ``module:Class`` string that
+Gymnasium resolves only when the task is made.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from stagegym.specs import TASKS, get_spec
+
+__all__ = ["make", "register_all", "registered_ids"]
+
+
+def register_all() -> None:
+    """Register all StageGym ids (idempotent)."""
+    for spec in TASKS.values():
+        if spec.id in gym.registry:
+            continue
+        gym.register(id=spec.id, entry_point=spec.entry_point)
+
+
+def registered_ids() -> list[str]:
+    """The StageGym ids currently in Gymnasium's registry, in table order."""
+    return [i for i in TASKS if i in gym.registry]
+
+
+def make(id: str, **kwargs: Any) -> gym.Env:
+    """``gym.make`` with StageGym's own error for unknown ids (it lists the closest ids).
+
+    Also accepts a bare task name (``make("PickPlace")``).
+
+    Example:
+        >>> import stagegym
+        >>> stagegym.make("ToyPickPlace").spec.id
+        'StageGym/ToyPickPlace-v0'
+    """
+    return gym.make(get_spec(id).id, **kwargs)

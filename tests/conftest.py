@@ -1,0 +1,24 @@
+"""Test configuration: simulator markers skip where the simulator is missing, except in CI
+(``STAGEGYM_REQUIRE_ALL=1``, set by ``.ci/run``), where a missing simulator is a failure."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import pytest
+
+_SIMULATORS = {"maniskill": "mani_skill", "metaworld": "metaworld", "robosuite": "robosuite"}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    require_all = os.environ.get("STAGEGYM_REQUIRE_ALL") == "1"
+    for item in items:
+        for marker, module in _SIMULATORS.items():
+            if marker in item.keywords and importlib.util.find_spec(module) is None:
+                if require_all:
+                    raise pytest.UsageError(
+                        f"{item.nodeid} needs {module} but it is not installed "
+                        "(STAGEGYM_REQUIRE_ALL=1)"
+                    )
+                item.add_marker(pytest.mark.skip(reason=f"{module} not installed"))
