@@ -21,7 +21,7 @@ from stagegym.specs import TASKS, get_spec
 __all__ = ["main"]
 
 #: modules that add a subcommand: each defines ``add_parser(subparsers)``
-_SUBCOMMAND_MODULES = ("stagegym.demos.cli", "stagegym.reward_cli", "stagegym.bench")
+_SUBCOMMAND_MODULES = ("stagegym.rollout", "stagegym.demos.cli", "stagegym.reward_cli")
 
 
 def _cmd_list(args: argparse.Namespace) -> int:

@@ -1,0 +1,218 @@
+"""The shared step contract, exercised on the built-in task (no simulator needed)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from stagegym.core import SimulatorNotInstalledError, require_simulator, stage_reward
+from stagegym.envs.toy import ToyPickPlace, toy_expert_action
+from stagegym.specs import BACKENDS
+
+TOY = "StageGym/ToyPickPlace-v0"
+
+
+@pytest.fixture
+def env() -> gym.Env:
+    env = gym.make(TOY)
+    yield env
+    env.close()
+
+
+def _run_expert(env: gym.Env, seed: int) -> list[tuple[float, dict]]:
+    env.reset(seed=seed)
+    steps = []
+    for _ in range(env.unwrapped.horizon):
+        _, r, term, trunc, info = env.step(toy_expert_action(env.unwrapped))
+        steps.append((r, info))
+        if term or trunc:
+            break
+    return steps
+
+
+def test_check_env_builtin() -> None:
+    check_env(gym.make(TOY).unwrapped)
+    check_env(gym.make(TOY, obs_mode="state", cameras=()).unwrapped)
+
+
+def test_spaces_and_info_keys(env: gym.Env) -> None:
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert obs["rgb_top"].dtype == np.uint8 and obs["rgb_top"].shape == (64, 64, 3)
+    assert obs["proprio"].dtype == np.float32
+    assert env.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
+    for i in (info, env.step(env.action_space.sample())[-1]):
+        assert {"stage", "success", "max_stage", "stage_flags"} <= set(i)
+        assert set(i["stage_flags"]) == {"block_grasped", "success"}
+        assert isinstance(i["stage"], int) and isinstance(i["success"], bool)
+
+
+def test_stage_reward_ors_each_condition_with_success() -> None:
+    names = ("a", "b", "success")
+    assert stage_reward({"a": False, "b": False, "success": False}, names) == 0
+    assert stage_reward({"a": True, "b": False, "success": False}, names) == 1
+    assert stage_reward({"a": False, "b": True, "success": False}, names) == 1
+    assert stage_reward({"a": True, "b": True, "success": False}, names) == 2
+    assert stage_reward({"a": False, "b": False, "success": True}, names) == 3
+
+
+def test_block_at_goal_without_grasp_is_full_stage(env: gym.Env) -> None:
+    env.reset(seed=0)
+    state = env.unwrapped.get_sim_state()
+    state[5:7] = state[7:9]  # block onto the goal, not held
+    env.unwrapped.set_sim_state(state)
+    _, r, _, _, info = env.step(np.zeros(3, np.float32))
+    assert info["stage_flags"] == {"block_grasped": False, "success": True}
+    assert r == 2.0 and info["stage"] == 2 and info["success"]
+
+
+def test_expert_passes_through_the_stages(env: gym.Env) -> None:
+    steps = _run_expert(env, seed=5)
+    rewards = [r for r, _ in steps]
+    assert rewards[0] in (0.0, 1.0) and rewards[-1] == 2.0
+    assert 1.0 in rewards  # grasped before success
+    assert steps[-1][1]["max_stage"] == 2
+
+
+def test_horizon_truncates_at_100_agent_steps(env: gym.Env) -> None:
+    env.reset(seed=0)
+    for t in range(1, 101):
+        _, _, term, trunc, _ = env.step(np.zeros(3, np.float32))
+        assert not term
+        assert trunc == (t == 100)
+
+
+def test_action_repeat_moves_twice(env: gym.Env) -> None:
+    obs, _ = env.reset(seed=0)
+    start = obs["proprio"][:2].copy()
+    action = np.array([1.0, 0.0, -1.0], np.float32)
+    obs, *_ = env.step(action)
+    moved = obs["proprio"][0] - start[0]
+    expected = min(2 * 0.05, 1.0 - start[0])
+    assert moved == pytest.approx(expected, abs=1e-6)
+
+
+def test_reward_modes_and_terminate_on_success() -> None:
+    for mode in ("success", "dense"):
+        env = gym.make(TOY, reward_mode=mode)
+        steps = _run_expert(env, seed=2)
+        rewards = np.array([r for r, _ in steps])
+        if mode == "success":
+            assert set(rewards) <= {0.0, 1.0} and rewards[-1] == 1.0
+        else:
+            assert len(set(rewards.round(6))) > 10 and rewards[-1] == 3.0
+    env = gym.make(TOY, terminate_on_success=True)
+    steps = _run_expert(env, seed=2)
+    assert steps[-1][1]["success"] and len(steps) < 100
+
+
+def test_reset_is_deterministic(env: gym.Env) -> None:
+    obs_a, _ = env.reset(seed=123)
+    other = gym.make(TOY)
+    obs_b, _ = other.reset(seed=123)
+    for key in obs_a:
+        assert obs_a[key].tobytes() == obs_b[key].tobytes()
+    obs_c, _ = env.reset(seed=124)
+    assert obs_a["rgb_top"].tobytes() != obs_c["rgb_top"].tobytes()
+    # unseeded resets after a seeded one follow the env's generator: reproducible too
+    env.reset(seed=7)
+    seq_a = [env.reset()[1]["seed"] for _ in range(3)]
+    env.reset(seed=7)
+    seq_b = [env.reset()[1]["seed"] for _ in range(3)]
+    assert seq_a == seq_b and len(set(seq_a)) == 3
+
+
+def test_same_actions_same_trajectory() -> None:
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (50, 3)).astype(np.float32)
+    runs = []
+    for _ in range(2):
+        env = gym.make(TOY)
+        env.reset(seed=9)
+        runs.append([env.step(a)[0]["rgb_top"].tobytes() for a in actions])
+    assert runs[0] == runs[1]
+
+
+def test_sim_state_round_trip(env: gym.Env) -> None:
+    env.reset(seed=3)
+    for _ in range(10):
+        env.step(toy_expert_action(env.unwrapped))
+    state = env.unwrapped.get_sim_state()
+    obs = env.unwrapped.observe()
+    env.reset(seed=4)
+    env.unwrapped.set_sim_state(state)
+    again = env.unwrapped.observe()
+    assert all(np.array_equal(obs[k], again[k]) for k in obs)
+
+
+@pytest.mark.parametrize(
+    ("action", "error", "pattern"),
+    [
+        (np.zeros(4, np.float32), ValueError, r"shape \(4,\), expected \(3,\)"),
+        (np.zeros((1, 3), np.float32), ValueError, "shape"),
+        (np.array([0.0, np.nan, 0.0], np.float32), ValueError, "NaN"),
+        (np.array([0.0, np.inf, 0.0]), ValueError, "inf"),
+        ("left", TypeError, "numeric"),
+    ],
+)
+def test_bad_actions_raise_clearly(env: gym.Env, action, error, pattern) -> None:
+    env.reset(seed=0)
+    with pytest.raises(error, match=pattern):
+        env.unwrapped.step(action)
+
+
+def test_step_before_reset_and_bad_kwargs() -> None:
+    raw = ToyPickPlace()
+    with pytest.raises(RuntimeError, match="reset"):
+        raw.step(np.zeros(3, np.float32))
+    with pytest.raises(TypeError, match=r"'imgae_size'.*Did you mean 'image_size'"):
+        gym.make(TOY, imgae_size=32)
+    with pytest.raises(ValueError, match="reward_mode"):
+        gym.make(TOY, reward_mode="sparse")
+    with pytest.raises(ValueError, match="unknown camera"):
+        gym.make(TOY, cameras=("wrist",))
+    with pytest.raises(ValueError, match="obs_mode='state'"):
+        gym.make(TOY, cameras=())
+
+
+def test_image_size_and_camera_overrides() -> None:
+    env = gym.make(TOY, image_size=32, cameras=("hand",), obs_mode="state")
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"rgb_hand", "proprio", "state"}
+    assert obs["rgb_hand"].shape == (32, 32, 3) and obs["state"].shape == (10,)
+    assert env.observation_space.contains(obs)
+
+
+def test_render_rgb_array() -> None:
+    env = gym.make(TOY, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape == (64, 64, 3) and frame.std() > 0
+
+
+def test_images_upright() -> None:
+    env = gym.make(TOY)
+    env.reset(seed=0)
+    state = env.unwrapped.get_sim_state()
+    state[0:2] = (0.0, 0.9)  # gripper near the top edge of the table
+    env.unwrapped.set_sim_state(state)
+    top = env.unwrapped.observe()["rgb_top"]
+    rows = np.where((top == (60, 90, 230)).all(-1))[0]
+    assert rows.size and rows.mean() < 8  # drawn in the top rows, not mirrored
+
+
+def test_missing_simulator_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(BACKENDS, "maniskill", ("no_such_sim_module", "maniskill", "ManiSkill3"))
+    with pytest.raises(SimulatorNotInstalledError, match=r"pip install 'stagegym\[maniskill\]'"):
+        require_simulator("maniskill", "StageGym/PickPlace-v0")
+
+
+def test_make_vec_async() -> None:
+    vec = gym.make_vec(TOY, num_envs=2, vectorization_mode="async")
+    obs, info = vec.reset(seed=0)
+    assert obs["rgb_top"].shape == (2, 64, 64, 3)
+    obs, reward, term, trunc, info = vec.step(np.zeros((2, 3), np.float32))
+    assert reward.shape == (2,) and info["stage"].shape == (2,)
+    vec.close()

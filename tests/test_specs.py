@@ -1,0 +1,85 @@
+"""The task table and the registry."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import pytest
+
+import stagegym
+from stagegym.specs import TASKS, UnknownTaskError, get_spec, suggest_ids
+
+PAPER_DEMOS = {
+    "PegInsertion": 100, "PickPlace": 100, "StackCube": 25, "PokeCube": 5, "LiftPegUpright": 5,
+    "HumanoidPlaceApple": 5, "HumanoidTransportBox": 5, "MetaWorldAssembly": 5,
+    "MetaWorldPegInsertSide": 5, "MetaWorldStickPush": 5, "MetaWorldStickPull": 5,
+    "MetaWorldPickPlace": 5, "RobosuiteLift": 5, "RobosuiteDoor": 10,
+    "RobosuitePickPlaceCan": 10, "RobosuiteStack": 20,
+}  # fmt: skip
+
+
+def test_all_paper_tasks_registered() -> None:
+    ids = [i for i in gym.registry if i.startswith("StageGym/")]
+    assert len(ids) >= 17
+    for name, demos in PAPER_DEMOS.items():
+        spec = get_spec(name)
+        assert spec.id == f"StageGym/{name}-v0" and spec.id in gym.registry
+        assert spec.paper_demos == demos and spec.in_paper
+    assert sum(s.in_paper for s in TASKS.values()) == 16
+
+
+@pytest.mark.parametrize("spec", list(TASKS.values()), ids=lambda s: s.name)
+def test_spec_fields_follow_the_contract(spec: stagegym.TaskSpec) -> None:
+    assert spec.stage_names[-1] == "success" and len(set(spec.stage_names)) == spec.num_stages
+    assert spec.horizon == 100
+    expected = {
+        "maniskill": (3, 128, 2),
+        "metaworld": (2, 224, 2),
+        "robosuite": (1, 128, 1),
+        "builtin": (2, 64, 2),
+    }[spec.backend]
+    assert (spec.num_stages, spec.image_size, spec.action_repeat) == expected
+    assert spec.action_dim == {"maniskill": 25 if "Humanoid" in spec.name else 7,
+                               "metaworld": 4, "robosuite": 7, "builtin": 3}[spec.backend]  # fmt: skip
+    assert spec.entry_point.startswith("stagegym.envs.")
+
+
+def test_import_registers_without_importing_simulators() -> None:
+    code = (
+        "import sys, gymnasium as gym, stagegym; "
+        "assert sum(i.startswith('StageGym/') for i in gym.registry) >= 17; "
+        "heavy = [m for m in ('mani_skill', 'sapien', 'metaworld', 'robosuite', 'mujoco', 'torch')"
+        " if m in sys.modules]; print(heavy)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_unknown_id_suggests_the_closest() -> None:
+    with pytest.raises(gym.error.NameNotFound, match="PegInsertion"):
+        gym.make("StageGym/PegInsertoin-v0")
+    with pytest.raises(UnknownTaskError, match=r"StageGym/PegInsertion-v0"):
+        stagegym.make("StageGym/PegInsertoin-v0")
+    with pytest.raises(UnknownTaskError, match=r"StageGym/PegInsertion-v0"):
+        get_spec("PegInsertoin")
+    assert suggest_ids("stackcub")[0] == "StageGym/StackCube-v0"
+
+
+def test_prefixed_and_bare_names() -> None:
+    assert get_spec("stagegym:StageGym/PickPlace-v0") is get_spec("PickPlace")
+    env = gym.make("stagegym:StageGym/ToyPickPlace-v0")
+    assert env.unwrapped.num_stages == 2
+    env.close()
+
+
+def test_cli_list_and_info(capsys: pytest.CaptureFixture[str]) -> None:
+    from stagegym.cli import main
+
+    assert main(["list", "--width", "250"]) == 0
+    out = capsys.readouterr().out
+    assert all(spec.id in out for spec in TASKS.values())
+    assert main(["info", "PegInsertion", "--width", "200"]) == 0
+    out = capsys.readouterr().out
+    assert "peg_grasped" in out and "Stages" in out
