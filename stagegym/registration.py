@@ -20,7 +20,9 @@ def register_all() -> None:
     for spec in TASKS.values():
         if spec.id in gym.registry:
             continue
-        gym.register(id=spec.id, entry_point=spec.entry_point)
+        # max_episode_steps mirrors the env's own horizon so that tools reading
+        # env.spec.max_episode_steps see it; the env truncates by itself as well.
+        gym.register(id=spec.id, entry_point=spec.entry_point, max_episode_steps=spec.horizon)
 
 
 def registered_ids() -> list[str]:
