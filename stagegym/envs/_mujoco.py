@@ -1,0 +1,308 @@
+"""MuJoCo rendering and state helpers shared by the Meta-World and robosuite adapters.
+
+Written once here, used by both backends:
+
+- :func:`ensure_mujoco_gl` picks ``MUJOCO_GL`` when the user has not (``egl``, else
+  ``osmesa``, else a clear error). It must run before ``mujoco`` is first imported, so the
+  adapters call it from ``_sim_build`` just before importing their simulator.
+- :class:`CameraRenderer` owns one OpenGL context and one MuJoCo render context per env.
+  It makes its context current before every frame (several envs in one process each render
+  their own scene), applies the fast settings (no MSAA, no shadow map, no planar
+  reflections: several times cheaper on a CPU rasteriser) or leaves the model's own
+  (``quality="default"``), and returns images upright.
+  It owns its context, so a simulator that rebuilds its own renderer cannot lose the settings.
+- :func:`get_physics_state` / :func:`set_physics_state`: the full MuJoCo integration state
+  (time, qpos, qvel, act, warm start, controls, applied forces, mocap poses, ...) as one flat
+  float64 vector, so that a restored state steps on exactly as the original did.
+
+Example:
+    >>> RENDER_QUALITIES
+    ('fast', 'default')
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import subprocess
+import sys
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "FAST_SCENE_FLAGS_OFF",
+    "GL_BACKENDS",
+    "RENDER_QUALITIES",
+    "CameraRenderer",
+    "MujocoGLError",
+    "ensure_mujoco_gl",
+    "get_physics_state",
+    "physics_state_size",
+    "set_physics_state",
+]
+
+RENDER_QUALITIES = ("fast", "default")
+#: ``mjtRndFlag`` members the fast quality switches off: the shadow map and planar reflections
+#: (each reflective surface re-renders the scene mirrored); together with MSAA off they make a
+#: frame 2-8x cheaper on a CPU rasteriser (see benchmarks/bench_mujoco.py)
+FAST_SCENE_FLAGS_OFF = ("mjRND_SHADOW", "mjRND_REFLECTION")
+#: headless OpenGL backends tried, in order, when ``MUJOCO_GL`` is unset
+GL_BACKENDS = ("egl", "osmesa")
+
+_PROBE = (
+    "import os, sys\n"
+    "os.environ['MUJOCO_GL'] = os.environ['PYOPENGL_PLATFORM'] = sys.argv[1]\n"
+    "import importlib\n"
+    "ctx = importlib.import_module('mujoco.' + sys.argv[1]).GLContext(16, 16)\n"
+    "ctx.make_current()\n"
+    "ctx.free()\n"
+)
+
+
+class MujocoGLError(RuntimeError):
+    """No headless OpenGL backend works for MuJoCo rendering."""
+
+
+def _probe(backend: str) -> str | None:
+    """None if ``backend`` can create a context, else the reason it cannot.
+
+    The probe runs in a child process because a failed attempt leaves PyOpenGL bound to that
+    platform for the rest of this process."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE, backend],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return str(exc)
+    if done.returncode == 0:
+        return None
+    lines = done.stderr.strip().splitlines()
+    return lines[-1] if lines else f"exit status {done.returncode}"
+
+
+def ensure_mujoco_gl() -> str:
+    """Return the MuJoCo OpenGL backend, choosing one when ``MUJOCO_GL`` is unset.
+
+    A user's ``MUJOCO_GL`` is respected as is. Otherwise ``egl`` is used if it can create a
+    context, else ``osmesa``; the choice is written to ``MUJOCO_GL`` (and
+    ``PYOPENGL_PLATFORM``) so that child processes (async vector envs) inherit it without
+    probing again. Raises :class:`MujocoGLError` naming the packages to install."""
+    chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if chosen:
+        return chosen
+    # Even if mujoco is already imported (its own GLContext then defaults to glfw), the
+    # choice still counts: CameraRenderer imports the chosen backend module directly.
+    reasons = {}
+    for backend in GL_BACKENDS:
+        reason = _probe(backend)
+        if reason is None:
+            os.environ["MUJOCO_GL"] = backend
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            return backend
+        reasons[backend] = reason
+    detail = "; ".join(f"{b}: {r}" for b, r in reasons.items())
+    raise MujocoGLError(
+        "MuJoCo rendering needs a headless OpenGL backend and none works "
+        f"({detail}). Install EGL (Debian/Ubuntu: apt-get install libegl1 libegl-mesa0 "
+        "libgl1-mesa-dri) or OSMesa (libosmesa6), or set MUJOCO_GL yourself."
+    )
+
+
+def _gl_context(backend: str, width: int, height: int) -> Any:
+    import importlib
+
+    if backend not in ("egl", "osmesa", "glfw"):
+        raise MujocoGLError(
+            f"MUJOCO_GL={backend!r} is not supported for offscreen rendering; "
+            "use 'egl', 'osmesa' or 'glfw'"
+        )
+    try:
+        module = importlib.import_module(f"mujoco.{backend}")
+        return module.GLContext(width, height)
+    except Exception as exc:  # GL failures come as many types; re-raised with the cause
+        raise MujocoGLError(
+            f"Could not create a MuJoCo OpenGL context with MUJOCO_GL={backend!r}: {exc}"
+        ) from exc
+
+
+class CameraRenderer:
+    """Render named MuJoCo cameras of one ``(model, data)`` pair into upright uint8 images.
+
+    ``quality="fast"`` turns multisampling off (``model.vis.quality.offsamples = 0``, set
+    before the render context is made, which is when MuJoCo reads it), the shadow map and
+    planar reflections off (:data:`FAST_SCENE_FLAGS_OFF` in this renderer's own scene, which
+    nothing else resets).
+    ``quality="default"`` keeps the model's settings. ``rotate`` names cameras mounted upside
+    down, whose upright view is a 180-degree rotation.
+
+    Example (a red ball above a blue floor, seen from the side):
+        >>> import mujoco
+        >>> xml = '''<mujoco><worldbody><light pos="0 0 3"/>
+        ...   <camera name="side" pos="0 -2 0.5" xyaxes="1 0 0 0 0 1"/>
+        ...   <geom type="plane" size="3 3 .1" rgba="0 0 1 1"/>
+        ...   <geom type="sphere" pos="0 0 0.9" size=".15" rgba="1 0 0 1"/>
+        ... </worldbody></mujoco>'''
+        >>> model = mujoco.MjModel.from_xml_string(xml)
+        >>> data = mujoco.MjData(model)
+        >>> mujoco.mj_forward(model, data)
+        >>> renderer = CameraRenderer(model, data, 64, 64)
+        >>> img = renderer.render("side")
+        >>> red = (img[..., 0] > 150) & (img[..., 2] < 100)
+        >>> bool(red[:32].any()), bool(red[32:].any())  # the ball is in the upper half
+        (True, False)
+        >>> renderer.close()
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        data: Any,
+        width: int,
+        height: int,
+        *,
+        quality: str = "fast",
+        rotate: tuple[str, ...] = (),
+        max_geom: int = 2000,
+    ) -> None:
+        if quality not in RENDER_QUALITIES:
+            raise ValueError(f"render_quality must be one of {RENDER_QUALITIES}, got {quality!r}")
+        import mujoco
+
+        self._mj = mujoco
+        self.model = model
+        self.data = data
+        self.width = int(width)
+        self.height = int(height)
+        self.quality = quality
+        self._rotate = frozenset(rotate)
+        # The offscreen buffer must hold the largest image we will ask for.
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), self.width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), self.height)
+        if quality == "fast":
+            model.vis.quality.offsamples = 0
+        self._backend = ensure_mujoco_gl()
+        self._gl = _gl_context(self._backend, self.width, self.height)
+        self._gl.make_current()
+        self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        if quality == "fast":
+            for flag in FAST_SCENE_FLAGS_OFF:
+                self._scene.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._camera_ids: dict[str, int] = {}
+        # Free the context before mujoco.egl's own exit hook terminates the EGL display
+        # (hooks run last-registered first); freed later, the GL context's __del__ raises.
+        self._resources = [self._gl, self._context]
+        self._exit_hook = _release_hook(self._resources)
+        atexit.register(self._exit_hook)
+
+    @property
+    def option(self) -> Any:
+        """The ``mjvOption`` used for every frame (geom groups, site visibility, ...)."""
+        return self._option
+
+    def camera_id(self, camera: str) -> int:
+        if camera not in self._camera_ids:
+            cam_id = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_CAMERA, camera)
+            if cam_id < 0:
+                names = [self.model.camera(i).name for i in range(self.model.ncam)]
+                raise ValueError(f"No camera {camera!r} in the model; cameras: {names}")
+            self._camera_ids[camera] = cam_id
+        return self._camera_ids[camera]
+
+    def render(self, camera: str) -> np.ndarray:
+        """A new upright ``(height, width, 3)`` uint8 image from the named camera."""
+        if self._gl is None:
+            raise RuntimeError("CameraRenderer.render() called after close()")
+        mj = self._mj
+        self._camera.fixedcamid = self.camera_id(camera)
+        # Another env in this process may have made its own context current since our last
+        # frame; rendering without this draws into (or reads from) the wrong scene.
+        self._gl.make_current()
+        mj.mjv_updateScene(
+            self.model,
+            self.data,
+            self._option,
+            None,
+            self._camera,
+            mj.mjtCatBit.mjCAT_ALL,
+            self._scene,
+        )
+        mj.mjr_render(self._viewport, self._scene, self._context)
+        mj.mjr_readPixels(self._rgb, None, self._viewport, self._context)
+        # OpenGL rows run bottom-up: a vertical flip makes a normally mounted camera upright;
+        # a camera mounted upside down needs the full 180 degrees (flip + mirror), which from
+        # the raw buffer is just the mirror.
+        if camera in self._rotate:
+            return self._rgb[:, ::-1].copy()
+        return self._rgb[::-1].copy()
+
+    def close(self) -> None:
+        """Free the GL resources (idempotent)."""
+        if self._gl is None:
+            return
+        self._gl = None
+        atexit.unregister(self._exit_hook)
+        self._exit_hook()
+
+    def __del__(self) -> None:
+        if getattr(self, "_gl", None) is not None:
+            self.close()
+
+
+def _release_hook(resources: list[Any]) -> Any:
+    """A callable freeing ``[gl_context, mjr_context]`` once; it holds no renderer reference,
+    so an exit hook does not keep the renderer alive."""
+
+    def release() -> None:
+        gl, context = resources
+        if gl is None:
+            return
+        resources[:] = [None, None]
+        try:
+            gl.make_current()
+            context.free()
+        finally:
+            gl.free()
+
+    return release
+
+
+def get_physics_state(model: Any, data: Any) -> np.ndarray:
+    """The full MuJoCo integration state (``mjSTATE_INTEGRATION``) as flat float64."""
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(model, spec), dtype=np.float64)
+    mujoco.mj_getState(model, data, state, spec)
+    return state
+
+
+def physics_state_size(model: Any) -> int:
+    import mujoco
+
+    return int(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
+
+
+def set_physics_state(model: Any, data: Any, state: np.ndarray) -> None:
+    """Restore a :func:`get_physics_state` vector and recompute derived quantities."""
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    expected = mujoco.mj_stateSize(model, spec)
+    state = np.ascontiguousarray(state, dtype=np.float64)
+    if state.shape != (expected,):
+        raise ValueError(f"MuJoCo state has shape {state.shape}, expected ({expected},)")
+    mujoco.mj_setState(model, data, state, spec)
+    mujoco.mj_forward(model, data)

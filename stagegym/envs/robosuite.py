@@ -1,0 +1,305 @@
+"""robosuite 1.5 tasks: Lift, Door, PickPlaceCan and Stack with a Panda arm under OSC_POSE.
+
+Common to all four tasks: robosuite's own environment classes (``robosuite.make``), a Panda
+with its default composite controller (arm ``OSC_POSE``, delta end-effector position and
+axis-angle rotation, 0.05 m / 0.5 rad per unit action; gripper open/close), control at
+20 Hz, action repeat 1, 100 agent steps. Cameras: ``agentview`` (front, over the table) and
+``eye_in_hand`` (``robot0_eye_in_hand``, on the wrist), 128 px, upright (robosuite's default
+``"opengl"`` image convention is upside down; we render ourselves and flip). ``proprio`` =
+end-effector position (3) + quaternion (4, xyzw) + gripper finger positions (2).
+``state`` = robosuite's ``robot0_proprio-state`` + ``object-state``. N = 1: the only stage is
+robosuite's ``_check_success()``. ``reward_mode="dense"`` returns robosuite's shaped reward
+(``reward_shaping=True``). Goals are fixed in the scene and visible, so there is no ``goal``.
+
+Why not robosuite's ``GymWrapper``: it fails ``check_env`` (no ``metadata``, no
+``_np_random``) and reports the horizon as ``terminated``. Here robosuite's own ``done`` is
+switched off (``ignore_done=True``) and the shared base class truncates at 100 steps.
+
+Rendering: robosuite's ``hard_reset=True`` rebuilds the model and its render context at every
+reset. We use ``hard_reset=False`` (the placement samplers still redraw every object pose at
+each reset) and render the cameras with our own :class:`~stagegym.envs._mujoco.CameraRenderer`
+on robosuite's model, so the fast settings hold for the whole life of the env. Seeding: the
+episode seed resets robosuite's generator (``env.rng``, shared by its placement samplers and
+the robot's joint-noise draw) in place at every reset.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from stagegym.core import StageEnv
+from stagegym.envs import _mujoco
+from stagegym.specs import TASKS
+
+__all__ = [
+    "RobosuiteDoor",
+    "RobosuiteLift",
+    "RobosuitePickPlaceCan",
+    "RobosuiteStack",
+    "RobosuiteTask",
+]
+
+#: robosuite camera behind each StageGym camera name
+_CAMERAS = {
+    "agentview": "agentview",
+    "eye_in_hand": "robot0_eye_in_hand",
+    "frontview": "frontview",
+    "birdview": "birdview",
+    "sideview": "sideview",
+}
+_PROPRIO_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
+#: robosuite's "done" is off; this only keeps its internal timestep counter meaningful
+_NO_LIMIT = 2**62
+
+
+def robosuite_kwargs(env_name: str) -> dict[str, Any]:
+    """The ``robosuite.make`` keywords behind our tasks, without the camera/renderer ones.
+
+    Example:
+        >>> robosuite_kwargs("Lift")["robots"]
+        'Panda'
+    """
+    return {
+        "env_name": env_name,
+        "robots": "Panda",
+        "reward_shaping": True,
+        "control_freq": 20,
+        "horizon": _NO_LIMIT,
+        "ignore_done": True,
+        "use_object_obs": True,
+    }
+
+
+class RobosuiteTask(StageEnv):
+    """Base of the robosuite tasks (see the module docstring).
+
+    Extra keyword: ``render_quality`` -- ``"fast"`` (default: MSAA, shadows and reflections off) or
+    ``"default"`` (the model's own settings).
+    """
+
+    available_cameras: ClassVar[tuple[str, ...]] = tuple(_CAMERAS)
+
+    def __init__(
+        self,
+        *,
+        obs_mode: str = "rgb",
+        image_size: int | None = None,
+        cameras: tuple[str, ...] | list[str] | None = None,
+        reward_mode: str = "stages",
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        render_quality: str = "fast",
+    ) -> None:
+        if render_quality not in _mujoco.RENDER_QUALITIES:
+            raise ValueError(
+                f"{self.task.id}: render_quality must be one of {_mujoco.RENDER_QUALITIES}, "
+                f"got {render_quality!r}"
+            )
+        self.render_quality = render_quality
+        self._renderer: _mujoco.CameraRenderer | None = None
+        # robosuite reads MUJOCO_GL when imported (and forces "egl" if unset): choose first.
+        if render_mode is not None or cameras is None or len(cameras) > 0:
+            _mujoco.ensure_mujoco_gl()
+        super().__init__(
+            obs_mode=obs_mode,
+            image_size=image_size,
+            cameras=cameras,
+            reward_mode=reward_mode,
+            terminate_on_success=terminate_on_success,
+            render_mode=render_mode,
+        )
+
+    @property
+    def sim_env(self) -> Any:
+        """The underlying robosuite environment (privileged access for experts and tests)."""
+        return self._env
+
+    # ----------------------------------------------------------------- build / reset / step
+    def _sim_build(self) -> None:
+        # robosuite logs a warning about its private macro file at import; not actionable.
+        logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+        import robosuite
+        from robosuite.controllers import load_composite_controller_config
+
+        self._env = robosuite.make(
+            **robosuite_kwargs(self.task.backend_id),
+            controller_configs=load_composite_controller_config(robot="Panda"),
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            use_camera_obs=False,
+            hard_reset=False,
+        )
+        self._raw_obs: dict[str, np.ndarray] = self._env.reset()
+        self._reward = 0.0
+        if self.cameras or self.render_mode is not None:
+            sim = self._env.sim
+            self._renderer = _mujoco.CameraRenderer(
+                sim.model._model,
+                sim.data._data,
+                self.image_size,
+                self.image_size,
+                quality=self.render_quality,
+            )
+            # robosuite's renderer shows visual meshes (group 1) and hides collision geoms
+            # (group 0); so must we, or the collision hulls are drawn over the scene.
+            self._renderer.option.geomgroup[0] = 0
+            self._renderer.option.geomgroup[1] = 1
+
+    def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
+        # The placement samplers hold a reference to env.rng; reseed it in place.
+        self._env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+        self._raw_obs = self._env.reset()
+        self._reward = 0.0
+
+    def _sim_step(self, action: np.ndarray) -> None:
+        self._raw_obs, reward, _, _ = self._env.step(action.astype(np.float64))
+        self._reward = float(reward)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        env = getattr(self, "_env", None)
+        if env is not None:
+            env.close()
+        super().close()
+
+    # ----------------------------------------------------------------- stages and reward
+    def _sim_evaluate(self) -> Mapping[str, bool]:
+        return {"success": bool(self._env._check_success())}
+
+    def _sim_dense_reward(self) -> float:
+        return self._reward
+
+    # ----------------------------------------------------------------- observations
+    def _sim_proprio(self) -> np.ndarray:
+        return np.concatenate([self._raw_obs[k] for k in _PROPRIO_KEYS])
+
+    def _sim_proprio_dim(self) -> int:
+        return int(sum(np.size(self._raw_obs[k]) for k in _PROPRIO_KEYS))
+
+    def _sim_privileged_state(self) -> np.ndarray:
+        raw = self._raw_obs
+        return np.concatenate([raw["robot0_proprio-state"], raw["object-state"]])
+
+    def _sim_state_dim(self) -> int:
+        return int(self._sim_privileged_state().size)
+
+    def _sim_render_cameras(self) -> Mapping[str, np.ndarray]:
+        assert self._renderer is not None
+        return {cam: self._renderer.render(_CAMERAS[cam]) for cam in self.cameras}
+
+    def _sim_render_front(self) -> np.ndarray:
+        assert self._renderer is not None
+        return self._renderer.render(_CAMERAS["agentview"])
+
+    # ----------------------------------------------------------------- exact state
+    def _sim_get_state(self) -> np.ndarray:
+        sim = self._env.sim
+        model = sim.model._model
+        return np.concatenate(
+            [
+                _mujoco.get_physics_state(model, sim.data._data),
+                model.body_pos.ravel(),  # fixtures (the door frame) are placed in the model
+                model.body_quat.ravel(),
+            ]
+        )
+
+    def _sim_set_state(self, state: np.ndarray) -> None:
+        sim = self._env.sim
+        model = sim.model._model
+        sizes = [_mujoco.physics_state_size(model), model.body_pos.size, model.body_quat.size]
+        if state.shape != (sum(sizes),):
+            raise ValueError(
+                f"{self.task.id}: sim state has shape {state.shape}, expected ({sum(sizes)},)"
+            )
+        physics, body_pos, body_quat = np.split(state, np.cumsum(sizes)[:-1])
+        model.body_pos[:] = body_pos.reshape(model.body_pos.shape)
+        model.body_quat[:] = body_quat.reshape(model.body_quat.shape)
+        _mujoco.set_physics_state(model, sim.data._data, physics)
+        self._raw_obs = self._env._get_observations(force_update=True)
+
+
+class RobosuiteLift(RobosuiteTask):
+    """robosuite ``Lift``: lift a cube off the table.
+
+    **Task Description:** grasp the red cube on the table and lift it.
+
+    **Randomizations:** cube x, y uniform in [-0.03, 0.03] m around the table centre, z
+    rotation uniform in [0, 2 pi); Panda joint angles get Gaussian noise (std 0.02 rad).
+
+    **Success Conditions:** robosuite's ``_check_success()``: the cube's centre is more than
+    0.04 m above the table top.
+
+    **Stages:** (1) ``success``.
+
+    Example:
+        >>> import gymnasium as gym, stagegym
+        >>> env = gym.make(  # doctest: +SKIP
+        ...     "StageGym/RobosuiteLift-v0", obs_mode="state", cameras=()
+        ... )
+        >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
+        >>> obs["proprio"].shape, info["stage_flags"]  # doctest: +SKIP
+        ((9,), {'success': False})
+    """
+
+    task = TASKS["StageGym/RobosuiteLift-v0"]
+
+
+class RobosuiteDoor(RobosuiteTask):
+    """robosuite ``Door``: turn the handle and pull the door open.
+
+    **Task Description:** the door is latched: turn its handle to unlatch it, then swing the
+    door open about its hinge.
+
+    **Randomizations:** door frame x offset uniform in [0.07, 0.09] m, y in [-0.01, 0.01] m,
+    z rotation uniform in [-pi/2 - 0.25, -pi/2]; Panda joint noise (std 0.02 rad).
+
+    **Success Conditions:** robosuite's ``_check_success()``: the hinge angle exceeds 0.3 rad.
+
+    **Stages:** (1) ``success``.
+    """
+
+    task = TASKS["StageGym/RobosuiteDoor-v0"]
+
+
+class RobosuitePickPlaceCan(RobosuiteTask):
+    """robosuite ``PickPlaceCan``: move a can from one bin into its target bin.
+
+    **Task Description:** pick the can from the left bin and place it in the can's quarter
+    of the right bin.
+
+    **Randomizations:** can x, y uniform over the start bin, z rotation uniform; Panda joint
+    noise (std 0.02 rad).
+
+    **Success Conditions:** robosuite's ``_check_success()``: the can's centre is inside the
+    target quarter of the bin (x-y inside it, z within 0.1 m above the bin floor) **and** the
+    gripper is away from it (``1 - tanh(10 d) < 0.6``, i.e. end-effector-to-can distance
+    d > ~0.069 m). Success therefore needs the can released.
+
+    **Stages:** (1) ``success``.
+    """
+
+    task = TASKS["StageGym/RobosuitePickPlaceCan-v0"]
+
+
+class RobosuiteStack(RobosuiteTask):
+    """robosuite ``Stack``: stack the red cube A on the green cube B.
+
+    **Task Description:** grasp cube A, lift it over cube B, lower it onto B and let go.
+
+    **Randomizations:** both cubes' x, y uniform in [-0.08, 0.08] m around the table centre
+    (non-overlapping), z rotation uniform; Panda joint noise (std 0.02 rad).
+
+    **Success Conditions:** robosuite's ``_check_success()`` (``staged_rewards()[2] > 0``):
+    cube A is more than 0.04 m above the table top, A touches B, and the gripper does not
+    grasp A.
+
+    **Stages:** (1) ``success``.
+    """
+
+    task = TASKS["StageGym/RobosuiteStack-v0"]
