@@ -1,0 +1,44 @@
+"""Demonstrations: the HDF5 format, recording, loading, validation, slice sampling, replay,
+generation from scripted experts, and interop with ManiSkill and Minari.
+
+The format is written down in ``datasets/README.md``. Typical use:
+
+Example:
+    >>> import gymnasium as gym, stagegym
+    >>> from stagegym.demos import load
+    >>> ds = load("StageGym/ToyPickPlace-v0", render=False)  # the shipped, compact file
+    >>> ds.validate(gym.make(ds.env_id, **ds.env_kwargs))
+    >>> episode = ds[0]
+    >>> episode.success, episode.observations["proprio"].shape[0] == episode.num_samples + 1
+    (True, True)
+"""
+
+from stagegym.demos.dataset import DemoDataset, load
+from stagegym.demos.episode import Episode
+from stagegym.demos.format import (
+    FORMAT_VERSION,
+    DemoError,
+    DemoFormatError,
+    DemoMismatchError,
+    DemoNotFoundError,
+)
+from stagegym.demos.recorder import RecordDemos
+from stagegym.demos.replay import ReplayResult, cached_render, render_file, replay_episode
+from stagegym.demos.writer import DemoWriter
+
+__all__ = [
+    "FORMAT_VERSION",
+    "DemoDataset",
+    "DemoError",
+    "DemoFormatError",
+    "DemoMismatchError",
+    "DemoNotFoundError",
+    "DemoWriter",
+    "Episode",
+    "RecordDemos",
+    "ReplayResult",
+    "cached_render",
+    "load",
+    "render_file",
+    "replay_episode",
+]

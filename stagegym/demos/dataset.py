@@ -1,0 +1,473 @@
+"""Reading demo files: :func:`load` -> :class:`DemoDataset` of :class:`Episode` objects,
+validation against an env and seeded sampling of fixed-length slices for training.
+
+Low-dimensional arrays (actions, rewards, proprio, states) are read into memory when first
+needed; images stay in the file and are read per slice, so a dataset of many camera frames
+never has to fit in memory (pass ``in_memory=True`` when it does and speed matters).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from collections import Counter
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from stagegym.demos.episode import Episode
+from stagegym.demos.format import (
+    REQUIRED_EPISODE_ATTRS,
+    DemoFormatError,
+    DemoMismatchError,
+    DemoNotFoundError,
+    is_image_key,
+    open_demo_file,
+    space_from_json,
+)
+
+__all__ = ["DemoDataset", "load"]
+
+_EPISODE_DATASETS = ("actions", "rewards", "terminations", "truncations")
+
+
+def load(
+    source: str | os.PathLike[str],
+    *,
+    image_size: int | None = None,
+    cameras: Sequence[str] | None = None,
+    obs_mode: str | None = None,
+    render: bool | None = None,
+    in_memory: bool = False,
+    seed: int | None = None,
+    progress: bool = False,
+) -> DemoDataset:
+    """Open demonstrations from a file path or a task id.
+
+    A task id (``"StageGym/PickPlace-v0"`` or ``"PickPlace"``) loads the dataset shipped in
+    ``datasets/`` for that task, found through ``datasets/manifest.json``. Shipped files are
+    compact (states, actions and rewards, no images); their observations are rendered by
+    :mod:`~stagegym.demos.replay` on first use, at the task's default cameras and image size
+    unless ``image_size``/``cameras``/``obs_mode`` say otherwise, and cached in
+    ``$STAGEGYM_CACHE`` (default ``~/.cache/stagegym``). ``render=False`` returns the compact
+    file as it is. For a path, observations are re-rendered only when ``image_size``,
+    ``cameras`` or ``obs_mode`` are given (or ``render=True``).
+
+    ``seed`` seeds :meth:`DemoDataset.sample`'s generator.
+
+    Example:
+        >>> from stagegym.demos import load
+        >>> ds = load("ToyPickPlace", render=False)
+        >>> len(ds) >= 10, ds.env_id, sorted(ds.observation_space.spaces)
+        (True, 'StageGym/ToyPickPlace-v0', ['proprio', 'state'])
+    """
+    overrides = {
+        k: v
+        for k, v in (("image_size", image_size), ("cameras", cameras), ("obs_mode", obs_mode))
+        if v is not None
+    }
+    path = Path(source)
+    is_path = path.exists() or path.suffix in (".hdf5", ".h5") or os.sep in str(source)
+    if is_path:
+        if render or overrides:
+            from stagegym.demos.replay import cached_render
+
+            path = cached_render(path, overrides, progress=progress)
+        return DemoDataset(path, in_memory=in_memory, seed=seed)
+
+    from stagegym.demos.manifest import shipped_path
+    from stagegym.specs import UnknownTaskError
+
+    try:
+        path = shipped_path(str(source))
+    except UnknownTaskError as exc:
+        raise DemoNotFoundError(f"{source}: no such demo file, and not a task id ({exc})") from exc
+    if render is not False:
+        ds = DemoDataset(path)
+        needs = ds.has_images is False or bool(overrides)
+        ds.close()
+        if needs:
+            from stagegym.demos.replay import cached_render
+
+            path = cached_render(path, {"obs_mode": "rgb", **overrides}, progress=progress)
+    return DemoDataset(path, in_memory=in_memory, seed=seed)
+
+
+class DemoDataset:
+    """The episodes of one demo file (see ``datasets/README.md`` for the layout).
+
+    ``len(ds)`` is the number of episodes; ``ds[i]`` and iteration give :class:`Episode`
+    objects; :meth:`sample` draws ``(batch, horizon)`` slices for training; :meth:`validate`
+    checks the file against an env. The file is opened lazily and reopened after pickling, so
+    a dataset can be handed to worker processes.
+
+    Example:
+        >>> from stagegym.demos import load
+        >>> ds = load("ToyPickPlace", render=False, seed=0)
+        >>> batch = ds.sample(4, horizon=3)
+        >>> batch["proprio"].shape, batch["action"].shape, batch["reward"].shape
+        ((4, 4, 5), (4, 3, 3), (4, 3))
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str], *, in_memory: bool = False, seed: int | None = None
+    ) -> None:
+        self.path = Path(path)
+        self._file: Any = None
+        self._rng = np.random.default_rng(seed)
+        f = self._open()
+        try:
+            attrs = f.attrs
+            self.format_version = int(attrs["format_version"])
+            self.env_id = _text(attrs["env_id"])
+            self.env_kwargs: dict[str, Any] = json.loads(_text(attrs["env_kwargs"]))
+            self.num_stages = int(attrs["num_stages"])
+            self.source = _text(attrs["source"])
+            self.created = _text(attrs["created"])
+            self.observation_space = space_from_json(_text(attrs["observation_space"]))
+            self.action_space = space_from_json(_text(attrs["action_space"]))
+        except (KeyError, ValueError, TypeError) as exc:
+            self.close()
+            raise DemoFormatError(f"{self.path}: unreadable file attributes ({exc})") from exc
+        self._names = self._episode_names(f)
+        self._meta = [self._episode_meta(f, name) for name in self._names]
+        self._lowdim: list[dict[str, np.ndarray]] | None = None
+        self._images: list[dict[str, np.ndarray]] | None = None
+        if in_memory:
+            self._images = [
+                {k: self._read(f"{n}/obs/{k}") for k in self.image_keys} for n in self._names
+            ]
+
+    # ------------------------------------------------------------------ file access
+    def _open(self) -> Any:
+        if self._file is None:
+            self._file = open_demo_file(self.path)
+        return self._file
+
+    def close(self) -> None:
+        """Close the file handle (it reopens on next use)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> DemoDataset:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_file"] = None  # h5py handles cannot be pickled; reopened on use
+        return state
+
+    def __del__(self) -> None:
+        # interpreter shutdown may already have torn h5py down
+        with contextlib.suppress(Exception):
+            self.close()
+
+    def _read(self, name: str, sel: Any = ()) -> np.ndarray:
+        try:
+            return np.asarray(self._open()["data"][name][sel])
+        except KeyError as exc:
+            raise DemoFormatError(f"{self.path}: missing dataset data/{name}") from exc
+        except OSError as exc:  # h5py raises OSError for unreadable (corrupt) chunks
+            raise DemoFormatError(
+                f"{self.path}: data/{name} cannot be read, the file is corrupt ({exc})"
+            ) from exc
+
+    def _episode_names(self, f: Any) -> list[str]:
+        names = []
+        for name in f["data"]:
+            prefix, _, index = name.partition("_")
+            if prefix != "demo" or not index.isdigit():
+                raise DemoFormatError(
+                    f"{self.path}: unexpected group data/{name} (expected demo_<i>)"
+                )
+            names.append(name)
+        return sorted(names, key=lambda n: int(n.split("_")[1]))
+
+    def _episode_meta(self, f: Any, name: str) -> dict[str, Any]:
+        where = f"{self.path}: data/{name}"
+        try:
+            group = f["data"][name]
+            missing = [a for a in REQUIRED_EPISODE_ATTRS if a not in group.attrs]
+            if missing:
+                raise DemoFormatError(f"{where}: missing attribute(s) {missing}")
+            t = int(group.attrs["num_samples"])
+            lengths = {k: group[k].shape[0] for k in _EPISODE_DATASETS if k in group}
+            absent = [k for k in _EPISODE_DATASETS if k not in group]
+            if absent or "obs" not in group:
+                raise DemoFormatError(f"{where}: missing dataset(s) {absent or ['obs']}")
+            for key in self.observation_space.spaces:
+                if key not in group["obs"]:
+                    raise DemoFormatError(f"{where}: missing obs/{key}")
+                lengths[f"obs/{key}"] = group["obs"][key].shape[0] - 1
+            if "states" in group:
+                lengths["states"] = group["states"].shape[0] - 1
+        except OSError as exc:
+            raise DemoFormatError(f"{where}: cannot be read, the file is corrupt ({exc})") from exc
+        wrong = {k: n for k, n in lengths.items() if n != t}
+        if wrong:
+            detail = ", ".join(
+                f"{k} has {n + 1 if k.startswith(('obs', 'states')) else n} rows"
+                for k, n in wrong.items()
+            )
+            raise DemoFormatError(f"{where}: num_samples is {t} but {detail}")
+        attrs = {k: _plain(v) for k, v in group.attrs.items()}
+        return {"name": name, "num_samples": t, "has_states": "states" in group, **attrs}
+
+    # ------------------------------------------------------------------ summary properties
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __repr__(self) -> str:
+        return (
+            f"DemoDataset({str(self.path)!r}, env_id={self.env_id!r}, episodes={len(self)}, "
+            f"steps={self.total_steps}, source={self.source!r})"
+        )
+
+    @property
+    def obs_keys(self) -> list[str]:
+        return list(self.observation_space.spaces)
+
+    @property
+    def image_keys(self) -> list[str]:
+        return [k for k in self.obs_keys if is_image_key(k)]
+
+    @property
+    def has_images(self) -> bool:
+        return bool(self.image_keys)
+
+    @property
+    def has_states(self) -> bool:
+        return bool(self._meta) and all(m["has_states"] for m in self._meta)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.array([m["num_samples"] for m in self._meta], dtype=np.int64)
+
+    @property
+    def total_steps(self) -> int:
+        return int(self.lengths.sum())
+
+    @property
+    def seeds(self) -> list[int]:
+        return [int(m["seed"]) for m in self._meta]
+
+    @property
+    def successes(self) -> np.ndarray:
+        return np.array([bool(m["success"]) for m in self._meta], dtype=bool)
+
+    @property
+    def max_stages(self) -> np.ndarray:
+        return np.array([int(m["max_stage"]) for m in self._meta], dtype=np.int64)
+
+    def stage_histogram(self) -> dict[int, int]:
+        """Max stage reached -> number of episodes, for every stage ``0..N``."""
+        counts = Counter(self.max_stages.tolist())
+        return {k: counts.get(k, 0) for k in range(self.num_stages + 1)}
+
+    def env_kwargs_for(self, **overrides: Any) -> dict[str, Any]:
+        """The ``gym.make`` kwargs the episodes were recorded with, updated by ``overrides``."""
+        return {**self.env_kwargs, **overrides}
+
+    def make_env(self, **overrides: Any) -> Any:
+        """``gym.make`` the env the episodes were recorded in (``overrides`` update kwargs)."""
+        import gymnasium as gym
+
+        import stagegym  # noqa: F401 - registers the ids
+
+        return gym.make(self.env_id, **self.env_kwargs_for(**overrides))
+
+    # ------------------------------------------------------------------ episodes
+    def __getitem__(self, index: int) -> Episode:
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"episode {index} out of range: {self.path} has {len(self)}")
+        index %= len(self)
+        meta = self._meta[index]
+        name = meta["name"]
+        obs = {k: self._obs(index, k) for k in self.obs_keys}
+        extra = {
+            k: v
+            for k, v in meta.items()
+            if k not in (*REQUIRED_EPISODE_ATTRS, "name", "has_states")
+        }
+        return Episode(
+            observations=obs,
+            actions=self._read(f"{name}/actions").astype(np.float32),
+            rewards=self._read(f"{name}/rewards"),
+            terminations=self._read(f"{name}/terminations").astype(bool),
+            truncations=self._read(f"{name}/truncations").astype(bool),
+            seed=int(meta["seed"]),
+            success=bool(meta["success"]),
+            max_stage=int(meta["max_stage"]),
+            states=self._read(f"{name}/states") if meta["has_states"] else None,
+            index=int(name.split("_")[1]),
+            attrs=extra,
+        )
+
+    def __iter__(self) -> Iterator[Episode]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def _obs(self, index: int, key: str, sel: Any = ()) -> np.ndarray:
+        if is_image_key(key) and self._images is not None:
+            return self._images[index][key][sel]
+        if not is_image_key(key):
+            return self._lowdim_arrays()[index][f"obs/{key}"][sel]
+        return self._read(f"{self._meta[index]['name']}/obs/{key}", sel)
+
+    def _lowdim_arrays(self) -> list[dict[str, np.ndarray]]:
+        if self._lowdim is None:
+            keys = [f"obs/{k}" for k in self.obs_keys if not is_image_key(k)]
+            self._lowdim = []
+            for m in self._meta:
+                arrays = {k: self._read(f"{m['name']}/{k}") for k in (*keys, "actions", "rewards")}
+                arrays["stage_labels"] = _future_max(arrays["rewards"])
+                self._lowdim.append(arrays)
+        return self._lowdim
+
+    # ------------------------------------------------------------------ training slices
+    def seed(self, seed: int | None) -> None:
+        """Reseed the generator :meth:`sample` uses by default."""
+        self._rng = np.random.default_rng(seed)
+
+    def sample(
+        self,
+        batch_size: int,
+        horizon: int,
+        *,
+        rng: np.random.Generator | int | None = None,
+        keys: Sequence[str] | None = None,
+        as_torch: bool = False,
+        device: Any = None,
+        channels_first: bool = False,
+    ) -> dict[str, Any]:
+        """Draw ``batch_size`` slices of ``horizon`` steps, uniformly over all valid slices.
+
+        Returns a dict with one entry per observation key (``(B, horizon + 1, ...)``: the
+        observations before and after each step), ``action`` ``(B, horizon, A)`` float32,
+        ``reward`` ``(B, horizon)`` float32, ``stage_label`` ``(B, horizon)`` (the maximum
+        stage labels ``s_t`` of DESIGN.md), and ``episode``/``start`` ``(B,)`` int64 (where
+        each slice came from). Only the needed image frames are read from the file.
+
+        ``keys`` limits the observation keys; ``as_torch=True`` returns tensors (on
+        ``device``); ``channels_first=True`` turns images into ``(..., 3, H, W)``.
+        """
+        if batch_size < 1 or horizon < 1:
+            raise ValueError(f"batch_size and horizon must be >= 1, got {batch_size}, {horizon}")
+        generator = self._rng if rng is None else np.random.default_rng(rng)
+        lengths = self.lengths
+        starts_per_episode = np.maximum(lengths - horizon + 1, 0)
+        total = int(starts_per_episode.sum())
+        if total == 0:
+            raise ValueError(
+                f"{self.path}: no episode has {horizon} steps (longest: "
+                f"{int(lengths.max(initial=0))})"
+            )
+        flat = generator.integers(0, total, size=batch_size)
+        bounds = np.cumsum(starts_per_episode)
+        episodes = np.searchsorted(bounds, flat, side="right")
+        starts = flat - (bounds[episodes] - starts_per_episode[episodes])
+        keys = list(self.obs_keys if keys is None else keys)
+        unknown = [k for k in keys if k not in self.obs_keys]
+        if unknown:
+            raise KeyError(f"{self.path}: no observation key(s) {unknown}; has {self.obs_keys}")
+        lowdim = self._lowdim_arrays()
+        out: dict[str, Any] = {}
+        for key in keys:
+            rows = [
+                self._obs(int(e), key, slice(int(s), int(s) + horizon + 1))
+                for e, s in zip(episodes, starts, strict=True)
+            ]
+            arr = np.stack(rows)
+            if channels_first and is_image_key(key):
+                arr = np.moveaxis(arr, -1, -3)
+            out[key] = np.ascontiguousarray(arr)
+        steps = [slice(int(s), int(s) + horizon) for s in starts]
+        out["action"] = np.stack(
+            [lowdim[e]["actions"][sl] for e, sl in zip(episodes, steps, strict=True)]
+        ).astype(np.float32)
+        for out_key, key in (("reward", "rewards"), ("stage_label", "stage_labels")):
+            out[out_key] = np.stack(
+                [lowdim[e][key][sl] for e, sl in zip(episodes, steps, strict=True)]
+            ).astype(np.float32)
+        out["episode"] = episodes.astype(np.int64)
+        out["start"] = starts.astype(np.int64)
+        if as_torch:
+            import torch
+
+            out = {k: torch.from_numpy(v).to(device) for k, v in out.items()}
+        return out
+
+    # ------------------------------------------------------------------ validation
+    def validate(self, env: Any) -> None:
+        """Check that this file fits ``env``: id, stage count, observation keys, image sizes,
+        dtypes and shapes, action space. Raises :class:`DemoMismatchError` naming the file and
+        every mismatch."""
+        base = env.unwrapped
+        env_id = env.spec.id if getattr(env, "spec", None) is not None else None
+        env_id = env_id or getattr(getattr(base, "task", None), "id", None)
+        problems: list[str] = []
+        if env_id is not None and env_id != self.env_id:
+            problems.append(f"env id: file {self.env_id!r}, env {env_id!r}")
+        n = getattr(base, "num_stages", None)
+        if n is not None and int(n) != self.num_stages:
+            problems.append(f"stage count: file {self.num_stages}, env {n}")
+        problems += _compare_spaces("observation", self.observation_space, env.observation_space)
+        problems += _compare_spaces("action", self.action_space, env.action_space)
+        if problems:
+            raise DemoMismatchError(f"{self.path} does not fit the env: " + "; ".join(problems))
+
+
+def _compare_spaces(what: str, ours: spaces.Space, theirs: spaces.Space) -> list[str]:
+    if isinstance(ours, spaces.Dict) and isinstance(theirs, spaces.Dict):
+        problems = []
+        missing = [k for k in theirs.spaces if k not in ours.spaces]
+        extra = [k for k in ours.spaces if k not in theirs.spaces]
+        if missing:
+            problems.append(f"observation keys {missing} are in the env but not the file")
+        if extra:
+            problems.append(f"observation keys {extra} are in the file but not the env")
+        for key in ours.spaces:
+            if key in theirs.spaces:
+                problems += _compare_spaces(f"obs/{key}", ours[key], theirs[key])
+        return problems
+    if type(ours) is not type(theirs):
+        return [f"{what} space: file {ours}, env {theirs}"]
+    if isinstance(ours, spaces.Box):
+        if ours.shape != theirs.shape:
+            if is_image_key(what.removeprefix("obs/")) and len(ours.shape) == 3:
+                return [
+                    f"{what} image size: file {ours.shape[0]}x{ours.shape[1]}, env "
+                    f"{theirs.shape[0]}x{theirs.shape[1]} (re-render with "
+                    f"`stagegym demos render FILE --image-size {theirs.shape[0]}`)"
+                ]
+            return [f"{what} shape: file {ours.shape}, env {theirs.shape}"]
+        if ours.dtype != theirs.dtype:
+            return [f"{what} dtype: file {ours.dtype}, env {theirs.dtype}"]
+        if not (np.array_equal(ours.low, theirs.low) and np.array_equal(ours.high, theirs.high)):
+            return [f"{what} bounds differ: file {ours}, env {theirs}"]
+        return []
+    return [] if ours == theirs else [f"{what} space: file {ours}, env {theirs}"]
+
+
+def _future_max(rewards: np.ndarray) -> np.ndarray:
+    return np.maximum.accumulate(np.asarray(rewards)[::-1])[::-1]
+
+
+def _text(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -1,0 +1,74 @@
+"""One demonstration episode in memory: the unit that is recorded, written, read and replayed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Episode"]
+
+
+@dataclass
+class Episode:
+    """An episode of ``T`` steps: ``T + 1`` observations (the reset observation first) and
+    ``T`` actions, stage rewards, terminations and truncations.
+
+    Example:
+        >>> import numpy as np
+        >>> ep = Episode(
+        ...     observations={"proprio": np.zeros((3, 2), np.float32)},
+        ...     actions=np.zeros((2, 1), np.float32), rewards=np.array([0.0, 1.0]),
+        ...     terminations=np.zeros(2, bool), truncations=np.array([False, True]),
+        ...     seed=7, success=True, max_stage=1)
+        >>> ep.num_samples, ep.stage_labels().tolist()
+        (2, [1, 1])
+    """
+
+    observations: dict[str, np.ndarray]
+    """Observation key -> array with ``T + 1`` rows."""
+    actions: np.ndarray
+    """``(T, A)`` float32."""
+    rewards: np.ndarray
+    """``(T,)`` rewards as recorded (stage rewards ``r_t`` unless another reward mode)."""
+    terminations: np.ndarray
+    """``(T,)`` bool."""
+    truncations: np.ndarray
+    """``(T,)`` bool."""
+    seed: int
+    """The seed of ``reset(seed=...)`` that started the episode."""
+    success: bool
+    """Whether the task's success condition held at any step."""
+    max_stage: int
+    """The highest stage reached (``N`` when successful)."""
+    states: np.ndarray | None = None
+    """``(T + 1, D)`` float64 simulator states for exact replay, if recorded."""
+    index: int = -1
+    """Position in its file (``data/demo_<index>``); -1 when not read from a file."""
+    attrs: dict[str, object] = field(default_factory=dict)
+    """Further per-episode attributes (e.g. ``final_success``)."""
+
+    @property
+    def num_samples(self) -> int:
+        """T, the number of steps (actions)."""
+        return len(self.actions)
+
+    def stage_labels(self) -> np.ndarray:
+        """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` (DESIGN.md, reward learning)."""
+        return np.maximum.accumulate(np.asarray(self.rewards)[::-1])[::-1].copy()
+
+    def check(self, where: str = "episode") -> None:
+        """Raise ``ValueError`` naming ``where`` if the array lengths are inconsistent."""
+        t = self.num_samples
+        problems = []
+        for name in ("rewards", "terminations", "truncations"):
+            n = len(getattr(self, name))
+            if n != t:
+                problems.append(f"{name} has {n} rows, actions {t}")
+        for key, value in self.observations.items():
+            if len(value) != t + 1:
+                problems.append(f"obs/{key} has {len(value)} rows, expected T+1={t + 1}")
+        if self.states is not None and len(self.states) != t + 1:
+            problems.append(f"states has {len(self.states)} rows, expected T+1={t + 1}")
+        if problems:
+            raise ValueError(f"{where}: " + "; ".join(problems))

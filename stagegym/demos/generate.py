@@ -1,0 +1,261 @@
+"""Demonstrations from scripted experts: generation, expert success reports and the shipped set.
+
+- :func:`generate` records an expert's episodes through :class:`RecordDemos` (successful
+  ones only by default; episode ``k`` of a run uses seed ``seed + k``, so seeds are distinct
+  and the initial states are randomised as the task defines them).
+- :func:`evaluate_expert` runs an expert without recording and reports its success rate.
+- :func:`ship` regenerates the files in ``datasets/`` (compact: actions, simulator states and
+  stage rewards, no images) and their manifest entries, then checks that each episode's
+  actions replayed from its seed reproduce its stage rewards.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from stagegym.demos.format import FORMAT_VERSION
+from stagegym.demos.recorder import RecordDemos
+from stagegym.specs import get_spec
+
+__all__ = [
+    "COMPACT_KWARGS",
+    "GenerateResult",
+    "evaluate_expert",
+    "generate",
+    "ship",
+    "ship_count",
+    "verify_replay",
+]
+
+#: env kwargs of compact recordings: privileged state and no cameras (nothing rendered)
+COMPACT_KWARGS: dict[str, Any] = {"obs_mode": "state", "cameras": ()}
+#: shipped episodes for tasks outside the paper (the paper's count otherwise)
+_DEFAULT_SHIP_COUNT = 10
+
+
+@dataclass
+class GenerateResult:
+    """One task's generation (or evaluation) run."""
+
+    task: str
+    expert: str
+    attempts: int = 0
+    successes: int = 0
+    kept_seeds: list[int] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    seconds: float = 0.0
+    path: Path | None = None
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.attempts if self.attempts else float("nan")
+
+    @property
+    def seconds_per_episode(self) -> float:
+        return self.seconds / self.attempts if self.attempts else float("nan")
+
+
+def ship_count(task: str) -> int:
+    """How many episodes ship for ``task``: the paper's count, else 10."""
+    return get_spec(task).paper_demos or _DEFAULT_SHIP_COUNT
+
+
+def _expert_env(task: str, images: bool) -> tuple[Any, dict[str, Any]]:
+    from stagegym.experts import get_expert
+
+    expert = get_expert(task)
+    kwargs = dict(expert.env_kwargs)
+    if images:
+        kwargs.pop("cameras", None)
+    else:
+        kwargs.update(COMPACT_KWARGS)
+    return expert, kwargs
+
+
+def _run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[bool, int]:
+    obs, info = env.reset(seed=seed)
+    expert.reset(env.unwrapped)
+    success = bool(info["success"])
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(expert.act(env.unwrapped, obs))
+        steps += 1
+        success = success or bool(info["success"])
+        if terminated or truncated:
+            return success, steps
+
+
+def generate(
+    task: str,
+    n: int,
+    *,
+    out: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    successful_only: bool = True,
+    images: bool = False,
+    max_attempts: int | None = None,
+    mode: str = "w",
+    progress: bool = True,
+) -> GenerateResult:
+    """Record ``n`` episodes of ``task``'s expert into ``out`` (default
+    ``datasets/generated/<Name>.hdf5``).
+
+    Compact by default (``obs_mode="state"``, no cameras; render images later with
+    :func:`~stagegym.demos.replay.render_file` or ``load``); ``images=True`` records the
+    task's cameras. With ``successful_only`` it tries up to ``max_attempts`` seeds (default
+    ``2 n + 10``) and raises ``RuntimeError`` if fewer than ``n`` episodes succeed.
+
+    Example:
+        >>> import os, tempfile
+        >>> from stagegym.demos import load
+        >>> out = os.path.join(tempfile.mkdtemp(), "toy.hdf5")
+        >>> result = generate("ToyPickPlace", 3, out=out, progress=False)
+        >>> result.success_rate, load(out).seeds
+        (1.0, [0, 1, 2])
+    """
+    from tqdm.auto import tqdm
+
+    from stagegym.demos.manifest import datasets_dir
+
+    spec = get_spec(task)
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    expert, kwargs = _expert_env(spec.id, images)
+    path = Path(out) if out is not None else datasets_dir() / "generated" / f"{spec.name}.hdf5"
+    limit = max_attempts if max_attempts is not None else (2 * n + 10 if successful_only else n)
+    result = GenerateResult(task=spec.id, expert=expert.name, path=path)
+    env = RecordDemos(
+        gym.make(spec.id, **kwargs),
+        path,
+        successful_only=successful_only,
+        source=expert.name,
+        env_kwargs=kwargs,
+        mode=mode,
+    )
+    bar = tqdm(total=n, desc=f"{spec.name} ({expert.name})", unit="demo", disable=not progress)
+    start = time.perf_counter()
+    try:
+        while env.episodes_kept < n and result.attempts < limit:
+            episode_seed = seed + result.attempts
+            success, steps = _run_episode(env, expert, episode_seed)
+            result.attempts += 1
+            result.successes += success
+            if success or not successful_only:
+                result.kept_seeds.append(episode_seed)
+                result.lengths.append(steps)
+                bar.update(1)
+            bar.set_postfix(success=f"{result.successes}/{result.attempts}")
+    finally:
+        bar.close()
+        env.close()  # commits what was recorded, also after Ctrl-C
+    result.seconds = time.perf_counter() - start
+    if len(result.kept_seeds) < n:
+        raise RuntimeError(
+            f"{spec.id}: only {len(result.kept_seeds)} of {n} episodes succeeded in "
+            f"{result.attempts} attempts ({expert.name}); {path} holds those"
+        )
+    return result
+
+
+def evaluate_expert(
+    task: str, n: int = 50, *, seed: int = 0, progress: bool = True
+) -> GenerateResult:
+    """Run ``task``'s expert for ``n`` seeded episodes (compact env, nothing recorded)."""
+    from tqdm.auto import tqdm
+
+    spec = get_spec(task)
+    expert, kwargs = _expert_env(spec.id, images=False)
+    env = gym.make(spec.id, **kwargs)
+    result = GenerateResult(task=spec.id, expert=expert.name)
+    start = time.perf_counter()
+    try:
+        for k in tqdm(range(n), desc=f"{spec.name} ({expert.name})", disable=not progress):
+            success, steps = _run_episode(env, expert, seed + k)
+            result.attempts += 1
+            result.successes += success
+            result.lengths.append(steps)
+    finally:
+        env.close()
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def verify_replay(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """(episodes whose actions, replayed open loop from their seed, reproduce the recorded
+    stage rewards, episodes) for the file at ``path``."""
+    from stagegym.demos.dataset import DemoDataset
+    from stagegym.demos.replay import replay_episode
+
+    with DemoDataset(path) as ds:
+        env = ds.make_env()
+        try:
+            ds.validate(env)
+            good = sum(replay_episode(env, ep, mode="actions").rewards_match for ep in ds)
+        finally:
+            env.close()
+        return good, len(ds)
+
+
+def ship(
+    tasks: list[str] | None = None,
+    *,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[GenerateResult]:
+    """Regenerate the shipped demo files of ``tasks`` (default: every task in the manifest)
+    at :func:`ship_count` episodes each, and update ``datasets/manifest.json``."""
+    from stagegym.demos.manifest import (
+        datasets_dir,
+        read_manifest,
+        sha256_of,
+        write_manifest_entry,
+    )
+
+    folder = datasets_dir()
+    if tasks is None:
+        tasks = list(read_manifest(folder)["datasets"])
+    results = []
+    for task in tasks:
+        spec = get_spec(task)
+        count = ship_count(spec.id)
+        path = folder / f"{spec.name}.hdf5"
+        result = generate(spec.id, count, out=path, seed=seed, progress=progress)
+        good, total = verify_replay(path)
+        if good != total:
+            raise RuntimeError(
+                f"{path}: only {good} of {total} episodes reproduce their stage rewards when "
+                "their actions are replayed from the seed; not shipping a non-replayable file"
+            )
+        _, kwargs = _expert_env(spec.id, images=False)
+        write_manifest_entry(
+            spec.id,
+            {
+                "file": path.name,
+                "count": count,
+                "expert": result.expert,
+                "seed": seed,
+                "seeds": result.kept_seeds,
+                "attempts": result.attempts,
+                "expert_success_rate": round(result.success_rate, 4),
+                "replay_reproduces": f"{good}/{total}",
+                "env_kwargs": {
+                    k: list(v) if isinstance(v, tuple) else v for k, v in kwargs.items()
+                },
+                "format_version": FORMAT_VERSION,
+                "bytes": path.stat().st_size,
+                "sha256": sha256_of(path),
+                "created": datetime.now(UTC).isoformat(timespec="seconds"),
+                "command": f"stagegym demos ship {spec.name}",
+            },
+            folder,
+        )
+        result.path = path
+        results.append(result)
+    return results

@@ -1,0 +1,248 @@
+"""Replay: re-create an episode's observations from its seed, actions and simulator states, at
+any image size or camera set, and check that its stage rewards reproduce.
+
+Replay resets the env with the episode's seed (so the first observation *is* a fresh
+``reset(seed)``) and steps the recorded actions. With ``states`` in the file
+(``mode="states"``) it compares the simulator state after every step with the recorded one
+and, where they drift apart (a simulator that is not bit-for-bit deterministic), restores
+the recorded state before observing, so the observations always show the recorded episode.
+``mode="actions"`` never restores: it tests that actions alone reproduce the episode.
+
+:func:`render_file` writes a whole file re-rendered; :func:`cached_render` does so once per
+(source file, settings) into ``$STAGEGYM_CACHE/demos`` (default ``~/.cache/stagegym``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stagegym.demos.dataset import DemoDataset
+from stagegym.demos.episode import Episode
+from stagegym.demos.format import FORMAT_VERSION, DemoFormatError
+from stagegym.demos.manifest import sha256_of
+from stagegym.demos.writer import DemoWriter
+
+__all__ = [
+    "ReplayResult",
+    "cache_dir",
+    "cached_render",
+    "render_file",
+    "replay_episode",
+    "replay_kwargs",
+]
+
+
+@dataclass
+class ReplayResult:
+    """What replaying one episode produced and how closely it matched the recording."""
+
+    episode: Episode
+    """The episode with the replayed observations (actions, states, seed as recorded)."""
+    rewards: np.ndarray
+    """The rewards the env gave while stepping the recorded actions."""
+    reward_mismatches: int
+    """Steps whose replayed reward differs from the recorded one."""
+    resyncs: int
+    """Steps after which the recorded state had to be restored (``mode="states"``)."""
+    initial_state_error: float | None
+    """Max abs difference between the reset state and the recorded first state."""
+    max_state_error: float | None
+    """Max abs state difference seen after a step, before any restore."""
+
+    @property
+    def rewards_match(self) -> bool:
+        return self.reward_mismatches == 0
+
+
+def replay_episode(
+    env: Any,
+    episode: Episode,
+    *,
+    mode: str = "auto",
+    state_atol: float = 1e-6,
+) -> ReplayResult:
+    """Replay ``episode`` in ``env`` (made with the file's env id; any image size/cameras).
+
+    ``mode``: ``"states"`` (step the actions, restore recorded states where they drift),
+    ``"actions"`` (open loop) or ``"auto"`` (``"states"`` when the episode has states).
+
+    Example:
+        >>> import gymnasium as gym, stagegym
+        >>> from stagegym.demos import load
+        >>> ds = load("ToyPickPlace", render=False)
+        >>> env = gym.make(ds.env_id, image_size=32)
+        >>> result = replay_episode(env, ds[0])
+        >>> result.rewards_match, result.episode.observations["rgb_top"].shape[1:]
+        (True, (32, 32, 3))
+    """
+    if mode == "auto":
+        mode = "states" if episode.states is not None else "actions"
+    if mode not in ("states", "actions"):
+        raise ValueError(f"mode must be 'auto', 'states' or 'actions', got {mode!r}")
+    if mode == "states" and episode.states is None:
+        raise ValueError("mode='states' needs an episode recorded with states")
+    base = env.unwrapped
+    can_state = hasattr(base, "get_sim_state") and episode.states is not None
+    obs, _ = env.reset(seed=int(episode.seed))
+    observations = [obs]
+    initial_error = max_error = None
+    resyncs = 0
+    if can_state:
+        initial_error = _state_error(base.get_sim_state(), episode.states[0])
+        max_error = 0.0
+        if mode == "states" and initial_error > state_atol:
+            base.set_sim_state(episode.states[0])
+            observations = [base.observe()]
+            resyncs += 1
+    rewards = np.zeros(episode.num_samples, np.float32)
+    for t, action in enumerate(episode.actions):
+        obs, reward, _, _, _ = env.step(action)
+        rewards[t] = reward
+        if can_state:
+            recorded = episode.states[t + 1]
+            error = _state_error(base.get_sim_state(), recorded)
+            max_error = max(max_error, error)
+            if mode == "states" and error > state_atol:
+                base.set_sim_state(recorded)
+                obs = base.observe()
+                resyncs += 1
+        observations.append(obs)
+    keys = observations[0].keys()
+    replayed = Episode(
+        observations={k: np.stack([o[k] for o in observations]) for k in keys},
+        actions=episode.actions,
+        rewards=episode.rewards,
+        terminations=episode.terminations,
+        truncations=episode.truncations,
+        seed=episode.seed,
+        success=episode.success,
+        max_stage=episode.max_stage,
+        states=episode.states,
+        index=episode.index,
+        attrs=dict(episode.attrs),
+    )
+    mismatches = int(np.sum(~np.isclose(rewards, np.asarray(episode.rewards, np.float32))))
+    return ReplayResult(replayed, rewards, mismatches, resyncs, initial_error, max_error)
+
+
+def _state_error(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.shape != b.shape:
+        raise DemoFormatError(
+            f"recorded state has {b.shape[0]} values, the env's has {a.shape[0]} "
+            "(recorded with another simulator version or task definition?)"
+        )
+    return float(np.max(np.abs(a - b), initial=0.0))
+
+
+def replay_kwargs(recorded: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``gym.make`` kwargs for re-rendering: the recorded ones updated by ``overrides``.
+
+    A compact file (recorded with ``cameras=()``) gets the task's default cameras back (and
+    ``obs_mode="rgb"`` unless ``overrides`` keep ``"state"``).
+
+    Example:
+        >>> replay_kwargs({"obs_mode": "state", "cameras": []}, {"image_size": 96})
+        {'obs_mode': 'rgb', 'image_size': 96}
+    """
+    kwargs = dict(recorded)
+    if "cameras" not in overrides and list(kwargs.get("cameras", ["default"])) == []:
+        kwargs.pop("cameras")
+        kwargs["obs_mode"] = "rgb"
+    kwargs.update(overrides)
+    if "cameras" in kwargs and kwargs["cameras"] is not None:
+        kwargs["cameras"] = list(kwargs["cameras"])
+    return kwargs
+
+
+def render_file(
+    source: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    progress: bool = True,
+    strict: bool = False,
+) -> Path:
+    """Write ``out``: every episode of ``source`` replayed with kwargs updated by ``overrides``
+    (e.g. ``{"image_size": 96, "cameras": ["top"]}``). Recorded rewards are kept; replayed
+    rewards that differ produce a warning (``strict=True``: an error)."""
+    import gymnasium as gym
+    from tqdm.auto import tqdm
+
+    import stagegym  # noqa: F401 - registers the ids
+
+    src = DemoDataset(source)
+    kwargs = replay_kwargs(src.env_kwargs, overrides or {})
+    env = gym.make(src.env_id, **kwargs)
+    writer = DemoWriter(
+        out,
+        mode="w",
+        env_id=src.env_id,
+        env_kwargs=kwargs,
+        num_stages=src.num_stages,
+        observation_space=env.observation_space,
+        action_space=env.action_space,
+        source=src.source,
+        stage_names=getattr(env.unwrapped, "stage_names", None),
+        extra_attrs={"rendered_from": str(Path(source).name)},
+    )
+    bad: list[str] = []
+    try:
+        for episode in tqdm(
+            src, total=len(src), desc=f"render {Path(source).name}", disable=not progress
+        ):
+            result = replay_episode(env, episode)
+            if not result.rewards_match:
+                bad.append(f"demo_{episode.index} ({result.reward_mismatches} steps)")
+            writer.add_episode(result.episode)
+        if bad and strict:
+            raise DemoFormatError(f"{source}: replayed rewards differ in {', '.join(bad)}")
+        path = writer.commit()
+    except BaseException:
+        writer.abort()
+        raise
+    finally:
+        env.close()
+        src.close()
+    if bad:
+        warnings.warn(
+            f"{source}: replayed rewards differ from the recorded ones in {', '.join(bad)}; "
+            "observations show the recorded states",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return path
+
+
+def cache_dir() -> Path:
+    """``$STAGEGYM_CACHE`` or ``~/.cache/stagegym``."""
+    return Path(os.environ.get("STAGEGYM_CACHE") or Path.home() / ".cache" / "stagegym")
+
+
+def cached_render(
+    source: str | os.PathLike[str],
+    overrides: Mapping[str, Any],
+    *,
+    progress: bool = True,
+) -> Path:
+    """The re-rendered version of ``source`` for ``overrides``, rendered on first use."""
+    source = Path(source)
+    key = json.dumps(
+        {"sha256": sha256_of(source), "overrides": dict(overrides), "v": FORMAT_VERSION},
+        sort_keys=True,
+        default=list,
+    )
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    out = cache_dir() / "demos" / f"{source.stem}-{digest}.hdf5"
+    if not out.exists():
+        render_file(source, out, overrides, progress=progress)
+    return out

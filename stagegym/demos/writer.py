@@ -1,0 +1,211 @@
+"""Writing demo files: :class:`DemoWriter` adds episodes to a new or an existing file atomically.
+
+Every writer of the format (the recorder, replay rendering, the ManiSkill importer, demo
+generation) goes through this class, so the layout is defined in one place.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from stagegym.demos.episode import Episode
+from stagegym.demos.format import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    IMAGE_COMPRESSION,
+    AtomicH5,
+    DemoMismatchError,
+    is_image_key,
+    open_demo_file,
+    space_to_json,
+)
+
+__all__ = ["DemoWriter", "env_kwargs_to_json"]
+
+# Arrays smaller than this are stored contiguous and uncompressed: a chunked, compressed
+# dataset costs a few kB of B-tree and filter metadata, more than a short episode's rewards.
+_COMPRESS_MIN_BYTES = 16 * 1024
+
+
+def env_kwargs_to_json(kwargs: Mapping[str, Any]) -> str:
+    """JSON of ``gym.make`` keyword arguments (tuples become lists), sorted by key."""
+
+    def default(value: Any) -> Any:
+        if isinstance(value, tuple | set | frozenset):
+            return list(value)
+        if isinstance(value, np.generic):
+            return value.item()
+        raise TypeError(f"env kwarg value {value!r} cannot be stored as JSON")
+
+    return json.dumps(dict(kwargs), sort_keys=True, default=default)
+
+
+class DemoWriter:
+    """Adds episodes to the demo file at ``path``; nothing reaches ``path`` before
+    :meth:`commit`.
+
+    ``mode="w"`` starts a new file (replacing any old one at commit), ``mode="a"`` keeps the
+    episodes of an existing file (it must be for the same env id, env kwargs and spaces) and
+    appends after them. The work happens in a temporary copy beside ``path`` (see
+    :class:`~stagegym.demos.format.AtomicH5`), so an interrupted run leaves the old file intact.
+
+    Example:
+        >>> import os, tempfile, numpy as np
+        >>> from gymnasium import spaces
+        >>> obs_space = spaces.Dict({"proprio": spaces.Box(-1, 1, (2,), np.float32)})
+        >>> path = os.path.join(tempfile.mkdtemp(), "d.hdf5")
+        >>> w = DemoWriter(path, env_id="StageGym/ToyPickPlace-v0", env_kwargs={},
+        ...                num_stages=2, observation_space=obs_space,
+        ...                action_space=spaces.Box(-1, 1, (3,), np.float32), source="doc")
+        >>> w.add_episode(Episode({"proprio": np.zeros((2, 2), np.float32)},
+        ...     np.zeros((1, 3), np.float32), np.zeros(1), np.zeros(1, bool), np.ones(1, bool),
+        ...     seed=0, success=False, max_stage=0))
+        0
+        >>> w.commit().name, w.num_episodes
+        ('d.hdf5', 1)
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        env_id: str,
+        env_kwargs: Mapping[str, Any],
+        num_stages: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        source: str,
+        mode: str = "a",
+        stage_names: tuple[str, ...] | None = None,
+        extra_attrs: Mapping[str, Any] | None = None,
+    ) -> None:
+        if mode not in ("a", "w"):
+            raise ValueError(f"mode must be 'a' (append) or 'w' (overwrite), got {mode!r}")
+        self.path = Path(path)
+        header = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "env_id": env_id,
+            "env_kwargs": env_kwargs_to_json(env_kwargs),
+            "num_stages": int(num_stages),
+            "observation_space": space_to_json(observation_space),
+            "action_space": space_to_json(action_space),
+            "source": source,
+        }
+        appending = mode == "a" and self.path.exists()
+        if appending:
+            self._check_compatible(header)
+        self._h5 = AtomicH5(self.path, keep_existing=appending)
+        f = self._h5.file
+        if not appending:
+            f.attrs.update(header)
+            f.attrs["created"] = datetime.now(UTC).isoformat(timespec="seconds")
+            if stage_names is not None:
+                f.attrs["stage_names"] = json.dumps(list(stage_names))
+            from stagegym import __version__
+
+            f.attrs["stagegym_version"] = __version__
+            f.create_group("data")
+        for key, value in (extra_attrs or {}).items():
+            f.attrs[key] = value
+        self._data = f["data"]
+        self._next = 1 + max((int(k.split("_")[1]) for k in self._data), default=-1)
+        self._obs_space = observation_space
+
+    def _check_compatible(self, header: Mapping[str, Any]) -> None:
+        with open_demo_file(self.path) as f:
+            for key in ("env_id", "env_kwargs", "num_stages", "observation_space", "action_space"):
+                old, new = f.attrs[key], header[key]
+                if isinstance(old, bytes):
+                    old = old.decode()
+                if old != new:
+                    raise DemoMismatchError(
+                        f"{self.path}: cannot append: the file's {key} is {old!r}, the new "
+                        f"episodes' is {new!r} (write to another file or use mode='w')"
+                    )
+
+    @property
+    def num_episodes(self) -> int:
+        """Episodes in the file so far (earlier ones included when appending)."""
+        if self._h5.closed:
+            with open_demo_file(self.path) as f:
+                return len(f["data"])
+        return len(self._data)
+
+    def add_episode(self, episode: Episode) -> int:
+        """Write ``episode`` as ``data/demo_<i>``; returns ``i``."""
+        index = self._next
+        name = f"demo_{index}"
+        episode.check(f"{self.path}:{name}")
+        missing = [k for k in self._obs_space.spaces if k not in episode.observations]
+        if isinstance(self._obs_space, spaces.Dict) and missing:
+            raise ValueError(f"{self.path}:{name}: observations lack keys {missing}")
+        group = self._data.create_group(name)
+        group.attrs["seed"] = int(episode.seed)
+        group.attrs["num_samples"] = episode.num_samples
+        group.attrs["success"] = bool(episode.success)
+        group.attrs["max_stage"] = int(episode.max_stage)
+        for key, value in episode.attrs.items():
+            group.attrs[key] = value
+        obs = group.create_group("obs")
+        for key, value in episode.observations.items():
+            _write(obs, key, np.asarray(value), image=is_image_key(key))
+        _write(group, "actions", np.asarray(episode.actions, np.float32))
+        _write(group, "rewards", np.asarray(episode.rewards, np.float32))
+        _write(group, "terminations", np.asarray(episode.terminations, bool))
+        _write(group, "truncations", np.asarray(episode.truncations, bool))
+        if episode.states is not None:
+            _write(group, "states", np.asarray(episode.states, np.float64))
+        self._data.attrs["total"] = int(self._data.attrs.get("total", 0)) + episode.num_samples
+        self._next += 1
+        return index
+
+    def commit(self) -> Path:
+        """Finish the file and move it into place; the writer cannot be used afterwards."""
+        self._h5.file.flush()
+        return self._h5.commit()
+
+    def abort(self) -> None:
+        """Discard this writer's episodes; the file at ``path`` stays as it was."""
+        self._h5.abort()
+
+    @property
+    def closed(self) -> bool:
+        return self._h5.closed
+
+    def __enter__(self) -> DemoWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort()
+
+
+def _write(group: Any, name: str, data: np.ndarray, *, image: bool = False) -> None:
+    if image:
+        if data.dtype != np.uint8 or data.ndim != 4 or data.shape[-1] != 3:
+            raise ValueError(
+                f"image {name!r} must be uint8 (T+1, H, W, 3), got {data.dtype} {data.shape}"
+            )
+        comp, level = IMAGE_COMPRESSION
+        group.create_dataset(
+            name,
+            data=data,
+            chunks=(1, *data.shape[1:]),
+            compression=comp,
+            compression_opts=level,
+        )
+    elif data.nbytes >= _COMPRESS_MIN_BYTES:
+        group.create_dataset(name, data=data, compression="gzip", compression_opts=4, shuffle=True)
+    else:
+        group.create_dataset(name, data=data)
