@@ -1,0 +1,170 @@
+"""Property tests of the stage-reward maths (stagegym.reward)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from stagegym.reward import (
+    MAX_BETA,
+    StageDiscriminators,
+    check_beta,
+    dense_reward,
+    max_stage_labels,
+)
+
+_stages = st.integers(1, 5)
+
+
+@st.composite
+def trajectories(draw: st.DrawFn, batch: bool = False) -> tuple[np.ndarray, int]:
+    n = draw(_stages)
+    shape = (
+        (draw(st.integers(1, 4)), draw(st.integers(1, 30)))
+        if batch
+        else (draw(st.integers(1, 60)),)
+    )
+    rewards = draw(hnp.arrays(np.int64, shape, elements=st.integers(0, n)))
+    return rewards, n
+
+
+def _reverse_running_max(rewards: np.ndarray) -> np.ndarray:
+    """The definition, written as plainly as possible: s_t = max_{t' >= t} r_t'."""
+    return np.array([max(rewards[t:]) for t in range(len(rewards))])
+
+
+@given(trajectories())
+def test_labels_are_the_reverse_running_max(case: tuple[np.ndarray, int]) -> None:
+    rewards, _ = case
+    labels = max_stage_labels(rewards)
+    np.testing.assert_array_equal(labels, _reverse_running_max(rewards))
+    assert labels.dtype == rewards.dtype
+    assert np.all(np.diff(labels) <= 0)  # never increases
+    assert np.all(labels >= rewards)
+
+
+@given(trajectories(batch=True))
+def test_batched_labels_are_rowwise_and_match_torch(case: tuple[np.ndarray, int]) -> None:
+    rewards, _ = case
+    labels = max_stage_labels(rewards)
+    for row, label_row in zip(rewards, labels, strict=True):
+        np.testing.assert_array_equal(label_row, _reverse_running_max(row))
+    np.testing.assert_array_equal(max_stage_labels(torch.from_numpy(rewards)).numpy(), labels)
+
+
+def test_right_padding_does_not_change_labels() -> None:
+    short = np.array([0, 2, 1])
+    padded = np.array([[0, 2, 1, 0, 0], [1, 1, 0, 0, 0]])
+    np.testing.assert_array_equal(max_stage_labels(padded)[0, :3], max_stage_labels(short))
+
+
+def test_labels_reject_a_scalar() -> None:
+    with pytest.raises(ValueError, match="time axis"):
+        max_stage_labels(np.array(1))
+
+
+@settings(max_examples=200)
+@given(
+    st.integers(1, 5).flatmap(
+        lambda n: st.tuples(
+            st.just(n),
+            hnp.arrays(np.int64, st.integers(1, 40), elements=st.integers(0, n)),
+        )
+    ),
+    st.floats(0.0, MAX_BETA),
+    st.data(),
+)
+def test_dense_reward_stays_in_its_stage_band(case, beta: float, data: st.DataObject) -> None:
+    n, stage = case
+    logits = data.draw(
+        hnp.arrays(
+            np.float64,
+            stage.shape,
+            elements=st.floats(allow_nan=False, width=32),
+        )
+    )
+    reward = dense_reward(stage, logits, n, beta)
+    below = stage < n
+    assert np.all(reward[below] >= stage[below] - beta)
+    assert np.all(reward[below] <= stage[below] + beta)
+    assert np.all(reward[~below] == n)  # exactly N at success
+    # bands never overlap: a later stage always pays at least as much
+    for k in np.unique(stage):
+        if np.any(stage > k):
+            assert reward[stage == k].max() < reward[stage > k].min()
+    torch_reward = dense_reward(torch.from_numpy(stage), torch.from_numpy(logits), n, beta)
+    np.testing.assert_allclose(torch_reward.numpy(), reward, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("beta", [0.34, 0.5, -0.1, 1.0])
+def test_beta_above_a_third_is_refused(beta: float) -> None:
+    with pytest.raises(ValueError, match=r"beta must be in \[0, 1/3\]"):
+        dense_reward(np.array([0]), np.array([0.0]), 2, beta)
+    with pytest.raises(ValueError, match="never overlap"):
+        check_beta(beta)
+
+
+def test_dense_reward_names_bad_stages_and_shapes() -> None:
+    with pytest.raises(ValueError, match=r"\{0\.\.2\}"):
+        dense_reward(np.array([3]), np.array([0.0]), 2)
+    with pytest.raises(ValueError, match="same shape"):
+        dense_reward(np.array([0, 1]), np.array([0.0]), 2)
+
+
+def test_discriminator_loss_is_the_mean_over_present_stages() -> None:
+    torch.manual_seed(0)
+    disc = StageDiscriminators(feature_dim=3, num_stages=3)
+    z = torch.randn(8, 3)
+    stage = torch.tensor([0, 0, 0, 2, 2, 3, 3, 3])  # stage 1 absent, stage 3 = N has none
+    label = torch.tensor([1, 0, 0, 3, 2, 3, 3, 3])
+    every = disc.all_logits(z)
+    bce = torch.nn.functional.binary_cross_entropy_with_logits
+    expected = (
+        bce(every[:3, 0], torch.tensor([1.0, 0.0, 0.0]))
+        + bce(every[3:5, 2], torch.tensor([1.0, 0.0]))
+    ) / 2
+    torch.testing.assert_close(disc.loss(z, stage, label), expected)
+    # a boolean label is the target itself
+    torch.testing.assert_close(disc.loss(z, stage, label > stage), expected)
+
+
+def test_discriminator_loss_without_trainable_samples_is_zero_and_backpropagates() -> None:
+    disc = StageDiscriminators(feature_dim=2, num_stages=2)
+    z = torch.randn(4, 2, requires_grad=True)
+    loss = disc.loss(z, torch.full((4,), 2), torch.full((4,), 2))
+    assert float(loss.detach()) == 0.0
+    loss.backward()
+
+
+def test_logits_pick_each_samples_own_stage_and_zero_at_success() -> None:
+    torch.manual_seed(1)
+    disc = StageDiscriminators(feature_dim=4, num_stages=2, hidden_dim=32)
+    assert len(disc.nets) == 2 and disc.nets[0][0].out_features == 32
+    z = torch.randn(5, 4)
+    stage = torch.tensor([0, 1, 2, 1, 0])
+    every = disc.all_logits(z)
+    picked = disc.logits(z, stage)
+    torch.testing.assert_close(picked[[0, 4]], every[[0, 4], 0])
+    torch.testing.assert_close(picked[[1, 3]], every[[1, 3], 1])
+    assert float(picked[2].detach()) == 0.0
+    with pytest.raises(ValueError, match="features of size 4"):
+        disc.logits(torch.randn(5, 3), stage)
+
+
+def test_discriminators_learn_a_separable_problem() -> None:
+    torch.manual_seed(0)
+    disc = StageDiscriminators(feature_dim=2, num_stages=1)
+    z = torch.randn(256, 2)
+    stage = torch.zeros(256, dtype=torch.long)
+    label = (z[:, 0] > 0).long()  # leaves stage 0 iff the first feature is positive
+    opt = torch.optim.Adam(disc.parameters(), lr=1e-2)
+    for _ in range(300):
+        opt.zero_grad()
+        disc.loss(z, stage, label).backward()
+        opt.step()
+    accuracy = ((disc.logits(z, stage) > 0).long() == label).float().mean()
+    assert accuracy > 0.95
