@@ -71,24 +71,39 @@ def load(
         if v is not None
     }
     path = Path(source)
-    is_path = path.exists() or path.suffix in (".hdf5", ".h5") or os.sep in str(source)
-    if is_path:
-        if render or overrides:
-            from stagegym.demos.replay import cached_render
+    if not path.exists():
+        from stagegym.demos.manifest import shipped_path
+        from stagegym.specs import UnknownTaskError, get_spec
 
-            path = cached_render(path, overrides, progress=progress)
-        return DemoDataset(path, in_memory=in_memory, seed=seed)
+        try:
+            get_spec(str(source))
+        except UnknownTaskError as exc:
+            if path.suffix in (".hdf5", ".h5") or os.sep in str(source):
+                raise DemoNotFoundError(f"{source}: no such demo file") from exc
+            raise DemoNotFoundError(
+                f"{source}: no such demo file, and not a task id ({exc})"
+            ) from exc
+        return _load_shipped(
+            shipped_path(str(source)), overrides, render, in_memory, seed, progress
+        )
+    if render or overrides:
+        from stagegym.demos.replay import cached_render
 
-    from stagegym.demos.manifest import shipped_path
-    from stagegym.specs import UnknownTaskError
+        path = cached_render(path, overrides, progress=progress)
+    return DemoDataset(path, in_memory=in_memory, seed=seed)
 
-    try:
-        path = shipped_path(str(source))
-    except UnknownTaskError as exc:
-        raise DemoNotFoundError(f"{source}: no such demo file, and not a task id ({exc})") from exc
+
+def _load_shipped(
+    path: Path,
+    overrides: dict[str, Any],
+    render: bool | None,
+    in_memory: bool,
+    seed: int | None,
+    progress: bool,
+) -> DemoDataset:
     if render is not False:
         ds = DemoDataset(path)
-        needs = ds.has_images is False or bool(overrides)
+        needs = not ds.has_images or bool(overrides)
         ds.close()
         if needs:
             from stagegym.demos.replay import cached_render

@@ -22,7 +22,7 @@ class Episode:
         ...     terminations=np.zeros(2, bool), truncations=np.array([False, True]),
         ...     seed=7, success=True, max_stage=1)
         >>> ep.num_samples, ep.stage_labels().tolist()
-        (2, [1, 1])
+        (2, [1.0, 1.0])
     """
 
     observations: dict[str, np.ndarray]

@@ -1,0 +1,72 @@
+"""``stagegym demos ...`` commands end to end on the toy task."""
+
+from __future__ import annotations
+
+import imageio.v2 as imageio
+import pytest
+
+from stagegym.cli import main
+from stagegym.demos import load
+
+from .helpers import TOY
+
+
+def test_inspect(toy_file, capsys):
+    assert main(["demos", "inspect", str(toy_file), "--episodes", "--width", "150"]) == 0
+    out = capsys.readouterr().out
+    assert TOY in out and "3/3" in out and "0: 0  1: 0  2: 3" in out
+    assert "(64, 64, 3) uint8" in out
+
+
+def test_render(toy_compact, tmp_path, capsys):
+    out = tmp_path / "r.hdf5"
+    code = main(
+        [
+            "demos",
+            "render",
+            str(toy_compact),
+            "--image-size",
+            "40",
+            "--cameras",
+            "top",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    assert load(out)[0].observations["rgb_top"].shape == (101, 40, 40, 3)
+    assert main(["demos", "render", str(toy_compact), "--image-size", "40", "--quiet"]) == 0
+    assert (toy_compact.parent / "compact-40px.hdf5").exists()
+
+
+def test_video(toy_compact, tmp_path):
+    out = tmp_path / "v.mp4"
+    assert main(["demos", "video", str(toy_compact), str(out), "--episodes", "1"]) == 0
+    reader = imageio.get_reader(out)
+    frames = [frame for frame in reader]  # list() asks len(), which is inf for ffmpeg
+    reader.close()
+    assert len(frames) == 101 + 5  # every observation, then half a second held
+    assert frames[0].shape[0] >= 256 and frames[0].std() > 10  # upscaled, not blank
+
+
+def test_generate_and_report(tmp_path, capsys):
+    out = tmp_path / "g.hdf5"
+    assert main(["demos", "generate", "ToyPickPlace", "-n", "2", "--out", str(out), "--quiet"]) == 0
+    assert load(out).seeds == [0, 1]
+    assert main(["demos", "generate", "ToyPickPlace", "-n", "3", "--report", "--quiet"]) == 0
+    assert "100 %" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["demos", "inspect", "missing.hdf5"], "missing.hdf5: no such demo file"),
+        (["demos", "inspect", "NoSuchTask"], "not a task id"),
+        (["demos", "generate", "NoSuchTask", "-n", "1"], "Unknown StageGym task"),
+    ],
+)
+def test_errors_are_one_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

@@ -1,0 +1,123 @@
+"""load / DemoDataset: task ids, validation errors, slice sampling."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from stagegym.demos import DemoMismatchError, DemoNotFoundError, load
+
+from .helpers import TOY
+
+
+def test_load_task_id_gives_shipped_compact_file():
+    ds = load("ToyPickPlace", render=False)
+    assert ds.env_id == TOY and len(ds) >= 10 and ds.successes.all()
+    assert not ds.has_images and ds.has_states
+    assert len(set(ds.seeds)) == len(ds)  # distinct seeds
+
+
+def test_load_unknown_source():
+    with pytest.raises(DemoNotFoundError, match="no such demo file, and not a task id"):
+        load("NoSuchTask")
+
+
+def test_validate_accepts_the_recording_env(toy_file):
+    load(toy_file).validate(gym.make(TOY))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"image_size": 32}, r"obs/rgb_top image size: file 64x64, env 32x32"),
+        ({"cameras": ["top"]}, r"observation keys \['rgb_hand'\] are in the file but not the env"),
+        ({"obs_mode": "state"}, r"observation keys \['state'\] are in the env but not the file"),
+    ],
+)
+def test_validate_names_the_mismatch(toy_file, kwargs, message):
+    with pytest.raises(DemoMismatchError, match=rf"toy\.hdf5 does not fit the env: .*{message}"):
+        load(toy_file).validate(gym.make(TOY, **kwargs))
+
+
+def test_validate_other_task_and_action_space(toy_file):
+    class Other(gym.Env):
+        observation_space = gym.spaces.Dict(
+            {"proprio": gym.spaces.Box(-np.inf, np.inf, (5,), np.float32)}
+        )
+        action_space = gym.spaces.Box(-1, 1, (4,), np.float32)
+        num_stages = 3
+
+    with pytest.raises(DemoMismatchError) as info:
+        load(toy_file).validate(Other())
+    text = str(info.value)
+    assert "stage count: file 2, env 3" in text
+    assert "action shape: file (3,), env (4,)" in text
+    assert "['rgb_hand', 'rgb_top'] are in the file but not the env" in text
+
+
+def test_sample_shapes_and_content(toy_file):
+    ds = load(toy_file, seed=0)
+    batch = ds.sample(16, horizon=4)
+    assert batch["rgb_top"].shape == (16, 5, 64, 64, 3) and batch["rgb_top"].dtype == np.uint8
+    assert batch["proprio"].shape == (16, 5, 5)
+    assert batch["action"].shape == (16, 4, 3) and batch["reward"].shape == (16, 4)
+    for i in (0, 7):
+        episode, start = ds[int(batch["episode"][i])], int(batch["start"][i])
+        np.testing.assert_array_equal(
+            batch["rgb_hand"][i], episode.observations["rgb_hand"][start : start + 5]
+        )
+        np.testing.assert_array_equal(batch["action"][i], episode.actions[start : start + 4])
+        np.testing.assert_array_equal(
+            batch["stage_label"][i], episode.stage_labels()[start : start + 4]
+        )
+
+
+def test_sample_is_seeded(toy_file):
+    a = load(toy_file, seed=3).sample(8, 2, keys=["proprio"])
+    b = load(toy_file, seed=3).sample(8, 2, keys=["proprio"])
+    c = load(toy_file).sample(8, 2, keys=["proprio"], rng=3)
+    for key in ("proprio", "episode", "start"):
+        np.testing.assert_array_equal(a[key], b[key])
+        np.testing.assert_array_equal(a[key], c[key])
+    assert "rgb_top" not in a
+
+
+def test_sample_covers_every_valid_start(toy_file):
+    batch = load(toy_file, seed=0).sample(4000, horizon=100, keys=["proprio"])
+    assert set(batch["start"].tolist()) == {0}  # T=100: a 100-step slice starts at 0 only
+    assert set(batch["episode"].tolist()) == {0, 1, 2}
+
+
+def test_sample_torch_channels_first(toy_file):
+    torch = pytest.importorskip("torch")
+    batch = load(toy_file, seed=0).sample(2, 3, as_torch=True, channels_first=True)
+    assert isinstance(batch["rgb_top"], torch.Tensor)
+    assert tuple(batch["rgb_top"].shape) == (2, 4, 3, 64, 64)
+    assert batch["action"].dtype == torch.float32
+
+
+def test_sample_errors(toy_file):
+    ds = load(toy_file)
+    with pytest.raises(ValueError, match="no episode has 101 steps"):
+        ds.sample(2, 101)
+    with pytest.raises(KeyError, match="no observation key"):
+        ds.sample(2, 3, keys=["rgb_front"])
+
+
+def test_in_memory_and_pickle(toy_file):
+    lazy, eager = load(toy_file, seed=1), load(toy_file, seed=1, in_memory=True)
+    np.testing.assert_array_equal(lazy.sample(4, 3)["rgb_top"], eager.sample(4, 3)["rgb_top"])
+    clone = pickle.loads(pickle.dumps(lazy))
+    np.testing.assert_array_equal(clone[2].actions, lazy[2].actions)
+
+
+def test_index_errors_and_summary(toy_file):
+    ds = load(toy_file)
+    with pytest.raises(IndexError, match="episode 3 out of range"):
+        ds[3]
+    assert ds[-1].index == 2
+    assert ds.stage_histogram() == {0: 0, 1: 0, 2: 3}
+    assert "episodes=3" in repr(ds)

@@ -1,0 +1,145 @@
+"""RecordDemos on the toy task: contents, filters, appending, atomicity."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from stagegym.demos import DemoMismatchError, RecordDemos, load
+
+from .helpers import TOY, record
+
+
+def test_recorded_contents_match_the_env(toy_file):
+    ds = load(toy_file)
+    assert len(ds) == 3 and ds.seeds == [0, 1, 2]
+    assert ds.env_id == TOY and ds.num_stages == 2 and ds.source == "expert"
+    env = gym.make(TOY)
+    for episode in ds:
+        obs, _ = env.reset(seed=episode.seed)
+        assert episode.num_samples == 100
+        assert episode.observations["rgb_top"].shape == (101, 64, 64, 3)
+        assert episode.observations["rgb_top"].dtype == np.uint8
+        np.testing.assert_array_equal(episode.observations["rgb_top"][0], obs["rgb_top"])
+        np.testing.assert_array_equal(episode.states[0], env.unwrapped.get_sim_state())
+        assert episode.actions.dtype == np.float32 and episode.actions.shape == (100, 3)
+        assert episode.truncations[-1] and not episode.truncations[:-1].any()
+        assert not episode.terminations.any()
+        assert episode.success and episode.max_stage == 2
+        assert episode.rewards.max() == 2
+        assert episode.attrs["final_success"] is True
+
+
+def test_images_are_chunked_per_frame_and_compressed(toy_file):
+    import h5py
+
+    with h5py.File(toy_file, "r") as f:
+        images = f["data/demo_0/obs/rgb_top"]
+        assert images.chunks == (1, 64, 64, 3)
+        assert images.compression == "gzip"
+        assert f["data/demo_0/states"].dtype == np.float64
+        assert f.attrs["format_version"] == 1
+
+
+def test_successful_only_keeps_only_successes(tmp_path):
+    path = record(tmp_path / "r.hdf5", [0, 1, 2], policy="random", successful_only=True)
+    ds = load(path)
+    assert len(ds) == 0  # random actions do not solve the toy task
+
+
+def test_failed_episodes_kept_by_default(tmp_path):
+    ds = load(record(tmp_path / "r.hdf5", [0, 1], policy="random"))
+    assert len(ds) == 2 and not ds.successes.any()
+
+
+def test_append_keeps_earlier_episodes(tmp_path):
+    path = record(tmp_path / "a.hdf5", [0, 1])
+    before = load(path)[1]
+    record(path, [7])
+    ds = load(path)
+    assert ds.seeds == [0, 1, 7]
+    np.testing.assert_array_equal(ds[1].actions, before.actions)
+    record(path, [9], mode="w")
+    assert load(path).seeds == [9]
+
+
+def test_append_with_other_settings_is_refused(tmp_path):
+    path = record(tmp_path / "a.hdf5", [0])
+    with pytest.raises(DemoMismatchError, match=r"a\.hdf5: cannot append: the file's env_kwargs"):
+        record(path, [1], make_kwargs={"image_size": 32})
+    assert load(path).seeds == [0]
+
+
+def test_episode_cut_by_reset_is_dropped(tmp_path):
+    path = tmp_path / "cut.hdf5"
+    env = RecordDemos(gym.make(TOY), path)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(env.action_space.sample())
+    env.reset(seed=1)  # the first episode never ended
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        done = terminated or truncated
+    env.close()
+    assert load(path).seeds == [1]
+
+
+def test_seed_drawn_when_reset_without_seed(tmp_path):
+    path = tmp_path / "s.hdf5"
+    env = RecordDemos(gym.make(TOY, terminate_on_success=True), path)
+    env.reset()
+    seed = env.unwrapped.episode_seed
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        done = terminated or truncated
+    env.close()
+    assert load(path).seeds == [seed]
+
+
+def test_interrupted_recording_leaves_previous_file_intact(tmp_path):
+    path = record(tmp_path / "i.hdf5", [0, 1])
+    script = textwrap.dedent(
+        f"""
+        import os, signal, gymnasium as gym, stagegym
+        from stagegym.demos import RecordDemos
+        env = RecordDemos(gym.make("{TOY}"), {str(path)!r})
+        for seed in (2, 3):
+            env.reset(seed=seed)
+            done = False
+            while not done:
+                *_, te, tr, _ = env.step(env.action_space.sample())
+                done = te or tr
+        os.kill(os.getpid(), signal.SIGKILL)  # dies before close()
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", script], check=False)
+    assert proc.returncode == -9
+    ds = load(path)
+    assert ds.seeds == [0, 1]
+    ds[1]  # every dataset still readable
+
+
+def test_commit_every_makes_episodes_durable(tmp_path):
+    path = tmp_path / "c.hdf5"
+    env = RecordDemos(gym.make(TOY), path, commit_every=1)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            *_, terminated, truncated, _ = env.step(env.action_space.sample())
+            done = terminated or truncated
+        assert load(path).seeds == list(range(seed + 1))
+    env.close()
+
+
+def test_needs_dict_observations(tmp_path):
+    env = gym.wrappers.FlattenObservation(gym.make(TOY, obs_mode="state", cameras=()))
+    with pytest.raises(TypeError, match="needs a Dict observation space"):
+        RecordDemos(env, tmp_path / "x.hdf5")

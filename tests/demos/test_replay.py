@@ -1,0 +1,89 @@
+"""Replay at another image size / camera set, reward checks, the render cache."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from stagegym.demos import load, render_file, replay_episode
+from stagegym.demos.replay import cache_dir, cached_render
+
+from .helpers import TOY
+
+
+def test_replay_at_another_size_and_camera_set(toy_file):
+    ds = load(toy_file)
+    env = gym.make(TOY, image_size=32, cameras=["hand"])
+    for episode in ds:
+        result = replay_episode(env, episode)
+        fresh, _ = gym.make(TOY, image_size=32, cameras=["hand"]).reset(seed=episode.seed)
+        obs = result.episode.observations
+        assert sorted(obs) == ["proprio", "rgb_hand"]
+        assert obs["rgb_hand"].shape == (101, 32, 32, 3)
+        np.testing.assert_array_equal(obs["rgb_hand"][0], fresh["rgb_hand"])
+        np.testing.assert_array_equal(obs["proprio"], episode.observations["proprio"])
+        assert result.rewards_match and result.resyncs == 0
+        assert result.initial_state_error == 0.0 and result.max_state_error == 0.0
+
+
+def test_replay_same_settings_reproduces_images(toy_file):
+    episode = load(toy_file)[0]
+    result = replay_episode(gym.make(TOY), episode, mode="actions")
+    for key, value in episode.observations.items():
+        np.testing.assert_array_equal(result.episode.observations[key], value)
+
+
+def test_replay_restores_drifting_states(toy_file):
+    episode = load(toy_file)[1]
+    episode.states = episode.states.copy()
+    episode.states[50:, 5:7] += 0.2  # the block "drifted" in the recording from step 50 on
+    result = replay_episode(gym.make(TOY, obs_mode="state", cameras=()), episode)
+    assert result.resyncs >= 1 and result.max_state_error == pytest.approx(0.2)
+    np.testing.assert_allclose(
+        result.episode.observations["state"][60, 5:7], episode.states[60, 5:7], atol=1e-6
+    )
+    open_loop = replay_episode(gym.make(TOY, obs_mode="state", cameras=()), episode, mode="actions")
+    assert open_loop.resyncs == 0
+
+
+def test_replay_detects_reward_mismatch(toy_file):
+    episode = load(toy_file)[0]
+    episode.rewards = episode.rewards.copy()
+    episode.rewards[10:13] += 1
+    result = replay_episode(gym.make(TOY), episode)
+    assert result.reward_mismatches == 3 and not result.rewards_match
+
+
+def test_replay_mode_errors(toy_file):
+    episode = load(toy_file)[0]
+    episode.states = None
+    with pytest.raises(ValueError, match="needs an episode recorded with states"):
+        replay_episode(gym.make(TOY), episode, mode="states")
+    with pytest.raises(ValueError, match="mode must be"):
+        replay_episode(gym.make(TOY), episode, mode="fast")
+
+
+def test_render_file_and_validate(toy_compact, tmp_path):
+    out = render_file(toy_compact, tmp_path / "r.hdf5", {"image_size": 48}, progress=False)
+    ds = load(out)
+    assert ds.env_kwargs == {"obs_mode": "rgb", "image_size": 48}
+    ds.validate(gym.make(TOY, image_size=48))
+    assert ds[0].observations["rgb_top"].shape == (101, 48, 48, 3)
+    np.testing.assert_array_equal(ds[1].actions, load(toy_compact)[1].actions)
+
+
+def test_cached_render_is_reused(toy_compact):
+    first = cached_render(toy_compact, {"image_size": 24}, progress=False)
+    assert first.parent == cache_dir() / "demos"
+    stamp = first.stat().st_mtime_ns
+    again = load(toy_compact, image_size=24)
+    assert again.path == first and first.stat().st_mtime_ns == stamp
+    assert cached_render(toy_compact, {"image_size": 16}, progress=False) != first
+
+
+def test_load_task_id_renders_compact_demos_for_the_default_env():
+    ds = load(TOY)
+    assert ds.has_images and ds.path.is_relative_to(cache_dir())
+    ds.validate(gym.make(TOY))
+    assert len(ds) >= 10 and ds.successes.all()
