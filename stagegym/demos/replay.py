@@ -7,6 +7,9 @@ Replay resets the env with the episode's seed (so the first observation *is* a f
 and, where they drift apart (a simulator that is not bit-for-bit deterministic), restores
 the recorded state before observing, so the observations always show the recorded episode.
 ``mode="actions"`` never restores: it tests that actions alone reproduce the episode.
+The restore threshold (``state_atol``, max abs difference over the state vector) is loose on
+purpose: restoring a state also resets what the vector does not hold (controller targets,
+warm starts), which can disturb the next step more than a sub-centimetre drift would.
 
 :func:`render_file` writes a whole file re-rendered; :func:`cached_render` does so once per
 (source file, settings) into ``$STAGEGYM_CACHE/demos`` (default ``~/.cache/stagegym``).
@@ -68,7 +71,7 @@ def replay_episode(
     episode: Episode,
     *,
     mode: str = "auto",
-    state_atol: float = 1e-6,
+    state_atol: float = 1e-2,
 ) -> ReplayResult:
     """Replay ``episode`` in ``env`` (made with the file's env id; any image size/cameras).
 
