@@ -137,8 +137,13 @@ def _field(episode: Any, *names: str) -> Any:
     )
 
 
-def _load_demos(demos: Any) -> Iterable[Any]:
-    """Episodes from a DemoDataset, a path, a task id or an iterable of episodes."""
+def _load_demos(demos: Any, match: Mapping[str, Any] | None = None) -> Iterable[Any]:
+    """Episodes from a DemoDataset, a path, a task id or an iterable of episodes.
+
+    ``match`` (``image_size``/``cameras``/``obs_mode`` of the env) is passed to
+    ``stagegym.demos.load`` for a task id, so that the shipped demos are rendered like the
+    env; a file path is read as it is (and checked against the env when stored).
+    """
     if demos is None:
         return []
     if isinstance(demos, str | os.PathLike):
@@ -149,7 +154,12 @@ def _load_demos(demos: Any) -> Iterable[Any]:
                 f"demos={str(demos)!r} needs stagegym.demos to read it ({exc}); pass the "
                 "episodes themselves instead"
             ) from exc
-        return demo_io.load(demos)
+        if Path(demos).exists() or Path(demos).suffix in (".hdf5", ".h5"):
+            return demo_io.load(demos)
+        from stagegym.specs import get_spec
+
+        # the bare name: the loader reads an id with a "/" as a path
+        return demo_io.load(get_spec(str(demos)).name, **dict(match or {}))
     if isinstance(demos, Mapping):
         raise TypeError(
             "demos= takes a DemoDataset, a path, a task id or an iterable of episodes, "
@@ -199,6 +209,7 @@ class StageRewardLearner:
         train_encoder: bool | None = None,
         device: str | torch.device = "auto",
         seed: int | None = None,
+        demo_match: Mapping[str, Any] | None = None,
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise TypeError(
@@ -268,7 +279,7 @@ class StageRewardLearner:
         self._since_update = 0
         self.last_stats: dict[str, float] = {}
         if demos is not None:
-            self.add_demos(demos)
+            self.add_demos(demos, match=demo_match)
 
     # ------------------------------------------------------------------ data in
     def _check_obs(self, obs: Mapping[str, np.ndarray], n: int, where: str) -> None:
@@ -318,12 +329,19 @@ class StageRewardLearner:
         else:
             self.online.add(obs, stages, labels)
 
-    def add_demos(self, demos: Any) -> int:
-        """Store demo episodes (see ``demos=`` of the wrapper); returns how many were added."""
+    def add_demos(self, demos: Any, *, match: Mapping[str, Any] | None = None) -> int:
+        """Store demo episodes (see ``demos=`` of the wrapper); returns how many were added.
+        ``match``: the env's ``image_size``/``cameras``/``obs_mode``, used to render the
+        shipped demos of a task id like the env."""
         count = 0
-        for i, episode in enumerate(_load_demos(demos)):
+        for i, episode in enumerate(_load_demos(demos, match)):
             obs = _field(episode, "observations", "obs")
             rewards = np.asarray(_field(episode, "rewards"))
+            if not np.array_equal(rewards, np.round(rewards)):
+                raise ValueError(
+                    f"demo episode {i}: rewards are not integer stage rewards (recorded with "
+                    "reward_mode='stages'?)"
+                )
             lengths = {k: len(obs[k]) for k in self.keys if k in obs}
             bad = {k: n for k, n in lengths.items() if n != len(rewards) + 1}
             if bad:
@@ -568,6 +586,12 @@ class _Episode:
         self.obs, self.stages = [], []
 
 
+def _env_config(env: Any) -> dict[str, Any]:
+    """The settings a task id's shipped demos must be rendered with to match ``env``."""
+    names = ("image_size", "cameras", "obs_mode")
+    return {n: getattr(env, n) for n in names if getattr(env, n, None) is not None}
+
+
 def _check_reward_mode(mode: Any) -> None:
     if mode not in (None, "stages"):
         raise ValueError(
@@ -654,6 +678,7 @@ class DiscriminatorRewardWrapper(gym.Wrapper):
             train_encoder=train_encoder,
             device=device,
             seed=seed,
+            demo_match=_env_config(env.unwrapped),
         )
         self._episode = _Episode()
 
@@ -747,6 +772,7 @@ class DiscriminatorRewardVectorWrapper(gym.vector.VectorWrapper):
             train_encoder=train_encoder,
             device=device,
             seed=seed,
+            demo_match={n: env.get_attr(n)[0] for n in ("image_size", "cameras", "obs_mode")},
         )
         self._episodes = [_Episode() for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, bool)
