@@ -189,6 +189,7 @@ class MotionPlannerExpert:
         self._dwell = 0
         self._inserting = False
         self._insert_depth = 0.0
+        self._integral = np.zeros(3)
 
     def act(self, env: StageEnv, obs: dict[str, np.ndarray]) -> np.ndarray:
         env = env.unwrapped
@@ -237,13 +238,18 @@ class MotionPlannerExpert:
         standoff = half_length + 0.05
         if aligned:
             # advance along the hole axis in small steps once lined up
-            self._insert_depth = min(self._insert_depth + 0.01, standoff + 0.02)
+            # ... and stop with the head 5 mm past the hole centre (success needs x >= -0.015)
+            self._insert_depth = min(self._insert_depth + 0.01, standoff + 0.005)
         depth = standoff - self._insert_depth
         desired_peg = goal * sapien.Pose([-depth, 0, 0])
         desired_tcp = desired_peg * (peg.inv() * tcp)
         base_inv = ms.agent.robot.pose.sp.inv()
         target = base_inv * desired_tcp
-        return ee_delta_action(env, np.asarray(target.p), np.asarray(target.q), -1.0, gain=1.0)
+        # integral term: the arm sags a few mm under the held peg, more than the 3 mm clearance
+        cur_p, _ = _base_frame(ms, ms.agent.tcp.pose)
+        self._integral = np.clip(self._integral + 0.5 * (target.p - cur_p), -0.02, 0.02)
+        goal_p = np.asarray(target.p) + self._integral
+        return ee_delta_action(env, goal_p, np.asarray(target.q), -1.0, gain=2.0)
 
 
 class PokeCubeExpert:
