@@ -305,4 +305,7 @@ def set_physics_state(model: Any, data: Any, state: np.ndarray) -> None:
     if state.shape != (expected,):
         raise ValueError(f"MuJoCo state has shape {state.shape}, expected ({expected},)")
     mujoco.mj_setState(model, data, state, spec)
-    mujoco.mj_forward(model, data)
+    mujoco.mj_forward(model, data)  # positions, contacts, sensors for the observation
+    # mj_forward's constraint solve overwrites qacc_warmstart, which seeds the next step's
+    # solve; put the saved one back, or the replay drifts (by ~1e-35, but drifts).
+    mujoco.mj_setState(model, data, state, spec)

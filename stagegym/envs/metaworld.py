@@ -110,6 +110,17 @@ class MetaWorldTask(StageEnv):
             render_mode=render_mode,
         )
 
+    @property
+    def sim_env(self) -> Any:
+        """The underlying Meta-World env (privileged access for experts and tests)."""
+        return self._env
+
+    @property
+    def sim_observation(self) -> np.ndarray:
+        """Meta-World's current 39-dim observation (goal included); what its scripted
+        policies read. A copy."""
+        return self._obs.copy()
+
     # ----------------------------------------------------------------- build / reset / step
     def _sim_build(self) -> None:
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS

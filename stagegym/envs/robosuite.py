@@ -152,11 +152,19 @@ class RobosuiteTask(StageEnv):
     def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
         # The placement samplers hold a reference to env.rng; reseed it in place.
         self._env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
-        self._raw_obs = self._env.reset()
+        self._env.reset()
+        self._raw_obs = self._observations()
         self._reward = 0.0
 
+    def _observations(self) -> dict[str, np.ndarray]:
+        # Recomputed from the current simulator state: robosuite's step returns each
+        # sensor's last sample, taken on a sub-step clock of its own that a restored state
+        # cannot reproduce.
+        return self._env._get_observations(force_update=True)
+
     def _sim_step(self, action: np.ndarray) -> None:
-        self._raw_obs, reward, _, _ = self._env.step(action.astype(np.float64))
+        _, reward, _, _ = self._env.step(action.astype(np.float64))
+        self._raw_obs = self._observations()
         self._reward = float(reward)
 
     def close(self) -> None:
@@ -206,22 +214,76 @@ class RobosuiteTask(StageEnv):
                 _mujoco.get_physics_state(model, sim.data._data),
                 model.body_pos.ravel(),  # fixtures (the door frame) are placed in the model
                 model.body_quat.ravel(),
+                *(_gripper_command(g) for g in self._grippers()),
+                *(_controller_state(c) for c in self._controllers()),
             ]
         )
+
+    def _controllers(self) -> list[Any]:
+        # OSC pulls the arm's null space towards the joint angles (and pose) it was reset at,
+        # which carry the episode's joint noise: controller state outside MuJoCo as well.
+        return [
+            part
+            for robot in self._env.robots
+            for part in robot.composite_controller.part_controllers.values()
+            if all(getattr(part, f, None) is not None for f in _CONTROLLER_FIELDS)
+        ]
+
+    def _grippers(self) -> list[Any]:
+        # robosuite's grippers integrate open/close commands at a limited speed in
+        # ``current_action``: controller state outside MuJoCo that a replay must restore.
+        return [robot.gripper[arm] for robot in self._env.robots for arm in robot.arms]
 
     def _sim_set_state(self, state: np.ndarray) -> None:
         sim = self._env.sim
         model = sim.model._model
-        sizes = [_mujoco.physics_state_size(model), model.body_pos.size, model.body_quat.size]
+        grippers, controllers = self._grippers(), self._controllers()
+        sizes = [
+            _mujoco.physics_state_size(model),
+            model.body_pos.size,
+            model.body_quat.size,
+            *(len(g.actuators) for g in grippers),
+            *(_controller_state(c).size for c in controllers),
+        ]
         if state.shape != (sum(sizes),):
             raise ValueError(
                 f"{self.task.id}: sim state has shape {state.shape}, expected ({sum(sizes)},)"
             )
-        physics, body_pos, body_quat = np.split(state, np.cumsum(sizes)[:-1])
+        physics, body_pos, body_quat, *rest = np.split(state, np.cumsum(sizes)[:-1])
         model.body_pos[:] = body_pos.reshape(model.body_pos.shape)
         model.body_quat[:] = body_quat.reshape(model.body_quat.shape)
+        for gripper, value in zip(grippers, rest[: len(grippers)], strict=True):
+            gripper.current_action = value.copy()
+        for controller, value in zip(controllers, rest[len(grippers) :], strict=True):
+            _set_controller_state(controller, value)
         _mujoco.set_physics_state(model, sim.data._data, physics)
-        self._raw_obs = self._env._get_observations(force_update=True)
+        self._raw_obs = self._observations()
+
+
+_CONTROLLER_FIELDS = ("initial_joint", "initial_ref_pos", "initial_ref_ori_mat")
+
+
+def _controller_state(controller: Any) -> np.ndarray:
+    return np.concatenate(
+        [np.asarray(getattr(controller, f), np.float64).ravel() for f in _CONTROLLER_FIELDS]
+    )
+
+
+def _set_controller_state(controller: Any, value: np.ndarray) -> None:
+    start = 0
+    for field in _CONTROLLER_FIELDS:
+        shape = np.shape(getattr(controller, field))
+        size = int(np.prod(shape))
+        setattr(controller, field, value[start : start + size].reshape(shape).copy())
+        start += size
+    # its cached pose, Jacobian and mass matrix belong to the old state: refresh at next use
+    controller.new_update = True
+
+
+def _gripper_command(gripper: Any) -> np.ndarray:
+    # One value per actuator; robosuite starts it as zeros(dof) and broadcasts it to one per
+    # actuator at the first step, so give it its stepped shape from the start.
+    return np.broadcast_to(gripper.current_action, (len(gripper.actuators),)).astype(np.float64)
 
 
 class RobosuiteLift(RobosuiteTask):

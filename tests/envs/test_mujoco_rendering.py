@@ -1,0 +1,213 @@
+"""MuJoCo rendering shared by Meta-World and robosuite: upright images (checked against the
+camera's projection of a known point), fast settings that survive resets, the default
+quality switch, several envs in one process, and the MUJOCO_GL choice."""
+
+from __future__ import annotations
+
+import gc
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from stagegym.envs import _mujoco
+from stagegym.specs import TASKS
+
+_MW = "StageGym/MetaWorldPegInsertSide-v0"
+_RS = "StageGym/RobosuiteLift-v0"
+
+
+def _project(model, data, camera: str, point: np.ndarray, size: int) -> np.ndarray:
+    """(row, col) of a world point in the upright image of ``camera``.
+
+    MuJoCo cameras look along their -z axis with +y up the image. A camera whose +y points
+    down in the world (Meta-World's corner cameras) sees the scene upside down; its upright
+    image is that view turned 180 degrees."""
+    cam = model.camera(camera).id
+    frame = data.cam_xmat[cam].reshape(3, 3)  # columns: the camera's x, y, z axes in world
+    p = frame.T @ (point - data.cam_xpos[cam])
+    focal = 0.5 * size / np.tan(np.deg2rad(model.cam_fovy[cam]) / 2)
+    pixel = np.array([size / 2 - focal * p[1] / -p[2], size / 2 + focal * p[0] / -p[2]])
+    if frame[2, 1] < 0:  # mounted upside down
+        pixel = size - pixel
+    return pixel
+
+
+def _paint(model, body: str) -> None:
+    """Paint a body's geoms pure magenta (no material) so its pixels can be found."""
+    root = model.body(body).id
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == root:
+            model.geom_matid[g] = -1
+            model.geom_rgba[g] = (1, 0, 1, 1)
+
+
+def _magenta_centre(img: np.ndarray) -> np.ndarray:
+    r, g, b = (img[..., i].astype(int) for i in range(3))
+    mask = (r > 120) & (b > 120) & (g < 0.5 * np.minimum(r, b))
+    assert mask.sum() > 10, "painted object not visible"
+    return np.argwhere(mask).mean(axis=0)
+
+
+def _check_upright(img, model, data, camera, point):
+    size = img.shape[0]
+    expected = _project(model, data, camera, point, size)
+    above = _project(model, data, camera, point + np.array([0, 0, 0.1]), size)
+    assert above[0] < expected[0] - 5  # the projection itself is upright: up is up
+    seen = _magenta_centre(img)
+    assert np.linalg.norm(seen - expected) < 0.04 * size, (seen, expected)
+    # the test can tell: a flipped or mirrored image would put the object elsewhere
+    for wrong in ([size - 1 - expected[0], expected[1]], [expected[0], size - 1 - expected[1]]):
+        assert np.linalg.norm(seen - np.array(wrong)) > 0.1 * size
+
+
+@pytest.mark.metaworld
+def test_metaworld_front_is_upright():
+    env = gym.make(_MW)
+    try:
+        raw = env.unwrapped
+        env.reset(seed=0)
+        _paint(raw.sim_env.model, "peg")
+        obs = raw.observe()
+        peg = raw.sim_env.data.body("peg").xpos
+        mw = raw.sim_env
+        assert mw.data.cam_xmat[mw.model.camera("corner4").id].reshape(3, 3)[2, 1] < 0
+        _check_upright(obs["rgb_front"], mw.model, mw.data, "corner4", peg)
+    finally:
+        env.close()
+
+
+@pytest.mark.robosuite
+def test_robosuite_cameras_are_upright():
+    env = gym.make(_RS)
+    try:
+        raw = env.unwrapped
+        env.reset(seed=0)
+        sim = raw.sim_env.sim
+        model, data = sim.model._model, sim.data._data
+        cube = raw.sim_env.cube.root_body
+        _paint(model, cube)
+        # off the image's centre lines, so that a mirrored image would be caught
+        pose = sim.data.get_joint_qpos(raw.sim_env.cube.joints[0]).copy()
+        pose[:2] += (0.06, 0.08)
+        sim.data.set_joint_qpos(raw.sim_env.cube.joints[0], pose)
+        sim.forward()
+        obs = raw.observe()
+        point = data.body(cube).xpos
+        _check_upright(obs["rgb_agentview"], model, data, "agentview", point)
+        _check_upright(obs["rgb_eye_in_hand"], model, data, "robot0_eye_in_hand", point)
+    finally:
+        env.close()
+
+
+@pytest.mark.metaworld
+def test_metaworld_goals_are_in_view():
+    """No ``goal`` key: every task's goal marker projects into the front image."""
+    for spec in TASKS.values():
+        if spec.backend != "metaworld":
+            continue
+        env = gym.make(spec.id, obs_mode="state", cameras=())
+        try:
+            for seed in range(5):
+                env.reset(seed=seed)
+                mw = env.unwrapped.sim_env
+                row, col = _project(mw.model, mw.data, "corner4", mw._target_pos, 224)
+                assert 0 <= row < 224 and 0 <= col < 224, (spec.id, seed, row, col)
+        finally:
+            env.close()
+
+
+def _scene_flags(renderer) -> tuple[int, int]:
+    import mujoco
+
+    flags = renderer._scene.flags
+    return int(flags[mujoco.mjtRndFlag.mjRND_SHADOW]), int(
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
+    )
+
+
+@pytest.mark.metaworld
+@pytest.mark.robosuite
+@pytest.mark.parametrize("task_id", [_MW, _RS])
+def test_fast_settings_survive_resets_and_default_restores(task_id):
+    fast = gym.make(task_id)
+    default = gym.make(task_id, render_quality="default")
+    try:
+        first = fast.reset(seed=4)[0]
+        for seed in (5, 6, 7):
+            fast.reset(seed=seed)
+        again = fast.reset(seed=4)[0]
+        key = f"rgb_{TASKS[task_id].cameras[0]}"
+        assert first[key].tobytes() == again[key].tobytes()
+        renderer = fast.unwrapped._renderer
+        assert renderer.model.vis.quality.offsamples == 0 and _scene_flags(renderer) == (0, 0)
+        if task_id == _RS:  # robosuite never builds its own render context
+            assert fast.unwrapped.sim_env.sim._render_context_offscreen is None
+
+        reference = default.reset(seed=4)[0][key]
+        renderer = default.unwrapped._renderer
+        assert renderer.model.vis.quality.offsamples > 0 and _scene_flags(renderer) == (1, 1)
+        diff = np.abs(reference.astype(int) - first[key].astype(int)).mean()
+        assert 0 < diff < 25  # the same scene, drawn with shadows, reflections and MSAA
+    finally:
+        fast.close()
+        default.close()
+
+
+@pytest.mark.metaworld
+@pytest.mark.robosuite
+def test_two_tasks_in_one_process_each_render_their_own_scene():
+    a = gym.make(_MW, render_mode="rgb_array")
+    try:
+        a0 = a.reset(seed=7)[0]["rgb_front"]
+        b = gym.make(_RS)
+        b0 = b.reset(seed=3)[0]
+        for _ in range(3):
+            a.step(a.action_space.sample())
+            b.step(b.action_space.sample())
+        assert a.reset(seed=7)[0]["rgb_front"].tobytes() == a0.tobytes()
+        assert b.reset(seed=3)[0]["rgb_agentview"].tobytes() == b0["rgb_agentview"].tobytes()
+        assert np.array_equal(a.render(), a0)
+        b.close()
+        del b
+        gc.collect()
+        assert a.reset(seed=7)[0]["rgb_front"].tobytes() == a0.tobytes()
+        frame = a.step(np.zeros(4, np.float32))[0]["rgb_front"]
+        assert frame.mean() > 40 and frame.std() > 20  # a real scene, not a black frame
+    finally:
+        a.close()
+
+
+@pytest.mark.metaworld
+@pytest.mark.robosuite
+def test_state_only_envs_never_render():
+    for task_id in (_MW, _RS):
+        env = gym.make(task_id, obs_mode="state", cameras=())
+        try:
+            env.reset(seed=0)
+            assert env.unwrapped._renderer is None
+            assert not any(k.startswith("rgb_") for k in env.step(env.action_space.sample())[0])
+        finally:
+            env.close()
+
+
+def test_mujoco_gl_user_choice_is_kept(monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    monkeypatch.setattr(_mujoco, "_probe", lambda backend: pytest.fail("probed"))
+    assert _mujoco.ensure_mujoco_gl() == "osmesa"
+
+
+def test_mujoco_gl_falls_back_then_fails_clearly(monkeypatch):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    monkeypatch.setattr(_mujoco, "_probe", lambda b: None if b == "osmesa" else "no EGL")
+    assert _mujoco.ensure_mujoco_gl() == "osmesa"
+    monkeypatch.delenv("MUJOCO_GL")
+    monkeypatch.setattr(_mujoco, "_probe", lambda b: f"no {b}")
+    with pytest.raises(_mujoco.MujocoGLError, match=r"libegl1.*libosmesa6"):
+        _mujoco.ensure_mujoco_gl()
+
+
+@pytest.mark.metaworld
+def test_a_headless_backend_works_here():
+    assert any(_mujoco._probe(backend) is None for backend in _mujoco.GL_BACKENDS)
