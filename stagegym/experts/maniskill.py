@@ -279,6 +279,8 @@ class PokeCubeExpert:
         peg_x = peg.to_transformation_matrix()[:3, 0]
         closing = np.cross([0.0, 0.0, 1.0], peg_x)
         closing /= np.linalg.norm(closing)
+        if closing @ tcp.to_transformation_matrix()[:3, 1] < 0:  # the nearer of the two yaws
+            closing = -closing
         grasp = ms.agent.build_grasp_pose(
             np.array([0.0, 0.0, -1.0]), closing, peg.p - self.grasp_offset * peg_x
         )
@@ -288,8 +290,9 @@ class PokeCubeExpert:
             target = base_inv * pose
             return ee_delta_action(env, np.asarray(target.p), np.asarray(target.q), grip, gain)
 
-        def near(pose: Any, tol: float = 0.008) -> bool:
-            return float(np.linalg.norm(tcp.p - pose.p)) < tol
+        def near(pose: Any, tol: float = 0.008, rot_tol: float = 0.05) -> bool:
+            angle = np.linalg.norm(_rotation_error(np.asarray(pose.q), np.asarray(tcp.q)))
+            return float(np.linalg.norm(tcp.p - pose.p)) < tol and angle < rot_tol
 
         if self._phase == "reach":
             above = sapien.Pose([0, 0, 0.08]) * grasp
