@@ -53,6 +53,27 @@ class Episode:
         """T, the number of steps (actions)."""
         return len(self.actions)
 
+    def head(self, steps: int) -> Episode:
+        """The first ``steps`` steps as an episode of its own (``steps + 1`` observations);
+        for quick previews and tests. ``success``/``max_stage`` are those of the prefix."""
+        n = max(0, min(int(steps), self.num_samples))
+        rewards = np.asarray(self.rewards)[:n]
+        cut = dict(self.attrs)
+        cut["head_of"] = self.num_samples
+        return Episode(
+            observations={k: v[: n + 1] for k, v in self.observations.items()},
+            actions=self.actions[:n],
+            rewards=rewards,
+            terminations=self.terminations[:n],
+            truncations=self.truncations[:n],
+            seed=self.seed,
+            success=self.success and n == self.num_samples,
+            max_stage=int(rewards.max(initial=0)) if n < self.num_samples else self.max_stage,
+            states=None if self.states is None else self.states[: n + 1],
+            index=self.index,
+            attrs=cut,
+        )
+
     def stage_labels(self) -> np.ndarray:
         """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` (DESIGN.md, reward learning)."""
         return np.maximum.accumulate(np.asarray(self.rewards)[::-1])[::-1].copy()
