@@ -6,11 +6,11 @@ The format is written down in ``datasets/README.md``. Typical use:
 Example:
     >>> import gymnasium as gym, stagegym
     >>> from stagegym.demos import load
-    >>> ds = load("StageGym/ToyPickPlace-v0", render=False)  # the shipped, compact file
-    >>> ds.validate(gym.make(ds.env_id, **ds.env_kwargs))
+    >>> ds = load("StageGym/ToyPickPlace-v0")  # shipped compact file, rendered on first use
+    >>> ds.validate(gym.make("StageGym/ToyPickPlace-v0"))
     >>> episode = ds[0]
-    >>> episode.success, episode.observations["proprio"].shape[0] == episode.num_samples + 1
-    (True, True)
+    >>> episode.success, episode.observations["rgb_top"].shape
+    (True, (101, 64, 64, 3))
 """
 
 from stagegym.demos.dataset import DemoDataset, load

@@ -35,6 +35,12 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         ("success", f"{int(ds.successes.sum())}/{len(ds)}"),
         ("max stage", "  ".join(f"{k}: {v}" for k, v in ds.stage_histogram().items())),
         ("states", "yes" if ds.has_states else "no"),
+        (
+            "observations",
+            "stored"
+            if ds.has_observations
+            else "not stored (compact: rendered from states on load)",
+        ),
         ("size", f"{ds.path.stat().st_size / 1e6:.2f} MB"),
     ]
     for key, space in ds.observation_space.spaces.items():
@@ -223,7 +229,12 @@ def add_parser(subparsers: Any) -> None:
         help="only run the expert for n episodes and print its success rate",
     )
     p.add_argument("--all-episodes", action="store_true", help="keep failed episodes too")
-    p.add_argument("--images", action="store_true", help="record camera images (not compact)")
+    p.add_argument("--images", action="store_true", help="record camera images too")
+    p.add_argument(
+        "--compact",
+        action="store_true",
+        help="record no observations (states only, rendered on load)",
+    )
     p.add_argument("--append", action="store_true", help="append to --out instead of replacing")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_generate))

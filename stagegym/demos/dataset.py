@@ -54,16 +54,17 @@ def load(
     :mod:`~stagegym.demos.replay` on first use, at the task's default cameras and image size
     unless ``image_size``/``cameras``/``obs_mode`` say otherwise, and cached in
     ``$STAGEGYM_CACHE`` (default ``~/.cache/stagegym``). ``render=False`` returns the compact
-    file as it is. For a path, observations are re-rendered only when ``image_size``,
-    ``cameras`` or ``obs_mode`` are given (or ``render=True``).
+    file as it is. A path is rendered the same way when it is a compact file (no
+    observations stored) or when ``image_size``, ``cameras`` or ``obs_mode`` are given (or
+    ``render=True``); otherwise it is read as it is.
 
     ``seed`` seeds :meth:`DemoDataset.sample`'s generator.
 
     Example:
         >>> from stagegym.demos import load
         >>> ds = load("ToyPickPlace", render=False)
-        >>> len(ds) >= 10, ds.env_id, sorted(ds.observation_space.spaces)
-        (True, 'StageGym/ToyPickPlace-v0', ['proprio', 'state'])
+        >>> len(ds) >= 10, ds.env_id, ds.compact, ds.has_states
+        (True, 'StageGym/ToyPickPlace-v0', True, True)
     """
     overrides = {
         k: v
@@ -86,6 +87,9 @@ def load(
         return _load_shipped(
             shipped_path(str(source)), overrides, render, in_memory, seed, progress
         )
+    if render is None and not overrides:
+        with DemoDataset(path) as ds:
+            render = ds.compact
     if render or overrides:
         from stagegym.demos.replay import cached_render
 
@@ -122,7 +126,7 @@ class DemoDataset:
 
     Example:
         >>> from stagegym.demos import load
-        >>> ds = load("ToyPickPlace", render=False, seed=0)
+        >>> ds = load("ToyPickPlace", seed=0)  # rendered on first use, then cached
         >>> batch = ds.sample(4, horizon=3)
         >>> batch["proprio"].shape, batch["action"].shape, batch["reward"].shape
         ((4, 4, 5), (4, 3, 3), (4, 3))
@@ -145,6 +149,7 @@ class DemoDataset:
             self.created = _text(attrs["created"])
             self.observation_space = space_from_json(_text(attrs["observation_space"]))
             self.action_space = space_from_json(_text(attrs["action_space"]))
+            self.compact = bool(attrs.get("compact", False))
         except (KeyError, ValueError, TypeError) as exc:
             self.close()
             raise DemoFormatError(f"{self.path}: unreadable file attributes ({exc})") from exc
@@ -216,9 +221,11 @@ class DemoDataset:
             t = int(group.attrs["num_samples"])
             lengths = {k: group[k].shape[0] for k in _EPISODE_DATASETS if k in group}
             absent = [k for k in _EPISODE_DATASETS if k not in group]
-            if absent or "obs" not in group:
+            if absent or ("obs" not in group and not self.compact):
                 raise DemoFormatError(f"{where}: missing dataset(s) {absent or ['obs']}")
-            for key in self.observation_space.spaces:
+            if self.compact and "states" not in group:
+                raise DemoFormatError(f"{where}: a compact file needs states (none stored)")
+            for key in [] if self.compact else self.observation_space.spaces:
                 if key not in group["obs"]:
                     raise DemoFormatError(f"{where}: missing obs/{key}")
                 lengths[f"obs/{key}"] = group["obs"][key].shape[0] - 1
@@ -256,7 +263,12 @@ class DemoDataset:
 
     @property
     def has_images(self) -> bool:
-        return bool(self.image_keys)
+        return bool(self.image_keys) and not self.compact
+
+    @property
+    def has_observations(self) -> bool:
+        """False for a compact file (states only; :func:`load` renders observations)."""
+        return not self.compact
 
     @property
     def has_states(self) -> bool:
@@ -306,7 +318,7 @@ class DemoDataset:
         index %= len(self)
         meta = self._meta[index]
         name = meta["name"]
-        obs = {k: self._obs(index, k) for k in self.obs_keys}
+        obs = {} if self.compact else {k: self._obs(index, k) for k in self.obs_keys}
         extra = {
             k: v
             for k, v in meta.items()
@@ -321,7 +333,7 @@ class DemoDataset:
             seed=int(meta["seed"]),
             success=bool(meta["success"]),
             max_stage=int(meta["max_stage"]),
-            states=self._read(f"{name}/states") if meta["has_states"] else None,
+            states=self._read(f"{name}/states").astype(np.float64) if meta["has_states"] else None,
             index=int(name.split("_")[1]),
             attrs=extra,
         )
@@ -339,7 +351,8 @@ class DemoDataset:
 
     def _lowdim_arrays(self) -> list[dict[str, np.ndarray]]:
         if self._lowdim is None:
-            keys = [f"obs/{k}" for k in self.obs_keys if not is_image_key(k)]
+            stored = [] if self.compact else self.obs_keys
+            keys = [f"obs/{k}" for k in stored if not is_image_key(k)]
             self._lowdim = []
             for m in self._meta:
                 arrays = {k: self._read(f"{m['name']}/{k}") for k in (*keys, "actions", "rewards")}
@@ -389,8 +402,14 @@ class DemoDataset:
         bounds = np.cumsum(starts_per_episode)
         episodes = np.searchsorted(bounds, flat, side="right")
         starts = flat - (bounds[episodes] - starts_per_episode[episodes])
+        if self.compact and keys is None:
+            raise DemoFormatError(
+                f"{self.path}: a compact file stores no observations; load it with "
+                "load(path, render=True) to render them, or pass keys=[] for actions and "
+                "rewards only"
+            )
         keys = list(self.obs_keys if keys is None else keys)
-        unknown = [k for k in keys if k not in self.obs_keys]
+        unknown = [k for k in keys if k not in self.obs_keys or self.compact]
         if unknown:
             raise KeyError(f"{self.path}: no observation key(s) {unknown}; has {self.obs_keys}")
         lowdim = self._lowdim_arrays()

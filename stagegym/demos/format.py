@@ -33,6 +33,7 @@ __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "IMAGE_COMPRESSION",
+    "LIBVER",
     "REQUIRED_EPISODE_ATTRS",
     "REQUIRED_FILE_ATTRS",
     "AtomicH5",
@@ -50,6 +51,9 @@ __all__ = [
 FORMAT_NAME = "stagegym-demos"
 #: bump on any change a reader of the previous version could not read
 FORMAT_VERSION = 1
+#: HDF5 file-format bounds: 1.10's object headers are ~25 % smaller for files of many short
+#: episodes than the 1.8-compatible default, and every HDF5 since 2016 reads them
+LIBVER = ("v110", "latest")
 #: h5py ``compression``/``compression_opts`` for images: gzip is readable by every HDF5 build
 IMAGE_COMPRESSION = ("gzip", 4)
 
@@ -243,9 +247,9 @@ class AtomicH5:
         self.tmp_path = Path(tmp)
         if keep_existing and self.path.exists():
             shutil.copyfile(self.path, self.tmp_path)
-            self.file = h5py.File(self.tmp_path, "a")
+            self.file = h5py.File(self.tmp_path, "a", libver=LIBVER)
         else:
-            self.file = h5py.File(self.tmp_path, "w")
+            self.file = h5py.File(self.tmp_path, "w", libver=LIBVER)
         self.closed = False
 
     def commit(self) -> Path:

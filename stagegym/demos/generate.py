@@ -100,6 +100,7 @@ def generate(
     seed: int = 0,
     successful_only: bool = True,
     images: bool = False,
+    compact: bool = False,
     max_attempts: int | None = None,
     mode: str = "w",
     progress: bool = True,
@@ -107,10 +108,12 @@ def generate(
     """Record ``n`` episodes of ``task``'s expert into ``out`` (default
     ``datasets/generated/<Name>.hdf5``).
 
-    Compact by default (``obs_mode="state"``, no cameras; render images later with
-    :func:`~stagegym.demos.replay.render_file` or ``load``); ``images=True`` records the
-    task's cameras. With ``successful_only`` it tries up to ``max_attempts`` seeds (default
-    ``2 n + 10``) and raises ``RuntimeError`` if fewer than ``n`` episodes succeed.
+    By default the env runs headless (``obs_mode="state"``, no cameras) and its state
+    observations are recorded; ``images=True`` records the task's cameras too;
+    ``compact=True`` records no observations at all (actions, rewards, simulator states: the
+    shipped form, rendered on ``load``). With ``successful_only`` it tries up to
+    ``max_attempts`` seeds (default ``2 n + 10``) and raises ``RuntimeError`` if fewer than
+    ``n`` episodes succeed.
 
     Example:
         >>> import os, tempfile
@@ -127,6 +130,8 @@ def generate(
     spec = get_spec(task)
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
+    if images and compact:
+        raise ValueError("images=True and compact=True exclude each other")
     expert, kwargs = _expert_env(spec.id, images)
     path = Path(out) if out is not None else datasets_dir() / "generated" / f"{spec.name}.hdf5"
     limit = max_attempts if max_attempts is not None else (2 * n + 10 if successful_only else n)
@@ -138,6 +143,7 @@ def generate(
         source=expert.name,
         env_kwargs=kwargs,
         mode=mode,
+        record_observations=not compact,
     )
     bar = tqdm(total=n, desc=f"{spec.name} ({expert.name})", unit="demo", disable=not progress)
     start = time.perf_counter()
@@ -226,7 +232,7 @@ def ship(
         spec = get_spec(task)
         count = ship_count(spec.id)
         path = folder / f"{spec.name}.hdf5"
-        result = generate(spec.id, count, out=path, seed=seed, progress=progress)
+        result = generate(spec.id, count, out=path, seed=seed, compact=True, progress=progress)
         good, total = verify_replay(path)
         if good != total:
             raise RuntimeError(

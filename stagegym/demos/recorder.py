@@ -38,6 +38,8 @@ class RecordDemos(gym.Wrapper):
         source: who made the episodes (the file's ``source`` attribute).
         env_kwargs: the ``gym.make`` kwargs to store; default ``env.spec.kwargs``.
         commit_every: also move the file into place after every this many kept episodes.
+        record_observations: False writes a compact file (actions, rewards, states; no
+            observations), re-rendered on load by :mod:`~stagegym.demos.replay`.
 
     Example:
         >>> import os, tempfile, gymnasium as gym, stagegym
@@ -67,6 +69,7 @@ class RecordDemos(gym.Wrapper):
         env_kwargs: dict[str, Any] | None = None,
         mode: str = "a",
         commit_every: int | None = None,
+        record_observations: bool = True,
     ) -> None:
         super().__init__(env)
         if not isinstance(env.observation_space, gym.spaces.Dict):
@@ -85,6 +88,12 @@ class RecordDemos(gym.Wrapper):
             env_kwargs = dict(env.spec.kwargs) if env.spec is not None else {}
         self.successful_only = bool(successful_only)
         self.record_states = bool(record_states) and hasattr(base, "get_sim_state")
+        self.record_observations = bool(record_observations)
+        if not self.record_observations and not self.record_states:
+            raise ValueError(
+                "RecordDemos: record_observations=False needs simulator states to replay "
+                "(record_states=True and an env with get_sim_state)"
+            )
         self.commit_every = commit_every
         self.path = Path(path)
         self._writer_args = {
@@ -95,6 +104,7 @@ class RecordDemos(gym.Wrapper):
             "action_space": env.action_space,
             "source": source,
             "stage_names": getattr(base, "stage_names", None),
+            "store_observations": self.record_observations,
         }
         self._writer: DemoWriter | None = DemoWriter(path, mode=mode, **self._writer_args)
         self._buffer: dict[str, Any] | None = None
@@ -110,7 +120,7 @@ class RecordDemos(gym.Wrapper):
             seed = kwargs.get("seed")
         self._buffer = {
             "seed": -1 if seed is None else int(seed),
-            "obs": [_copy(obs)],
+            "obs": [_copy(obs)] if self.record_observations else None,
             "actions": [],
             "rewards": [],
             "terminations": [],
@@ -126,7 +136,8 @@ class RecordDemos(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         buf = self._buffer
         if buf is not None:
-            buf["obs"].append(_copy(obs))
+            if buf["obs"] is not None:
+                buf["obs"].append(_copy(obs))
             buf["actions"].append(np.asarray(action, np.float32).copy())
             buf["rewards"].append(float(reward))
             buf["terminations"].append(bool(terminated))
@@ -161,9 +172,11 @@ class RecordDemos(gym.Wrapper):
             return
         if self._writer is None:
             raise RuntimeError(f"RecordDemos({self.path}): the recorder is closed")
-        keys = buf["obs"][0].keys()
+        observations = {}
+        if buf["obs"] is not None:
+            observations = {k: np.stack([o[k] for o in buf["obs"]]) for k in buf["obs"][0]}
         episode = Episode(
-            observations={k: np.stack([o[k] for o in buf["obs"]]) for k in keys},
+            observations=observations,
             actions=np.stack(buf["actions"]),
             rewards=np.asarray(buf["rewards"], np.float32),
             terminations=np.asarray(buf["terminations"], bool),

@@ -32,7 +32,7 @@ __all__ = ["DemoWriter", "env_kwargs_to_json"]
 
 # Arrays smaller than this are stored contiguous and uncompressed: a chunked, compressed
 # dataset costs a few kB of B-tree and filter metadata, more than a short episode's rewards.
-_COMPRESS_MIN_BYTES = 16 * 1024
+_COMPRESS_MIN_BYTES = 4 * 1024
 
 
 def env_kwargs_to_json(kwargs: Mapping[str, Any]) -> str:
@@ -54,7 +54,9 @@ class DemoWriter:
 
     ``mode="w"`` starts a new file (replacing any old one at commit), ``mode="a"`` keeps the
     episodes of an existing file (it must be for the same env id, env kwargs and spaces) and
-    appends after them. The work happens in a temporary copy beside ``path`` (see
+    appends after them. ``store_observations=False`` writes a *compact* file: no ``obs``
+    groups, only actions, rewards, flags and ``states``, from which replay re-renders
+    observations. The work happens in a temporary copy beside ``path`` (see
     :class:`~stagegym.demos.format.AtomicH5`), so an interrupted run leaves the old file intact.
 
     Example:
@@ -86,6 +88,7 @@ class DemoWriter:
         mode: str = "a",
         stage_names: tuple[str, ...] | None = None,
         extra_attrs: Mapping[str, Any] | None = None,
+        store_observations: bool = True,
     ) -> None:
         if mode not in ("a", "w"):
             raise ValueError(f"mode must be 'a' (append) or 'w' (overwrite), got {mode!r}")
@@ -99,6 +102,7 @@ class DemoWriter:
             "observation_space": space_to_json(observation_space),
             "action_space": space_to_json(action_space),
             "source": source,
+            "compact": not store_observations,
         }
         appending = mode == "a" and self.path.exists()
         if appending:
@@ -119,11 +123,20 @@ class DemoWriter:
         self._data = f["data"]
         self._next = 1 + max((int(k.split("_")[1]) for k in self._data), default=-1)
         self._obs_space = observation_space
+        self.store_observations = bool(store_observations)
 
     def _check_compatible(self, header: Mapping[str, Any]) -> None:
         with open_demo_file(self.path) as f:
-            for key in ("env_id", "env_kwargs", "num_stages", "observation_space", "action_space"):
-                old, new = f.attrs[key], header[key]
+            keys = (
+                "env_id",
+                "env_kwargs",
+                "num_stages",
+                "observation_space",
+                "action_space",
+                "compact",
+            )
+            for key in keys:
+                old, new = f.attrs.get(key, False), header[key]
                 if isinstance(old, bytes):
                     old = old.decode()
                 if old != new:
@@ -145,9 +158,14 @@ class DemoWriter:
         index = self._next
         name = f"demo_{index}"
         episode.check(f"{self.path}:{name}")
-        missing = [k for k in self._obs_space.spaces if k not in episode.observations]
-        if isinstance(self._obs_space, spaces.Dict) and missing:
-            raise ValueError(f"{self.path}:{name}: observations lack keys {missing}")
+        if self.store_observations:
+            missing = [k for k in self._obs_space.spaces if k not in episode.observations]
+            if missing:
+                raise ValueError(f"{self.path}:{name}: observations lack keys {missing}")
+        elif episode.states is None:
+            raise ValueError(
+                f"{self.path}:{name}: a compact file (no observations) needs states to replay"
+            )
         group = self._data.create_group(name)
         group.attrs["seed"] = int(episode.seed)
         group.attrs["num_samples"] = episode.num_samples
@@ -155,15 +173,19 @@ class DemoWriter:
         group.attrs["max_stage"] = int(episode.max_stage)
         for key, value in episode.attrs.items():
             group.attrs[key] = value
-        obs = group.create_group("obs")
-        for key, value in episode.observations.items():
-            _write(obs, key, np.asarray(value), image=is_image_key(key))
+        if self.store_observations:
+            obs = group.create_group("obs")
+            for key, value in episode.observations.items():
+                _write(obs, key, np.asarray(value), image=is_image_key(key))
         _write(group, "actions", np.asarray(episode.actions, np.float32))
         _write(group, "rewards", np.asarray(episode.rewards, np.float32))
         _write(group, "terminations", np.asarray(episode.terminations, bool))
         _write(group, "truncations", np.asarray(episode.truncations, bool))
         if episode.states is not None:
-            _write(group, "states", np.asarray(episode.states, np.float64))
+            states = np.asarray(episode.states, np.float64)
+            # Simulators with float32 state (SAPIEN) lose nothing in float32: half the bytes
+            narrow = states.astype(np.float32)
+            _write(group, "states", narrow if np.array_equal(narrow, states) else states)
         self._data.attrs["total"] = int(self._data.attrs.get("total", 0)) + episode.num_samples
         self._next += 1
         return index

@@ -17,11 +17,12 @@ def toy_file(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def toy_compact(tmp_path_factory) -> Path:
-    """Two expert episodes recorded compact (state obs, no cameras)."""
+    """Two expert episodes recorded compact (no observations: states, actions, rewards)."""
     return record(
         tmp_path_factory.mktemp("demos") / "compact.hdf5",
         [5, 6],
         make_kwargs={"obs_mode": "state", "cameras": ()},
+        record_observations=False,
     )
 
 

@@ -121,3 +121,27 @@ def test_index_errors_and_summary(toy_file):
     assert ds[-1].index == 2
     assert ds.stage_histogram() == {0: 0, 1: 0, 2: 3}
     assert "episodes=3" in repr(ds)
+
+
+def test_compact_file(toy_compact):
+    from stagegym.demos import DemoFormatError
+
+    ds = load(toy_compact, render=False)
+    assert ds.compact and not ds.has_observations and ds.has_states
+    assert ds[0].observations == {} and ds[0].states.shape == (101, 10)
+    with pytest.raises(DemoFormatError, match="compact file stores no observations"):
+        ds.sample(2, 3)
+    batch = ds.sample(2, 3, keys=[])
+    assert batch["action"].shape == (2, 3, 3) and "proprio" not in batch
+    rendered = load(toy_compact)  # a compact path renders on load, like a task id
+    assert rendered.has_images and not rendered.compact
+    np.testing.assert_array_equal(rendered[1].states, ds[1].states)
+
+
+def test_compact_needs_states(tmp_path):
+    from stagegym.demos import RecordDemos
+
+    with pytest.raises(ValueError, match="record_observations=False needs simulator states"):
+        RecordDemos(
+            gym.make(TOY), tmp_path / "x.hdf5", record_observations=False, record_states=False
+        )
