@@ -12,7 +12,8 @@ How the ManiSkill env is driven (measured on SAPIEN 3.0 / lavapipe, see
   step, i.e. twice per agent step with action repeat 2. We render the requested cameras once,
   after the last control step, straight from the sensors (``shader_pack="minimal"``).
 - With ``cameras=()`` and no ``render_mode`` the env is built with ``render_backend="none"``:
-  nothing renders and SAPIEN needs no Vulkan device at all (experts, demo generation).
+  no camera, no render scene, nothing renders (experts, demo generation). SAPIEN still opens
+  its Vulkan device to load the robots' visual materials, so a driver is needed all the same.
 - A rendering env first builds a headless twin to size its spaces and builds the renderer on
   the first ``reset()``. SAPIEN's renderer does not survive ``fork()`` (a forked child hangs in
   the driver), and ``gym.make_vec(..., vectorization_mode="async")`` makes one env in the parent
@@ -65,6 +66,7 @@ _VULKAN_HINTS = (
     "vulkan",
     "ErrorIncompatibleDriver",
     "ErrorInitializationFailed",
+    "rendering device",
 )
 
 
@@ -98,8 +100,8 @@ def _vulkan_error(exc: BaseException) -> VulkanUnavailableError:
         f"({type(exc).__name__}: {exc}). On a CPU-only machine SAPIEN 3 needs Mesa >= 25 "
         "lavapipe: Debian 12's own mesa-vulkan-drivers (22.3) is too old. Install it with "
         "`.ci/system-deps.sh` (adds bookworm-backports and installs mesa-vulkan-drivers and "
-        "libvulkan1), or point VK_ICD_FILENAMES at a lavapipe ICD JSON. State-only envs "
-        "(obs_mode='state', cameras=()) need no Vulkan at all."
+        "libvulkan1), or point VK_ICD_FILENAMES at a lavapipe ICD JSON. SAPIEN needs the "
+        "device even for state-only envs (it loads the robots' visual materials)."
     )
 
 
@@ -258,7 +260,7 @@ class ManiSkillTask(StageEnv):
         try:
             env = cls(**self._ms_kwargs(render))
         except RuntimeError as exc:
-            if render and any(h.lower() in str(exc).lower() for h in _VULKAN_HINTS):
+            if any(h.lower() in str(exc).lower() for h in _VULKAN_HINTS):
                 raise _vulkan_error(exc) from exc
             raise
         if render:
@@ -393,6 +395,16 @@ class ManiSkillTask(StageEnv):
         flat = torch.as_tensor(np.asarray(state, np.float32).reshape(self.num_envs, -1))
         self._ms.set_state(flat.to(self._ms.device))
         self._invalidate()
+
+    def evaluate(self) -> dict[str, bool]:
+        # public helpers read the simulator afresh (it may have been changed directly, e.g. by
+        # set_pose); step() reuses what ManiSkill's own step just computed
+        self._invalidate()
+        return super().evaluate()
+
+    def observe(self) -> dict[str, np.ndarray]:
+        self._invalidate()
+        return super().observe()
 
     # ----------------------------------------------------------------- task hooks
     def _task_flags(self, ms: Any, info: dict[str, Any]) -> dict[str, Any]:
