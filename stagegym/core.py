@@ -265,9 +265,7 @@ class StageEnv(gym.Env):
             raise TypeError(f"{self.task.id}: action must be numeric, got {action!r}") from exc
         expected = self.action_space.shape
         if arr.shape != expected:
-            raise ValueError(
-                f"{self.task.id}: action has shape {arr.shape}, expected {expected}"
-            )
+            raise ValueError(f"{self.task.id}: action has shape {arr.shape}, expected {expected}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{self.task.id}: action contains NaN or inf: {arr}")
         return np.clip(arr, -1.0, 1.0)

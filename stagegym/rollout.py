@@ -16,7 +16,7 @@ import numpy as np
 
 from stagegym.specs import get_spec
 
-__all__ = ["add_parser", "rollout", "compose_frame"]
+__all__ = ["add_parser", "compose_frame", "rollout"]
 
 
 def compose_frame(obs: dict[str, np.ndarray], stage: int, num_stages: int) -> np.ndarray:
@@ -27,7 +27,7 @@ def compose_frame(obs: dict[str, np.ndarray], stage: int, num_stages: int) -> np
         [np.pad(img, ((0, height - img.shape[0]), (0, 0), (0, 0))) for img in images], axis=1
     )
     bar = np.full((max(6, height // 16), row.shape[1], 3), 40, np.uint8)
-    filled = int(round(row.shape[1] * stage / max(num_stages, 1)))
+    filled = round(row.shape[1] * stage / max(num_stages, 1))
     bar[:, :filled] = (60, 200, 90)
     return np.concatenate([row, bar], axis=0)
 

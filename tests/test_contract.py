@@ -18,7 +18,9 @@ _MARKS = {"maniskill": pytest.mark.maniskill, "metaworld": pytest.mark.metaworld
 
 def _params() -> list:
     return [
-        pytest.param(spec, id=spec.name, marks=[_MARKS[spec.backend]] if spec.backend in _MARKS else [])
+        pytest.param(
+            spec, id=spec.name, marks=[_MARKS[spec.backend]] if spec.backend in _MARKS else []
+        )
         for spec in TASKS.values()
     ]
 

@@ -213,6 +213,6 @@ def test_make_vec_async() -> None:
     vec = gym.make_vec(TOY, num_envs=2, vectorization_mode="async")
     obs, info = vec.reset(seed=0)
     assert obs["rgb_top"].shape == (2, 64, 64, 3)
-    obs, reward, term, trunc, info = vec.step(np.zeros((2, 3), np.float32))
+    _, reward, _, _, info = vec.step(np.zeros((2, 3), np.float32))
     assert reward.shape == (2,) and info["stage"].shape == (2,)
     vec.close()

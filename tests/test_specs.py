@@ -41,8 +41,8 @@ def test_spec_fields_follow_the_contract(spec: stagegym.TaskSpec) -> None:
         "builtin": (2, 64, 2),
     }[spec.backend]
     assert (spec.num_stages, spec.image_size, spec.action_repeat) == expected
-    assert spec.action_dim == {"maniskill": 25 if "Humanoid" in spec.name else 7,
-                               "metaworld": 4, "robosuite": 7, "builtin": 3}[spec.backend]  # fmt: skip
+    dims = {"maniskill": 25 if "Humanoid" in spec.name else 7, "metaworld": 4, "robosuite": 7}
+    assert spec.action_dim == dims.get(spec.backend, 3)
     assert spec.entry_point.startswith("stagegym.envs.")
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -17,7 +17,7 @@ class ToyExpert:
     """Move to the block, close, carry it to the goal, hold it there."""
 
     name = "toy-scripted"
-    env_kwargs: dict[str, Any] = {}
+    env_kwargs: ClassVar[dict[str, Any]] = {}
 
     def reset(self, env: StageEnv) -> None:
         pass

@@ -1,0 +1,347 @@
+"""The DEMO3 agent: MPPI planning with the world model, the TD-MPC2 update with DEMO3's
+stage-reward learning, and phase-1 behavioural cloning.
+
+Example:
+    >>> import numpy as np, torch
+    >>> from demo3_agent.config import Demo3Config
+    >>> cfg = Demo3Config(task="StageGym/ToyPickPlace-v0", model_size="1M", num_q=2,
+    ...                   num_samples=32, num_elites=4, num_pi_trajs=4, iterations=2,
+    ...                   batch_size=8, device="cpu")
+    >>> agent = Demo3Agent(cfg, {"proprio": (5,)}, action_dim=3, num_stages=2)
+    >>> action = agent.act({"proprio": np.zeros(5, np.float32)}, t0=True)
+    >>> action.shape, bool(np.abs(action).max() <= 1)
+    ((3,), True)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from demo3_agent.config import Demo3Config
+from demo3_agent.math import soft_ce
+from demo3_agent.world_model import WorldModel
+from stagegym.reward import dense_reward
+
+__all__ = ["Demo3Agent", "RunningScale", "resolve_device"]
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; anything else as given."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def _bf16_supported(device: torch.device) -> bool:
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    amx = getattr(torch.cpu, "_is_amx_tile_supported", None)
+    return bool(amx and amx())
+
+
+class RunningScale:
+    """A moving estimate of the 5-95 % percentile range of Q (normalises the policy loss)."""
+
+    def __init__(self, tau: float, device: torch.device) -> None:
+        self.tau = tau
+        self.value = torch.ones(1, device=device)
+
+    def update(self, x: torch.Tensor) -> None:
+        q = torch.quantile(
+            x.detach().float().flatten(), torch.tensor([0.05, 0.95], device=x.device)
+        )
+        self.value.lerp_((q[1] - q[0]).clamp(min=1.0).reshape(1), self.tau)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        return x / self.value
+
+
+class Demo3Agent:
+    """Acts (plan or policy) and learns (world model + policy + discriminators).
+
+    ``obs_shapes`` maps the observation keys the agent consumes to their shapes.
+    """
+
+    def __init__(
+        self,
+        cfg: Demo3Config,
+        obs_shapes: Mapping[str, Sequence[int]],
+        action_dim: int,
+        num_stages: int,
+    ) -> None:
+        self.cfg = cfg
+        self.device = resolve_device(cfg.device)
+        self.obs_keys = list(obs_shapes)
+        self.action_dim = action_dim
+        self.num_stages = num_stages
+        self.model = WorldModel(cfg, obs_shapes, action_dim, num_stages).to(self.device)
+        self.discount = cfg.discount or float(np.clip((100 / 5 - 1) / (100 / 5), 0.95, 0.995))
+        self.autocast = cfg.bf16 and _bf16_supported(self.device)
+        if self.autocast and self.device.type == "cpu":
+            self.model.encoders.to(memory_format=torch.channels_last)
+        m = self.model
+        self.optim = torch.optim.Adam(
+            [
+                {"params": m.encoders.parameters(), "lr": cfg.lr * cfg.enc_lr_scale},
+                {"params": [*m.dynamics.parameters(), *m.reward.parameters(), *m.Qs.parameters()]},
+                {"params": m.discriminators.parameters(), "lr": cfg.disc_lr},
+            ],
+            lr=cfg.lr,
+        )
+        self.pi_optim = torch.optim.Adam(m.pi.parameters(), lr=cfg.lr, eps=1e-5)
+        self.bc_optim = torch.optim.Adam(
+            [*m.encoders.parameters(), *m.pi.parameters()], lr=cfg.bc_lr
+        )
+        self.scale = RunningScale(cfg.tau, self.device)
+        self.bc_model: WorldModel | None = None  # the frozen phase-1 policy
+        self._prev_mean: torch.Tensor | None = None
+        self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon)], device=self.device)
+
+    # ------------------------------------------------------------------ helpers
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        if not self.autocast:
+            return contextlib.nullcontext()
+        return torch.autocast(self.device.type, dtype=torch.bfloat16)
+
+    def _to_torch(self, obs: Mapping[str, np.ndarray], batch_dims: int) -> dict[str, torch.Tensor]:
+        out = {}
+        for key in self.obs_keys:
+            x = torch.as_tensor(np.asarray(obs[key]), device=self.device)
+            out[key] = x if batch_dims else x.unsqueeze(0)
+        return out
+
+    def freeze_bc_policy(self) -> None:
+        """Keep a frozen copy of the current encoder + policy: phase 2's BC actor."""
+        self.bc_model = copy.deepcopy(self.model).eval().requires_grad_(False)
+
+    # ------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(
+        self,
+        obs: Mapping[str, np.ndarray],
+        *,
+        t0: bool = False,
+        eval_mode: bool = False,
+        plan: bool = True,
+        use_bc: bool = False,
+    ) -> np.ndarray:
+        """One action for one observation: MPPI (``plan``), the policy prior, or the frozen
+        BC policy (``use_bc``). ``t0`` marks an episode's first step (no warm start)."""
+        model = self.bc_model if use_bc and self.bc_model is not None else self.model
+        model.eval()
+        with self._autocast():
+            z = model.encode(self._to_torch(obs, 0))
+            if use_bc or not plan:
+                action, _ = model.policy(z, deterministic=eval_mode or use_bc)
+                out = action[0]
+            else:
+                out = self._plan(z, t0=t0, eval_mode=eval_mode)
+        self.model.train()
+        return out.float().clamp(-1, 1).cpu().numpy()
+
+    def _estimate_value(self, z: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        value = torch.zeros(z.shape[0], 1, device=z.device)
+        discount = 1.0
+        for t in range(actions.shape[0]):
+            value = value + discount * self.model.reward_value(z, actions[t]).float()
+            z = self.model.next(z, actions[t])
+            discount *= self.discount
+        action, _ = self.model.policy(z)
+        return value + discount * self.model.Q_value(z, action).float()
+
+    def _plan(self, z: torch.Tensor, *, t0: bool, eval_mode: bool) -> torch.Tensor:
+        cfg, horizon, adim = self.cfg, self.cfg.horizon, self.action_dim
+        n_pi = cfg.num_pi_trajs
+        if n_pi > 0:
+            pi_actions = torch.empty(horizon, n_pi, adim, device=self.device)
+            zp = z.repeat(n_pi, 1)
+            for t in range(horizon - 1):
+                pi_actions[t], _ = self.model.policy(zp)
+                zp = self.model.next(zp, pi_actions[t])
+            pi_actions[-1], _ = self.model.policy(zp)
+        z = z.repeat(cfg.num_samples, 1)
+        mean = torch.zeros(horizon, adim, device=self.device)
+        std = torch.full((horizon, adim), cfg.max_std, device=self.device)
+        if not t0 and self._prev_mean is not None:
+            mean[:-1] = self._prev_mean[1:]
+        actions = torch.empty(horizon, cfg.num_samples, adim, device=self.device)
+        if n_pi > 0:
+            actions[:, :n_pi] = pi_actions
+        for _ in range(cfg.iterations):
+            noise = torch.randn(horizon, cfg.num_samples - n_pi, adim, device=self.device)
+            actions[:, n_pi:] = (mean.unsqueeze(1) + std.unsqueeze(1) * noise).clamp(-1, 1)
+            value = self._estimate_value(z, actions).nan_to_num(0.0)
+            elite_idx = torch.topk(value.squeeze(1), cfg.num_elites, dim=0).indices
+            elite_value, elite_actions = value[elite_idx], actions[:, elite_idx]
+            score = torch.exp(cfg.temperature * (elite_value - elite_value.max(0).values))
+            score = score / score.sum(0)
+            mean = (score.unsqueeze(0) * elite_actions).sum(1)
+            var = (score.unsqueeze(0) * (elite_actions - mean.unsqueeze(1)) ** 2).sum(1)
+            std = var.sqrt().clamp(cfg.min_std, cfg.max_std)
+        choice = torch.multinomial(score.squeeze(1), 1)
+        action = elite_actions[0, choice[0]]
+        if not eval_mode:
+            action = action + std[0] * torch.randn(adim, device=self.device)
+        self._prev_mean = mean
+        return action.clamp(-1, 1)
+
+    # ------------------------------------------------------------------ learning
+    def _batch(self, batch: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """Batch-first numpy slices -> time-major tensors on the device."""
+        out = {}
+        for key in (*self.obs_keys, "action", "reward", "stage_label"):
+            x = torch.as_tensor(np.asarray(batch[key]), device=self.device)
+            out[key] = x.transpose(0, 1).contiguous()
+        return out
+
+    def bc_update(self, batch: Mapping[str, np.ndarray]) -> dict[str, float]:
+        """One phase-1 step: ``-log pi(a | h(o))`` on demo transitions."""
+        data = self._batch(batch)
+        obs0 = {k: data[k][0] for k in self.obs_keys}
+        with self._autocast():
+            z = self.model.encode(obs0)
+        loss = -self.model.log_prob_of(z.float(), data["action"][0].float()).mean()
+        self.bc_optim.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(
+            [*self.model.encoders.parameters(), *self.model.pi.parameters()],
+            self.cfg.grad_clip_norm,
+        )
+        self.bc_optim.step()
+        return {"bc/loss": float(loss)}
+
+    def update(self, batch: Mapping[str, np.ndarray]) -> dict[str, float]:
+        """One world-model + policy step on a batch of ``horizon``-step slices."""
+        cfg, m = self.cfg, self.model
+        data = self._batch(batch)
+        horizon = data["action"].shape[0]
+        obs = {k: data[k] for k in self.obs_keys}
+        action, stage = data["action"].float(), data["reward"].float()
+        with self._autocast():
+            if cfg.learned_reward:
+                # the discriminators' loss trains the encoder on the reached states too
+                z_all = m.encode(obs)
+                z0, next_z = z_all[0], z_all[1:].detach()
+                disc_z = z_all[1:]
+            else:
+                z0 = m.encode({k: v[0] for k, v in obs.items()})
+                with torch.no_grad():
+                    next_z = m.encode({k: v[1:] for k, v in obs.items()})
+        metrics: dict[str, float] = {}
+        if cfg.learned_reward:
+            disc_z = disc_z.float()
+            disc_loss = m.discriminators.loss(disc_z, stage.long(), data["stage_label"].long())
+            with torch.no_grad():
+                logits = m.discriminators.logits(disc_z.detach(), stage.long())
+                target_reward = dense_reward(stage, logits, self.num_stages, cfg.beta)
+            metrics["train/disc_loss"] = float(disc_loss.detach())
+            metrics["train/learned_reward"] = float((target_reward - stage).abs().mean())
+        else:
+            disc_loss = torch.zeros((), device=self.device)
+            target_reward = stage
+        with torch.no_grad(), self._autocast():
+            next_action, _ = m.policy(next_z)
+            td_target = (
+                target_reward.unsqueeze(-1)
+                + self.discount * m.Q_value(next_z, next_action, target=True, reduce="min").float()
+            )
+        with self._autocast():
+            zs = [z0]
+            consistency = torch.zeros((), device=self.device)
+            z = z0
+            for t in range(horizon):
+                z = m.next(z, action[t])
+                consistency = consistency + self.rho[t] * F.mse_loss(z.float(), next_z[t].float())
+                zs.append(z)
+            z_seq = torch.stack(zs[:-1])
+            reward_logits = m.reward_logits(z_seq, action).float()
+            q_logits = m.Q(z_seq, action).float()
+        reward_loss = (soft_ce(reward_logits, target_reward.unsqueeze(-1), cfg.vmin, cfg.vmax)
+                       .squeeze(-1).mean(-1) * self.rho).sum()  # fmt: skip
+        value_loss = (
+            soft_ce(
+                q_logits, td_target.unsqueeze(0).expand(cfg.num_q, -1, -1, -1), cfg.vmin, cfg.vmax
+            )
+            .squeeze(-1)
+            .mean((0, -1))
+            * self.rho
+        ).sum()
+        total = (
+            cfg.consistency_coef * consistency
+            + cfg.reward_coef * reward_loss
+            + cfg.value_coef * value_loss
+        ) / horizon + disc_loss
+        self.optim.zero_grad(set_to_none=True)
+        total.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(
+            [p for g in self.optim.param_groups for p in g["params"]], cfg.grad_clip_norm
+        )
+        self.optim.step()
+        metrics.update(self._update_pi(torch.stack(zs).detach()))
+        m.soft_update_target()
+        metrics.update({
+            "train/consistency_loss": float(consistency / horizon),
+            "train/reward_loss": float(reward_loss / horizon),
+            "train/value_loss": float(value_loss / horizon),
+            "train/total_loss": float(total),
+            "train/grad_norm": float(grad_norm),
+        })  # fmt: skip
+        return metrics
+
+    def _update_pi(self, zs: torch.Tensor) -> dict[str, float]:
+        m, cfg = self.model, self.cfg
+        m.Qs.requires_grad_(False)
+        with self._autocast():
+            action, info = m.policy(zs)
+            q = m.Q_value(zs, action).float()
+        self.scale.update(q[0])
+        q = self.scale(q)
+        rho = torch.tensor([cfg.rho**t for t in range(zs.shape[0])], device=self.device)
+        loss = ((cfg.entropy_coef * info["log_prob"].float() - q).mean((1, 2)) * rho).mean()
+        self.pi_optim.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(m.pi.parameters(), cfg.grad_clip_norm)
+        self.pi_optim.step()
+        m.Qs.requires_grad_(True)
+        return {"train/pi_loss": float(loss.detach()), "train/pi_scale": float(self.scale.value)}
+
+    @torch.no_grad()
+    def learned_reward(self, obs: Mapping[str, np.ndarray], stage: np.ndarray) -> np.ndarray:
+        """The dense reward ``r + beta tanh(delta_r(h(o)))`` of a batch of observations
+        (for plots): ``obs`` values ``(T, ...)``, ``stage`` ``(T,)``."""
+        self.model.eval()
+        with self._autocast():
+            z = self.model.encode(self._to_torch(obs, 1)).float()
+        stage_t = torch.as_tensor(stage, device=self.device).long()
+        logits = self.model.discriminators.logits(z, stage_t)
+        self.model.train()
+        return dense_reward(stage_t.float(), logits, self.num_stages, self.cfg.beta).cpu().numpy()
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "model": self.model.state_dict(),
+            "bc_model": None if self.bc_model is None else self.bc_model.state_dict(),
+            "optim": self.optim.state_dict(),
+            "pi_optim": self.pi_optim.state_dict(),
+            "bc_optim": self.bc_optim.state_dict(),
+            "scale": self.scale.value.cpu(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.model.load_state_dict(state["model"])
+        if state.get("bc_model") is not None:
+            self.freeze_bc_policy()
+            assert self.bc_model is not None
+            self.bc_model.load_state_dict(state["bc_model"])
+        self.optim.load_state_dict(state["optim"])
+        self.pi_optim.load_state_dict(state["pi_optim"])
+        self.bc_optim.load_state_dict(state["bc_optim"])
+        self.scale.value = state["scale"].to(self.device)

@@ -1,0 +1,126 @@
+"""Episode replay buffers: the online replay and the demonstrations, one class for both.
+
+Episodes are kept whole (images uint8), labelled with their maximum stage labels when added,
+and sampled as fixed-length slices in the layout of :meth:`stagegym.demos.DemoDataset.sample`
+(batch first: obs keys ``(B, H + 1, ...)``, ``action`` ``(B, H, A)``, ``reward`` and
+``stage_label`` ``(B, H)``). Finished episodes can be written to a folder one file each
+(atomically), so an interrupted run resumes with every finished episode.
+
+Example:
+    >>> import numpy as np
+    >>> buf = EpisodeBuffer(capacity=1000, seed=0)
+    >>> buf.add({"obs": {"proprio": np.zeros((11, 2), np.float32)},
+    ...          "action": np.zeros((10, 1), np.float32), "reward": np.r_[np.zeros(9), 1.0]})
+    >>> batch = buf.sample(4, horizon=3)
+    >>> batch["proprio"].shape, batch["action"].shape, batch["stage_label"][0].tolist()
+    ((4, 4, 2), (4, 3, 1), [1.0, 1.0, 1.0])
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stagegym.reward import max_stage_labels
+
+__all__ = ["EpisodeBuffer"]
+
+
+class EpisodeBuffer:
+    """Whole episodes in memory, FIFO beyond ``capacity`` transitions."""
+
+    def __init__(self, capacity: int, seed: int | None = None, keys: Sequence[str] | None = None):
+        self.capacity = int(capacity)
+        self.keys = None if keys is None else list(keys)
+        self._episodes: list[dict[str, Any]] = []
+        self._steps = 0
+        self._rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return len(self._episodes)
+
+    @property
+    def num_steps(self) -> int:
+        return self._steps
+
+    def add(self, episode: Mapping[str, Any]) -> None:
+        """Add ``{"obs": {key: (T+1, ...)}, "action": (T, A), "reward": (T,)}``."""
+        obs = {
+            k: np.asarray(v)
+            for k, v in episode["obs"].items()
+            if self.keys is None or k in self.keys
+        }
+        action = np.asarray(episode["action"], np.float32)
+        reward = np.asarray(episode["reward"], np.float32)
+        steps = len(action)
+        if reward.shape != (steps,) or any(len(v) != steps + 1 for v in obs.values()):
+            raise ValueError(
+                f"episode arrays disagree: {steps} actions, rewards {reward.shape}, "
+                f"obs rows {[len(v) for v in obs.values()]} (expected T+1)"
+            )
+        item = {"obs": obs, "action": action, "reward": reward,
+                "stage_label": max_stage_labels(reward).astype(np.float32)}  # fmt: skip
+        self._episodes.append(item)
+        self._steps += steps
+        while self._steps > self.capacity and len(self._episodes) > 1:
+            self._steps -= len(self._episodes.pop(0)["action"])
+
+    def extend(self, episodes: Iterable[Mapping[str, Any]]) -> None:
+        for episode in episodes:
+            self.add(episode)
+
+    def sample(self, batch_size: int, horizon: int) -> dict[str, np.ndarray]:
+        """``batch_size`` slices of ``horizon`` steps, uniform over all valid slices."""
+        lengths = np.array([len(e["action"]) for e in self._episodes])
+        starts_per = np.maximum(lengths - horizon + 1, 0)
+        total = int(starts_per.sum())
+        if total == 0:
+            raise ValueError(f"no episode in the buffer has {horizon} steps")
+        flat = self._rng.integers(0, total, size=batch_size)
+        bounds = np.cumsum(starts_per)
+        which = np.searchsorted(bounds, flat, side="right")
+        starts = flat - (bounds[which] - starts_per[which])
+        first = self._episodes[0]
+        out: dict[str, np.ndarray] = {}
+        for key in first["obs"]:
+            out[key] = np.stack(
+                [
+                    self._episodes[e]["obs"][key][s : s + horizon + 1]
+                    for e, s in zip(which, starts, strict=True)
+                ]
+            )
+        for key in ("action", "reward", "stage_label"):
+            out[key] = np.stack(
+                [
+                    self._episodes[e][key][s : s + horizon]
+                    for e, s in zip(which, starts, strict=True)
+                ]
+            )
+        return out
+
+    # ------------------------------------------------------------------ persistence
+    @staticmethod
+    def save_episode(folder: str | Path, index: int, episode: Mapping[str, Any]) -> Path:
+        """Write one episode to ``folder/episode_<index>.npz`` atomically."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"episode_{index:06d}.npz"
+        tmp = folder / f".episode_{index:06d}.tmp.npz"
+        arrays = {f"obs/{k}": v for k, v in episode["obs"].items()}
+        np.savez_compressed(tmp, action=episode["action"], reward=episode["reward"], **arrays)
+        os.replace(tmp, path)
+        return path
+
+    @staticmethod
+    def load_episodes(folder: str | Path) -> list[dict[str, Any]]:
+        """Every episode written by :meth:`save_episode`, in order."""
+        episodes = []
+        for path in sorted(Path(folder).glob("episode_*.npz")):
+            with np.load(path) as data:
+                obs = {k[4:]: data[k] for k in data.files if k.startswith("obs/")}
+                episodes.append({"obs": obs, "action": data["action"], "reward": data["reward"]})
+        return episodes

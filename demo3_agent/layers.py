@@ -1,0 +1,204 @@
+"""Building blocks of the world model: SimNorm, normed MLPs, a vectorised Q ensemble and the
+pixel encoder.
+
+Example:
+    >>> import torch
+    >>> z = SimNorm(8)(torch.randn(2, 16))
+    >>> torch.allclose(z.view(2, 2, 8).sum(-1), torch.ones(2, 2))
+    True
+    >>> enc = conv_encoder(image_size=64, latent_dim=32, simnorm_dim=8)
+    >>> enc(torch.zeros(1, 3, 64, 64, dtype=torch.uint8)).shape
+    torch.Size([1, 32])
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+__all__ = [
+    "Ensemble",
+    "NormedLinear",
+    "PixelPreprocess",
+    "ShiftAug",
+    "SimNorm",
+    "conv_encoder",
+    "mlp",
+]
+
+
+class SimNorm(nn.Module):
+    """Simplicial normalisation: softmax over consecutive groups of ``dim`` features."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape
+        x = x.view(*shape[:-1], -1, self.dim)
+        return F.softmax(x, dim=-1).view(shape)
+
+    def extra_repr(self) -> str:
+        return f"dim={self.dim}"
+
+
+class NormedLinear(nn.Linear):
+    """``Linear -> (Dropout) -> LayerNorm -> activation``."""
+
+    def __init__(
+        self,
+        in_features: int,
+        out_features: int,
+        act: nn.Module | None = None,
+        dropout: float = 0.0,
+    ) -> None:
+        super().__init__(in_features, out_features)
+        self.ln = nn.LayerNorm(out_features)
+        self.act = act if act is not None else nn.Mish()
+        self.dropout = nn.Dropout(dropout) if dropout else None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = super().forward(x)
+        if self.dropout is not None:
+            x = self.dropout(x)
+        return self.act(self.ln(x))
+
+
+def mlp(
+    in_dim: int,
+    hidden: Sequence[int],
+    out_dim: int,
+    out_act: nn.Module | None = None,
+    dropout: float = 0.0,
+) -> nn.Sequential:
+    """Normed hidden layers (Mish) then an output layer (plain Linear unless ``out_act``)."""
+    dims = [in_dim, *hidden]
+    layers: list[nn.Module] = [
+        NormedLinear(dims[i], dims[i + 1], dropout=dropout * (i == 0)) for i in range(len(hidden))
+    ]
+    if out_act is None:
+        layers.append(nn.Linear(dims[-1], out_dim))
+    else:
+        layers.append(NormedLinear(dims[-1], out_dim, act=out_act))
+    return nn.Sequential(*layers)
+
+
+class _EnsembleLinear(nn.Module):
+    """``E`` independent linear layers applied in one batched matmul."""
+
+    def __init__(self, members: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        bound = 1 / math.sqrt(in_features)
+        self.weight = nn.Parameter(
+            torch.empty(members, in_features, out_features).uniform_(-bound, bound)
+        )
+        self.bias = nn.Parameter(torch.empty(members, 1, out_features).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # x: (E, B, in)
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class Ensemble(nn.Module):
+    """A vectorised ensemble of MLPs ``in -> hidden -> out`` (normed Mish hidden layers).
+
+    ``forward(x, members=None)`` returns ``(E, ..., out)``; ``members`` (a list of indices)
+    evaluates only those members, which is what planning and the policy loss need.
+    """
+
+    def __init__(
+        self, members: int, in_dim: int, hidden: Sequence[int], out_dim: int, dropout: float = 0.0
+    ) -> None:
+        super().__init__()
+        dims = [in_dim, *hidden, out_dim]
+        self.members = members
+        self.linears = nn.ModuleList(
+            _EnsembleLinear(members, dims[i], dims[i + 1]) for i in range(len(dims) - 1)
+        )
+        self.norms = nn.ModuleList(nn.LayerNorm(d) for d in hidden)
+        self.dropout = nn.Dropout(dropout) if dropout else None
+
+    def forward(self, x: torch.Tensor, members: Sequence[int] | None = None) -> torch.Tensor:
+        lead = x.shape[:-1]
+        h = x.reshape(1, -1, x.shape[-1])
+        count = self.members if members is None else len(members)
+        h = h.expand(count, -1, -1)
+        idx = None if members is None else torch.as_tensor(members, device=x.device)
+        for i, layer in enumerate(self.linears):
+            weight = layer.weight if idx is None else layer.weight[idx]
+            bias = layer.bias if idx is None else layer.bias[idx]
+            h = torch.baddbmm(bias, h, weight)
+            if i < len(self.norms):
+                if i == 0 and self.dropout is not None:
+                    h = self.dropout(h)
+                h = F.mish(self.norms[i](h))
+        return h.reshape(count, *lead, -1)
+
+
+class ShiftAug(nn.Module):
+    """Random shifts of up to ``pad`` pixels (replicate padding), in training mode only."""
+
+    def __init__(self, pad: int = 4) -> None:
+        super().__init__()
+        self.pad = pad
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.pad == 0:
+            return x
+        n, _, h, _ = x.shape  # square images
+        x = F.pad(x, (self.pad,) * 4, mode="replicate")
+        eps = 1.0 / (h + 2 * self.pad)
+        arange = torch.linspace(
+            -1.0 + eps, 1.0 - eps, h + 2 * self.pad, device=x.device, dtype=x.dtype
+        )[:h]
+        arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
+        base_grid = (
+            torch.cat([arange, arange.transpose(1, 0)], dim=2).unsqueeze(0).repeat(n, 1, 1, 1)
+        )
+        shift = torch.randint(0, 2 * self.pad + 1, (n, 1, 1, 2), device=x.device).to(x.dtype)
+        grid = base_grid + shift * (2.0 / (h + 2 * self.pad))
+        return F.grid_sample(x, grid, padding_mode="zeros", align_corners=False)
+
+
+class PixelPreprocess(nn.Module):
+    """uint8 ``[0, 255]`` -> float ``[-0.5, 0.5]``."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.float().div(255.0).sub(0.5)
+
+
+def _conv_out(size: int, kernel: int, stride: int) -> int:
+    return (size - kernel) // stride + 1
+
+
+def conv_encoder(
+    image_size: int, latent_dim: int, simnorm_dim: int, channels: int = 32, shift: int = 4
+) -> nn.Sequential:
+    """The pixel encoder for ``(B, 3, S, S)`` uint8 images.
+
+    Stride-2 convolutions (7x7, 5x5, then 3x3 while the map stays >= 4 px) and a final 3x3
+    stride-1 layer, then a linear projection to the latent with SimNorm: 4 conv layers at
+    64 px, 5 at 128 px (the paper's print-out), 6 at 224 px.
+    """
+    specs = [(7, 2), (5, 2)]
+    size = _conv_out(_conv_out(image_size, 7, 2), 5, 2)
+    while _conv_out(size, 3, 2) >= 4:
+        specs.append((3, 2))
+        size = _conv_out(size, 3, 2)
+    specs.append((3, 1))
+    size = _conv_out(size, 3, 1)
+    if size < 1:
+        raise ValueError(f"image_size {image_size} is too small for the pixel encoder")
+    layers: list[nn.Module] = [PixelPreprocess(), ShiftAug(shift)]
+    in_ch = 3
+    for i, (kernel, stride) in enumerate(specs):
+        layers.append(nn.Conv2d(in_ch, channels, kernel, stride))
+        if i < len(specs) - 1:
+            layers.append(nn.ReLU(inplace=True))
+        in_ch = channels
+    layers += [nn.Flatten(), nn.Linear(channels * size * size, latent_dim), SimNorm(simnorm_dim)]
+    return nn.Sequential(*layers)

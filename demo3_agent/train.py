@@ -1,0 +1,420 @@
+"""Train DEMO3 (or its ablations) on a StageGym task: ``python -m demo3_agent.train``.
+
+Phase 1 clones the demos (policy + encoder), evaluating in the env and keeping the best
+evaluation (early stopping). Phase 2 interacts: the frozen BC policy acts with probability
+``1 - alpha`` (``alpha = min(1, alpha0 * t)``), the planner otherwise; every update draws
+half its batch from the demos and trains the world model, the policy and the stage
+discriminators. Every finished episode is written to the run folder at once and the agent is
+checkpointed regularly, so a crashed run resumes (``--resume``) without losing an episode.
+
+Outputs in ``runs/<name>/``: ``config.json``, ``train.csv``/``eval.csv``/``bc.csv`` and
+TensorBoard logs, ``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``,
+``results.json`` and ``success.png`` (success rate vs interactions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import random
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+import stagegym
+from demo3_agent.agent import Demo3Agent
+from demo3_agent.buffer import EpisodeBuffer
+from demo3_agent.config import Demo3Config
+from demo3_agent.logger import Logger
+
+__all__ = ["evaluate", "main", "make_env", "train"]
+
+
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def make_env(cfg: Demo3Config, **overrides: Any) -> gym.Env:
+    """The task as the agent sees it (``obs="state"`` drops the cameras)."""
+    kwargs: dict[str, Any] = {}
+    if cfg.obs == "state":
+        kwargs.update(obs_mode="state", cameras=())
+    if cfg.image_size is not None and cfg.obs == "rgb":
+        kwargs["image_size"] = cfg.image_size
+    kwargs.update(overrides)
+    return gym.make(stagegym.get_spec(cfg.task).id, **kwargs)
+
+
+def agent_obs_shapes(env: gym.Env, cfg: Demo3Config) -> dict[str, tuple[int, ...]]:
+    """Observation keys the agent encodes: cameras + proprio (+ goal), or the state vector."""
+    spaces = env.observation_space.spaces
+    if cfg.obs == "state":
+        keys = ["state"] + (["goal"] if "goal" in spaces else [])
+    else:
+        keys = [k for k in spaces if k != "state"]
+    return {k: tuple(spaces[k].shape) for k in keys}
+
+
+def load_demos(cfg: Demo3Config, keys: list[str], image_size: int | None) -> list[dict[str, Any]]:
+    """The demos as buffer episodes, rendered at the agent's cameras / size if needed."""
+    from stagegym.demos import load
+
+    spec = stagegym.get_spec(cfg.task)
+    source = cfg.demos or spec.id
+    if cfg.obs == "state":
+        ds = load(source, obs_mode="state", cameras=[], progress=True)
+    else:
+        ds = load(source, image_size=image_size, progress=True)
+    count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
+    episodes = []
+    for i in range(min(count, len(ds))):
+        ep = ds[i]
+        missing = [k for k in keys if k not in ep.observations]
+        if missing:
+            raise KeyError(f"{ds.path}: demos lack observation keys {missing}")
+        episodes.append(
+            {
+                "obs": {k: ep.observations[k] for k in keys},
+                "action": ep.actions,
+                "reward": ep.rewards,
+            }
+        )
+    if not episodes:
+        raise ValueError(f"{ds.path}: no demonstrations to train on")
+    return episodes
+
+
+def evaluate(
+    agent: Demo3Agent,
+    env: gym.Env,
+    episodes: int,
+    seed: int,
+    *,
+    use_bc: bool = False,
+    video_path: Path | None = None,
+) -> dict[str, float]:
+    """Success rate, max stage and return over ``episodes`` seeded evaluation episodes."""
+    from stagegym.rollout import compose_frame
+
+    successes, stages, returns = [], [], []
+    frames: list[np.ndarray] = []
+    num_stages = env.unwrapped.num_stages
+    for episode in range(episodes):
+        obs, info = env.reset(seed=seed + episode)
+        done, total, t = False, 0.0, 0
+        record = video_path is not None and episode == 0 and any(k.startswith("rgb_") for k in obs)
+        while not done:
+            if record:
+                frames.append(compose_frame(obs, info["stage"], num_stages))
+            action = agent.act(obs, t0=t == 0, eval_mode=True, use_bc=use_bc)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += reward
+            t += 1
+            done = terminated or truncated
+        successes.append(info["success"])
+        stages.append(info["max_stage"])
+        returns.append(total)
+    if frames and video_path is not None:
+        import imageio.v2 as imageio
+
+        video_path.parent.mkdir(parents=True, exist_ok=True)
+        imageio.mimwrite(video_path, frames, fps=20, macro_block_size=1)
+    return {
+        "success_rate": float(np.mean(successes)),
+        "max_stage": float(np.mean(stages)),
+        "return": float(np.mean(returns)),
+    }
+
+
+def _atomic_torch_save(obj: Any, path: Path) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    for i, ep in enumerate(episodes):
+        obs = {k: v[1:] for k, v in ep["obs"].items()}  # the states each reward was earned in
+        dense = agent.learned_reward(obs, ep["reward"])
+        label = ep.get("label", f"episode {i}")
+        ax.plot(dense, label=label)
+    ax.set_xlabel("step")
+    ax.set_ylabel("stage reward + learned term")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_success(curve: list[dict[str, float]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    steps = [c["step"] for c in curve]
+    ax.plot(steps, [c["success_rate"] for c in curve], marker="o")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("interactions")
+    ax.set_ylabel("success rate")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _mix(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([a[k], b[k]]) for k in a}
+
+
+def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Run both phases; returns the results summary (also written to ``results.json``)."""
+    run_dir = Path(cfg.run_dir) / cfg.name
+    ckpt_path = run_dir / "checkpoint.pt"
+    earlier = ckpt_path.exists() or (run_dir / "episodes").exists()
+    if earlier and not resume:
+        raise FileExistsError(
+            f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
+        )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    _seed_everything(cfg.seed)
+
+    env, eval_env = make_env(cfg), make_env(cfg)
+    spec = stagegym.get_spec(cfg.task)
+    shapes = agent_obs_shapes(env, cfg)
+    keys = list(shapes)
+    image_size = next((s[0] for k, s in shapes.items() if k.startswith("rgb_")), None)
+    agent = Demo3Agent(cfg, shapes, env.action_space.shape[0], spec.num_stages)
+    logger = Logger(run_dir)
+
+    uses_demos = cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward
+    demo_buffer = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=keys)
+    replay = EpisodeBuffer(cfg.buffer_size, seed=cfg.seed + 2, keys=keys)
+    if uses_demos:
+        demo_episodes = load_demos(cfg, keys, image_size)
+        demo_buffer.extend(demo_episodes)
+        if not cfg.demo_oversampling:  # demos enter the replay once, sampled uniformly
+            replay.extend(demo_episodes)
+    else:
+        demo_episodes = []
+
+    state: dict[str, Any] = {"phase1_done": not cfg.pretrain, "step": 0, "episode": 0,
+                             "curve": [], "bc_best": None}  # fmt: skip
+    if resume and ckpt_path.exists():
+        ckpt = torch.load(ckpt_path, map_location=agent.device, weights_only=False)
+        agent.load_state_dict(ckpt["agent"])
+        state.update(ckpt["state"])
+    episodes_dir = run_dir / "episodes"
+    finished = EpisodeBuffer.load_episodes(episodes_dir) if resume else []
+    if finished:  # every finished episode survives a crash, even those after the checkpoint
+        replay.extend(finished)
+        state["episode"] = len(finished)
+        state["step"] = sum(len(e["action"]) for e in finished)
+    eval_seed = 10**6 + cfg.seed * 1000
+
+    # ---------------------------------------------------------------- phase 1: BC
+    if not state["phase1_done"]:
+        best, best_state, stale = -1.0, None, 0
+        bar = tqdm(range(1, cfg.bc_steps + 1), desc="phase 1: BC", disable=not progress)
+        for step in bar:
+            metrics = agent.bc_update(demo_buffer.sample(cfg.batch_size, 1))
+            if step % 100 == 0:
+                logger.log(step, metrics)
+                bar.set_postfix(loss=f"{metrics['bc/loss']:.3f}")
+            if step % cfg.bc_eval_every == 0 or step == cfg.bc_steps:
+                result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, use_bc=False)
+                logger.log(step, {f"bc/eval_{k}": v for k, v in result.items()})
+                score = result["success_rate"] + 1e-3 * result["max_stage"]
+                if score > best:
+                    best, stale = score, 0
+                    best_state = {
+                        k: v.detach().clone() for k, v in agent.model.state_dict().items()
+                    }
+                else:
+                    stale += 1
+                bar.set_postfix(loss=f"{metrics['bc/loss']:.3f}", success=result["success_rate"])
+                if stale >= cfg.bc_patience:
+                    break
+        if best_state is not None:
+            agent.model.load_state_dict(best_state)
+        agent.freeze_bc_policy()
+        state["phase1_done"], state["bc_best"] = True, best
+        _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
+
+    # ---------------------------------------------------------------- phase 2
+    seed_steps = cfg.seed_steps or (0 if cfg.pretrain else 5 * spec.horizon)
+    rng = np.random.default_rng(cfg.seed + 3)
+    last_ckpt, next_eval = state["step"], (state["step"] // cfg.eval_every + 1) * cfg.eval_every
+    bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
+               disable=not progress)  # fmt: skip
+    started = time.time()
+    updates_owed = 0.0
+    metrics: dict[str, float] = {}
+    while state["step"] < cfg.steps:
+        obs, info = env.reset(seed=cfg.seed * 100_000 + state["episode"])
+        episode = {"obs": {k: [obs[k]] for k in keys}, "action": [], "reward": []}
+        done, t = False, 0
+        while not done:
+            step = state["step"]
+            alpha = min(1.0, cfg.alpha0 * step)
+            if step < seed_steps:
+                action = env.action_space.sample()
+            elif agent.bc_model is not None and rng.random() >= alpha:
+                action = agent.act(obs, use_bc=True)
+            else:
+                action = agent.act(obs, t0=t == 0)
+            obs, _, terminated, truncated, info = env.step(action)
+            for k in keys:
+                episode["obs"][k].append(obs[k])
+            episode["action"].append(np.asarray(action, np.float32))
+            episode["reward"].append(float(info["stage"]))
+            done = terminated or truncated
+            state["step"] += 1
+            t += 1
+            bar.update(1)
+            can_sample = len(replay) > 0 or (cfg.demo_oversampling and len(demo_buffer) > 0)
+            if state["step"] >= seed_steps and can_sample:
+                updates_owed += cfg.utd
+                while updates_owed >= 1:
+                    updates_owed -= 1
+                    metrics = agent.update(_sample_batch(cfg, replay, demo_buffer))
+                if state["step"] % 100 == 0 and metrics:
+                    logger.log(state["step"], {**metrics, "train/alpha": alpha})
+        finished_episode = {
+            "obs": {k: np.stack(v) for k, v in episode["obs"].items()},
+            "action": np.stack(episode["action"]),
+            "reward": np.asarray(episode["reward"], np.float32),
+        }
+        EpisodeBuffer.save_episode(episodes_dir, state["episode"], finished_episode)
+        replay.add(finished_episode)
+        state["episode"] += 1
+        episode_metrics = {
+            "train/episode_success": float(info["success"]),
+            "train/episode_max_stage": float(info["max_stage"]),
+        }
+        logger.log(state["step"], episode_metrics)
+        bar.set_postfix(success=info["success"], stage=info["max_stage"])
+        if state["step"] >= next_eval or state["step"] >= cfg.steps:
+            next_eval += cfg.eval_every
+            video = run_dir / "videos" / f"eval_{state['step']}.mp4" if cfg.save_video else None
+            result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, video_path=video)
+            result["step"] = state["step"]
+            state["curve"].append(result)
+            logger.log(state["step"], {f"eval/{k}": v for k, v in result.items() if k != "step"})
+            if cfg.learned_reward and demo_episodes:
+                plot_eps = [dict(demo_episodes[0], label="demo (success)"),
+                            dict(finished_episode, label="latest rollout")]  # fmt: skip
+                _plot_learned_reward(
+                    agent, plot_eps, run_dir / f"learned_reward_{state['step']}.png"
+                )
+        if state["step"] - last_ckpt >= cfg.checkpoint_every or state["step"] >= cfg.steps:
+            _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
+            last_ckpt = state["step"]
+    bar.close()
+    hours_per_100k = (time.time() - started) / 3600 / max(cfg.steps, 1) * 100_000
+    results = {
+        "task": spec.id,
+        "mode": cfg.mode,
+        "seed": cfg.seed,
+        "steps": state["step"],
+        "final": state["curve"][-1] if state["curve"] else None,
+        "curve": state["curve"],
+        "bc_best": state["bc_best"],
+        "hours_per_100k": hours_per_100k,
+    }
+    (run_dir / "results.json").write_text(json.dumps(results, indent=2))
+    if state["curve"]:
+        _plot_success(state["curve"], run_dir / "success.png", f"{spec.name} ({cfg.mode})")
+    logger.close()
+    env.close()
+    eval_env.close()
+    return results
+
+
+def _sample_batch(
+    cfg: Demo3Config, replay: EpisodeBuffer, demos: EpisodeBuffer
+) -> dict[str, np.ndarray]:
+    if not cfg.demo_oversampling or len(demos) == 0:
+        return replay.sample(cfg.batch_size, cfg.horizon)
+    if len(replay) == 0:
+        return demos.sample(cfg.batch_size, cfg.horizon)
+    n_demo = round(cfg.batch_size * cfg.demo_ratio)
+    return _mix(
+        demos.sample(n_demo, cfg.horizon), replay.sample(cfg.batch_size - n_demo, cfg.horizon)
+    )
+
+
+def _parse_value(field: dataclasses.Field, text: str) -> Any:
+    kind = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", "")
+    if "bool" in kind:
+        if text.lower() in ("1", "true", "yes", "on"):
+            return True
+        if text.lower() in ("0", "false", "no", "off"):
+            return False
+        raise argparse.ArgumentTypeError(f"{field.name}: expected a boolean, got {text!r}")
+    if text.lower() == "none" and "None" in kind:
+        return None
+    if kind.startswith("int"):
+        return int(float(text))
+    if kind.startswith("float"):
+        return float(text)
+    return text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m demo3_agent.train", description=__doc__.splitlines()[0]
+    )
+    for field in dataclasses.fields(Demo3Config):
+        if field.name == "extra":
+            continue
+        flag = "--" + field.name.replace("_", "-")
+        parser.add_argument(flag, dest=field.name, default=None, metavar=field.name.upper(),
+                            help=f"(default: {field.default!r})")  # fmt: skip
+    parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    fields = {f.name: f for f in dataclasses.fields(Demo3Config)}
+    values = {
+        name: _parse_value(fields[name], raw)
+        for name, raw in vars(args).items()
+        if name in fields and raw is not None
+    }
+    cfg = Demo3Config(**values)
+    results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    final = results["final"] or {}
+    run_dir = Path(cfg.run_dir) / cfg.name
+    print(
+        f"{results['task']} {cfg.mode} seed {cfg.seed}: {results['steps']} steps, final success "
+        f"rate {final.get('success_rate', float('nan')):.2f}, max stage "
+        f"{final.get('max_stage', float('nan')):.2f}; results in {run_dir}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,157 @@
+"""The TD-MPC2 world model with DEMO3's stage discriminators.
+
+One encoder per observation key (conv for ``rgb_*``, MLP for vectors), their SimNorm
+embeddings averaged into the latent ``z``; latent dynamics; a two-hot reward head; a Q
+ensemble with a polyak-averaged target copy; a squashed-Gaussian policy prior; and
+:class:`stagegym.reward.StageDiscriminators` on ``z``.
+
+Example:
+    >>> import torch
+    >>> from gymnasium import spaces
+    >>> from demo3_agent.config import Demo3Config
+    >>> cfg = Demo3Config(task="StageGym/ToyPickPlace-v0", model_size="1M", num_q=2)
+    >>> obs_space = {"rgb_top": (64, 64, 3), "proprio": (5,)}
+    >>> wm = WorldModel(cfg, obs_space, action_dim=3, num_stages=2)
+    >>> obs = {"rgb_top": torch.zeros(4, 64, 64, 3, dtype=torch.uint8),
+    ...        "proprio": torch.zeros(4, 5)}
+    >>> z = wm.encode(obs)
+    >>> z.shape, wm.next(z, torch.zeros(4, 3)).shape, wm.Q(z, torch.zeros(4, 3)).shape
+    (torch.Size([4, 128]), torch.Size([4, 128]), torch.Size([2, 4, 101]))
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+
+import torch
+from torch import nn
+
+from demo3_agent.config import Demo3Config
+from demo3_agent.layers import Ensemble, SimNorm, conv_encoder, mlp
+from demo3_agent.math import gaussian_logprob, log_std, squash, two_hot_inv
+from stagegym.reward import StageDiscriminators
+
+__all__ = ["WorldModel"]
+
+
+class WorldModel(nn.Module):
+    """Encoders, dynamics, reward, Q ensemble (+ target), policy prior, discriminators.
+
+    ``obs_shapes`` maps each observation key the agent uses to its shape (HWC for images).
+    """
+
+    def __init__(
+        self,
+        cfg: Demo3Config,
+        obs_shapes: Mapping[str, Sequence[int]],
+        action_dim: int,
+        num_stages: int,
+    ) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.action_dim = action_dim
+        self.num_stages = num_stages
+        encoders = {}
+        for key, shape in obs_shapes.items():
+            if key.startswith("rgb_"):
+                if shape[0] != shape[1]:
+                    raise ValueError(f"{key}: square images expected, got {tuple(shape)}")
+                encoders[key] = conv_encoder(
+                    shape[0], cfg.latent_dim, cfg.simnorm_dim, channels=cfg.num_channels
+                )
+            else:
+                encoders[key] = mlp(
+                    int(shape[0]), [cfg.enc_dim], cfg.latent_dim, out_act=SimNorm(cfg.simnorm_dim)
+                )
+        self.encoders = nn.ModuleDict(encoders)
+        za = cfg.latent_dim + action_dim
+        hidden = [cfg.mlp_dim, cfg.mlp_dim]
+        self.dynamics = mlp(za, hidden, cfg.latent_dim, out_act=SimNorm(cfg.simnorm_dim))
+        self.reward = mlp(za, hidden, cfg.num_bins)
+        self.pi = mlp(cfg.latent_dim, hidden, 2 * action_dim)
+        self.Qs = Ensemble(cfg.num_q, za, hidden, cfg.num_bins, dropout=cfg.dropout)
+        self.target_Qs = copy.deepcopy(self.Qs).requires_grad_(False)
+        self.discriminators = StageDiscriminators(
+            cfg.latent_dim, num_stages, hidden_dim=cfg.disc_dim
+        )
+        # TD-MPC2 initialises the last layers of reward and Q to zero: value 0 at start
+        for head in (self.reward[-1],):
+            nn.init.zeros_(head.weight)
+            nn.init.zeros_(head.bias)
+        nn.init.zeros_(self.Qs.linears[-1].weight)
+        nn.init.zeros_(self.Qs.linears[-1].bias)
+        self.target_Qs.load_state_dict(self.Qs.state_dict())
+
+    # -------------------------------------------------------------- encoding and model
+    def encode(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """Latent of a batch of observations (images ``(..., H, W, 3)`` uint8)."""
+        embeddings = []
+        for key, encoder in self.encoders.items():
+            x = obs[key]
+            if key.startswith("rgb_"):
+                lead = x.shape[:-3]
+                x = x.reshape(-1, *x.shape[-3:]).permute(0, 3, 1, 2)
+                if self.cfg.bf16 and x.device.type == "cpu":
+                    x = x.contiguous(memory_format=torch.channels_last)
+                embeddings.append(encoder(x).reshape(*lead, -1))
+            else:
+                embeddings.append(encoder(x.float()))
+        return torch.stack(embeddings).mean(0)
+
+    def next(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        return self.dynamics(torch.cat([z, a], -1))
+
+    def reward_logits(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        return self.reward(torch.cat([z, a], -1))
+
+    def reward_value(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        return two_hot_inv(self.reward_logits(z, a), self.cfg.vmin, self.cfg.vmax)
+
+    def Q(
+        self,
+        z: torch.Tensor,
+        a: torch.Tensor,
+        members: Sequence[int] | None = None,
+        target: bool = False,
+    ) -> torch.Tensor:
+        """Q logits ``(E, ..., num_bins)`` of the chosen members (all by default)."""
+        net = self.target_Qs if target else self.Qs
+        return net(torch.cat([z, a], -1), members)
+
+    def Q_value(
+        self, z: torch.Tensor, a: torch.Tensor, *, target: bool = False, reduce: str = "avg"
+    ) -> torch.Tensor:
+        """Scalar Q ``(..., 1)`` from two random ensemble members (``avg`` or ``min``), as
+        TD-MPC2 does: only the two chosen heads are evaluated."""
+        members = torch.randperm(self.cfg.num_q)[:2].tolist()
+        values = two_hot_inv(self.Q(z, a, members, target=target), self.cfg.vmin, self.cfg.vmax)
+        return values.min(0).values if reduce == "min" else values.mean(0)
+
+    def policy(
+        self, z: torch.Tensor, *, deterministic: bool = False
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """A squashed-Gaussian action and its log-probability / entropy terms."""
+        mu, raw_log_std = self.pi(z).chunk(2, -1)
+        log_sigma = log_std(raw_log_std, self.cfg.log_std_min, self.cfg.log_std_max)
+        eps = torch.randn_like(mu)
+        pre = mu if deterministic else mu + eps * log_sigma.exp()
+        log_prob = gaussian_logprob(eps, log_sigma)
+        mean, action, log_prob = squash(mu, pre, log_prob)
+        return (mean if deterministic else action), {"log_prob": log_prob, "mean": mean}
+
+    def log_prob_of(self, z: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``log pi(action | z)`` of a given (demo) action in ``(-1, 1)``: the BC loss."""
+        mu, raw_log_std = self.pi(z).chunk(2, -1)
+        log_sigma = log_std(raw_log_std, self.cfg.log_std_min, self.cfg.log_std_max)
+        clipped = action.clamp(-0.999, 0.999)
+        pre = torch.atanh(clipped)
+        eps = (pre - mu) / log_sigma.exp()
+        log_prob = gaussian_logprob(eps, log_sigma)
+        return log_prob - torch.log(1 - clipped.pow(2) + 1e-6).sum(-1, keepdim=True)
+
+    @torch.no_grad()
+    def soft_update_target(self) -> None:
+        tau = self.cfg.tau
+        for p, tp in zip(self.Qs.parameters(), self.target_Qs.parameters(), strict=True):
+            tp.lerp_(p, tau)
