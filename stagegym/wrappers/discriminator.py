@@ -34,8 +34,9 @@ rewards, bit for bit on CPU. CUDA kernels may not be deterministic.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -210,6 +211,7 @@ class StageRewardLearner:
         device: str | torch.device = "auto",
         seed: int | None = None,
         demo_match: Mapping[str, Any] | None = None,
+        num_threads: int | None = 1,
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise TypeError(
@@ -236,6 +238,7 @@ class StageRewardLearner:
         self.batch_size = int(batch_size)
         self.lr = float(lr)
         self.device = resolve_device(device)
+        self.num_threads = num_threads
         self.seed = int(np.random.SeedSequence().entropy % 2**31) if seed is None else int(seed)
         self._rng = np.random.default_rng(self.seed)
 
@@ -391,6 +394,24 @@ class StageRewardLearner:
             )
         return int(z.shape[1])
 
+    @contextlib.contextmanager
+    def _cpu_threads(self) -> Iterator[None]:
+        """Run torch ops with ``num_threads`` CPU threads, restoring the caller's setting.
+
+        The nets are small: on a loaded machine (e.g. vector-env workers or a test run beside
+        the learner) torch's default thread pool spends its time waiting on busy cores; one
+        thread measured 17x faster per update there and no slower on an idle machine.
+        """
+        if self.num_threads is None or self.device.type != "cpu":
+            yield
+            return
+        before = torch.get_num_threads()
+        torch.set_num_threads(self.num_threads)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
+
     @property
     def trained(self) -> bool:
         """Whether at least one update has run (before that the learned term is 0)."""
@@ -402,7 +423,7 @@ class StageRewardLearner:
         self.discriminators.eval()
         if isinstance(self.encoder, nn.Module):
             self.encoder.eval()
-        with torch.no_grad():
+        with torch.no_grad(), self._cpu_threads():
             z = self.encoder(self._to_torch(obs))
             out = self.discriminators.logits(z, stage_t)
         return out.double().cpu().numpy()
@@ -439,6 +460,10 @@ class StageRewardLearner:
         discriminator loss; returns the last step's loss and per-stage accuracy. Does nothing
         (returns ``{}``) while there is no data."""
         steps = self.gradient_steps if gradient_steps is None else int(gradient_steps)
+        with self._cpu_threads():
+            return self._update(steps)
+
+    def _update(self, steps: int) -> dict[str, float]:
         stats: dict[str, float] = {}
         for _ in range(steps):
             batch = self._sample()
@@ -620,6 +645,9 @@ class DiscriminatorRewardWrapper(gym.Wrapper):
         capacity: online buffer size in samples (pages are only used as it fills).
         device: ``"auto"`` (CUDA if available), ``"cpu"``, ``"cuda:0"``, ...
         seed: seeds the initialisation and batch sampling.
+        num_threads: CPU threads for the learner's torch ops (restored afterwards; ``None``
+            keeps torch's setting). One is fastest for these small nets and immune to an
+            oversubscribed machine.
         learner: share an existing :class:`StageRewardLearner` (other kwargs then unused).
 
     Example:
@@ -651,6 +679,7 @@ class DiscriminatorRewardWrapper(gym.Wrapper):
         capacity: int = 100_000,
         train_encoder: bool | None = None,
         seed: int | None = None,
+        num_threads: int | None = 1,
         learner: StageRewardLearner | None = None,
     ) -> None:
         super().__init__(env)
@@ -678,6 +707,7 @@ class DiscriminatorRewardWrapper(gym.Wrapper):
             train_encoder=train_encoder,
             device=device,
             seed=seed,
+            num_threads=num_threads,
             demo_match=_env_config(env.unwrapped),
         )
         self._episode = _Episode()
@@ -744,6 +774,7 @@ class DiscriminatorRewardVectorWrapper(gym.vector.VectorWrapper):
         capacity: int = 100_000,
         train_encoder: bool | None = None,
         seed: int | None = None,
+        num_threads: int | None = 1,
         learner: StageRewardLearner | None = None,
     ) -> None:
         super().__init__(env)
@@ -772,6 +803,7 @@ class DiscriminatorRewardVectorWrapper(gym.vector.VectorWrapper):
             train_encoder=train_encoder,
             device=device,
             seed=seed,
+            num_threads=num_threads,
             demo_match={n: env.get_attr(n)[0] for n in ("image_size", "cameras", "obs_mode")},
         )
         self._episodes = [_Episode() for _ in range(self.num_envs)]

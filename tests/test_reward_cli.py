@@ -1,0 +1,24 @@
+"""``stagegym reward plot`` writes a PNG of the learned reward along rollouts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from stagegym.cli import main
+
+
+def test_reward_plot_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "toy.png"
+    argv = ["reward", "plot", "ToyPickPlace", "--out", str(out), "--quiet"]
+    argv += ["--train-episodes", "4", "--updates", "20", "--successes", "1", "--failures", "1"]
+    assert main(argv) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    printed = capsys.readouterr().out
+    assert "success: 1 rollouts" in printed and f"wrote {out}" in printed
+
+
+def test_reward_plot_names_an_unknown_task() -> None:
+    with pytest.raises(LookupError, match="Did you mean 'StageGym/ToyPickPlace-v0'"):
+        main(["reward", "plot", "ToyPickPlaec", "--quiet"])
