@@ -137,6 +137,7 @@ class DemoDataset:
     ) -> None:
         self.path = Path(path)
         self._file: Any = None
+        self._handles: dict[tuple[int, str], Any] = {}
         self._rng = np.random.default_rng(seed)
         f = self._open()
         try:
@@ -170,6 +171,7 @@ class DemoDataset:
 
     def close(self) -> None:
         """Close the file handle (it reopens on next use)."""
+        self._handles = {}
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -183,12 +185,26 @@ class DemoDataset:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_file"] = None  # h5py handles cannot be pickled; reopened on use
+        state["_handles"] = {}
         return state
 
     def __del__(self) -> None:
         # interpreter shutdown may already have torn h5py down
         with contextlib.suppress(Exception):
             self.close()
+
+    def _dataset(self, index: int, key: str) -> Any:
+        """The h5py dataset of ``obs/key`` of episode ``index`` (handles cached: looking a
+        path up in HDF5 costs as much as reading a small image)."""
+        handle = self._handles.get((index, key))
+        if handle is None:
+            name = f"{self._meta[index]['name']}/obs/{key}"
+            try:
+                handle = self._open()["data"][name]
+            except KeyError as exc:
+                raise DemoFormatError(f"{self.path}: missing dataset data/{name}") from exc
+            self._handles[(index, key)] = handle
+        return handle
 
     def _read(self, name: str, sel: Any = ()) -> np.ndarray:
         try:
@@ -347,7 +363,13 @@ class DemoDataset:
             return self._images[index][key][sel]
         if not is_image_key(key):
             return self._lowdim_arrays()[index][f"obs/{key}"][sel]
-        return self._read(f"{self._meta[index]['name']}/obs/{key}", sel)
+        try:
+            return np.asarray(self._dataset(index, key)[sel])
+        except OSError as exc:  # h5py raises OSError for unreadable (corrupt) chunks
+            name = f"{self._meta[index]['name']}/obs/{key}"
+            raise DemoFormatError(
+                f"{self.path}: data/{name} cannot be read, the file is corrupt ({exc})"
+            ) from exc
 
     def _lowdim_arrays(self) -> list[dict[str, np.ndarray]]:
         if self._lowdim is None:
@@ -415,11 +437,7 @@ class DemoDataset:
         lowdim = self._lowdim_arrays()
         out: dict[str, Any] = {}
         for key in keys:
-            rows = [
-                self._obs(int(e), key, slice(int(s), int(s) + horizon + 1))
-                for e, s in zip(episodes, starts, strict=True)
-            ]
-            arr = np.stack(rows)
+            arr = self._gather(key, episodes, starts, horizon + 1)
             if channels_first and is_image_key(key):
                 arr = np.moveaxis(arr, -1, -3)
             out[key] = np.ascontiguousarray(arr)
@@ -437,6 +455,35 @@ class DemoDataset:
             import torch
 
             out = {k: torch.from_numpy(v).to(device) for k, v in out.items()}
+        return out
+
+    def _gather(
+        self, key: str, episodes: np.ndarray, starts: np.ndarray, length: int
+    ) -> np.ndarray:
+        """Rows ``start .. start + length`` of ``key`` for every (episode, start) pair."""
+        first = self._obs(int(episodes[0]), key, slice(0, 1))
+        out = np.empty((len(episodes), length, *first.shape[1:]), dtype=first.dtype)
+        lazy_images = is_image_key(key) and self._images is None
+        for episode in np.unique(episodes):
+            where = np.flatnonzero(episodes == episode)
+            if not lazy_images:
+                block = self._obs(int(episode), key)
+                for i in where:
+                    out[i] = block[int(starts[i]) : int(starts[i]) + length]
+                continue
+            # Read each run of overlapping slices once: h5py's per-call cost exceeds the
+            # cost of decompressing a frame, and slices of one episode often overlap.
+            order = where[np.argsort(starts[where])]
+            run: list[int] = []
+            for i in [*order.tolist(), -1]:
+                if run and (i < 0 or int(starts[i]) > int(starts[run[-1]]) + length):
+                    lo, hi = int(starts[run[0]]), int(starts[run[-1]]) + length
+                    block = self._obs(int(episode), key, slice(lo, hi))
+                    for j in run:
+                        out[j] = block[int(starts[j]) - lo : int(starts[j]) - lo + length]
+                    run = []
+                if i >= 0:
+                    run.append(i)
         return out
 
     # ------------------------------------------------------------------ validation
