@@ -81,11 +81,10 @@ class _Buffer:
     ``np.zeros`` maps pages lazily, so a large capacity costs memory only once it fills.
     """
 
-    def __init__(self, observation_space: spaces.Dict, keys: Sequence[str], capacity: int):
+    def __init__(self, layout: Mapping[str, tuple[tuple[int, ...], np.dtype]], capacity: int):
         self.capacity = int(capacity)
         self.obs = {
-            k: np.zeros((self.capacity, *observation_space[k].shape), observation_space[k].dtype)
-            for k in keys
+            k: np.zeros((self.capacity, *shape), dtype) for k, (shape, dtype) in layout.items()
         }
         self.stage = np.zeros(self.capacity, np.int16)
         self.label = np.zeros(self.capacity, np.int16)
@@ -275,7 +274,14 @@ class StageRewardLearner:
             params += [p for p in self.encoder.parameters() if p.requires_grad]
         self.optimizer = torch.optim.Adam(params, lr=self.lr)
 
-        self.online = _Buffer(observation_space, self.keys, capacity)
+        # what the buffers hold per key: the encoder may store images downsampled
+        stored = getattr(self.encoder, "stored_shape", lambda key, shape: tuple(shape))
+        self._layout = {
+            k: (stored(k, observation_space[k].shape), np.dtype(observation_space[k].dtype))
+            for k in self.keys
+        }
+        self._preprocess = getattr(self.encoder, "preprocess", None)
+        self.online = _Buffer(self._layout, capacity)
         self.demos: _Buffer | None = None
         self.num_updates = 0
         self.env_steps = 0
@@ -320,7 +326,7 @@ class StageRewardLearner:
             )
         where = "demo episode" if demo else "episode"
         self._check_obs(observations, len(stages), where)
-        obs = {k: np.asarray(observations[k]) for k in self.keys}
+        obs = self._prep({k: np.asarray(observations[k]) for k in self.keys})
         labels = max_stage_labels(stages)
         if isinstance(self.encoder, StageEncoder):
             self.encoder.update_normalizer(obs)
@@ -360,13 +366,16 @@ class StageRewardLearner:
     def _grown(self, buffer: _Buffer | None, capacity: int) -> _Buffer:
         """A copy of ``buffer`` with room for ``capacity`` samples (demo buffers grow, and
         doubling keeps adding many episodes linear)."""
-        new = _Buffer(self.observation_space, self.keys, capacity)
+        new = _Buffer(self._layout, capacity)
         if buffer is not None and buffer.size:
             n = buffer.size
             new.add({k: v[:n] for k, v in buffer.obs.items()}, buffer.stage[:n], buffer.label[:n])
         return new
 
     # ------------------------------------------------------------------ model
+    def _prep(self, obs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return dict(obs) if self._preprocess is None else self._preprocess(obs)
+
     def _to_torch(self, obs: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
         return {k: torch.as_tensor(np.asarray(obs[k])).to(self.device) for k in self.keys}
 
@@ -424,7 +433,7 @@ class StageRewardLearner:
         if isinstance(self.encoder, nn.Module):
             self.encoder.eval()
         with torch.no_grad(), self._cpu_threads():
-            z = self.encoder(self._to_torch(obs))
+            z = self.encoder(self._to_torch(self._prep(obs)))
             out = self.discriminators.logits(z, stage_t)
         return out.double().cpu().numpy()
 
@@ -564,7 +573,7 @@ class StageRewardLearner:
         if state.get("online") is not None:
             self.online.load_state(state["online"])
         if state.get("demos") is not None:
-            self.demos = _Buffer(self.observation_space, self.keys, len(state["demos"]["stage"]))
+            self.demos = _Buffer(self._layout, len(state["demos"]["stage"]))
             self.demos.load_state(state["demos"])
 
     def save(self, path: str | os.PathLike, *, buffers: bool = False) -> Path:

@@ -82,11 +82,13 @@ class _RunningNorm(nn.Module):
 class StageEncoder(nn.Module):
     """Conv net per ``rgb_*`` key + MLP on the vector keys -> one feature vector.
 
-    Images (``uint8`` HWC, batched) are scaled to ``[-0.5, 0.5]``, area-downsampled to at
-    most ``image_resize`` pixels (so 224 px Meta-World frames cost what 64 px ones do), then
-    go through three stride-2 3x3 convs and a linear layer. Vector keys are concatenated,
-    standardised with running statistics (:meth:`update_normalizer`, fed by the wrapper with
-    every sample it stores) and go through a two-layer MLP. The per-key embeddings are
+    Images (``uint8`` HWC, batched) larger than ``image_resize`` are area-downsampled to it
+    and rounded back to ``uint8`` (:meth:`preprocess`; the learner stores them that way, so
+    224 px Meta-World frames cost what 64 px ones do, in memory and per batch), scaled to
+    ``[-0.5, 0.5]``, then go through three stride-2 3x3 convs and a linear layer. Vector
+    keys are concatenated, standardised with running statistics (:meth:`update_normalizer`,
+    fed by the wrapper with every sample it stores) and go through a two-layer MLP. The
+    per-key embeddings are
     concatenated and layer-normalised: ``feature_dim = embed_dim * groups``.
 
     Args:
@@ -164,6 +166,26 @@ class StageEncoder(nn.Module):
         self.feature_dim = embed_dim * (len(self.image_keys) + int(bool(self.vector_keys)))
         self.out_norm = nn.LayerNorm(self.feature_dim)
 
+    def stored_shape(self, key: str, shape: tuple[int, ...]) -> tuple[int, ...]:
+        """The shape of ``key``'s observations after :meth:`preprocess`."""
+        if key in self.image_keys and max(shape[:2]) > self.image_resize:
+            return (self.image_resize, self.image_resize, shape[2])
+        return tuple(shape)
+
+    def _downsample(self, images: torch.Tensor) -> torch.Tensor:
+        x = images.permute(0, 3, 1, 2).float()
+        x = F.interpolate(x, size=(self.image_resize, self.image_resize), mode="area")
+        return x.round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous()
+
+    def preprocess(self, obs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Downsample large images once (batched numpy in and out); :meth:`forward` gives the
+        same result on preprocessed and raw observations."""
+        out = dict(obs)
+        for k in self.image_keys:
+            if k in obs and max(np.shape(obs[k])[1:3]) > self.image_resize:
+                out[k] = self._downsample(torch.as_tensor(np.asarray(obs[k]))).numpy()
+        return out
+
     def update_normalizer(self, obs: Mapping[str, np.ndarray]) -> None:
         """Fold a batch of observations (arrays with a leading batch axis) into the vector
         keys' running statistics."""
@@ -173,10 +195,10 @@ class StageEncoder(nn.Module):
     def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         parts = []
         for k in self.image_keys:
-            x = obs[k].permute(0, 3, 1, 2).float() / 255.0 - 0.5
-            if max(x.shape[-2:]) > self.image_resize:
-                x = F.interpolate(x, size=(self.image_resize, self.image_resize), mode="area")
-            parts.append(self.convs[k](x))
+            images = obs[k]
+            if max(images.shape[1:3]) > self.image_resize:
+                images = self._downsample(images)
+            parts.append(self.convs[k](images.permute(0, 3, 1, 2).float() / 255.0 - 0.5))
         if self.mlp is not None and self.norm is not None:
             vec = torch.cat([obs[k].float() for k in self.vector_keys], dim=-1)
             parts.append(self.mlp(self.norm(vec)))

@@ -278,6 +278,17 @@ def test_images_and_a_custom_encoder() -> None:
     assert trained.learner.feature_dim == 8
 
 
+def test_large_images_are_stored_downsampled_and_scored_alike() -> None:
+    env = DiscriminatorRewardWrapper(gym.make(TOY, image_size=80), update_every=100, seed=0)
+    _run(env, 0, 100)
+    learner = env.learner
+    assert learner.online.obs["rgb_top"].shape[1:] == (64, 64, 3)  # 80 px -> 64 px
+    obs, _ = env.reset(seed=3)
+    raw = {k: v[None] for k, v in obs.items()}
+    stored = learner.encoder.preprocess(raw)
+    np.testing.assert_array_equal(learner.logits(raw, [0]), learner.logits(stored, [0]))
+
+
 def test_sb3_env_checker_accepts_the_wrapper() -> None:
     from stable_baselines3.common.env_checker import check_env
 
