@@ -8,12 +8,16 @@ from pathlib import Path
 
 import numpy as np
 
+from stagegym.demos.episode import Episode
+
 __all__ = ["episode_frames", "write_video"]
 
 _MIN_HEIGHT = 256  # small images (the toy task's 64 px) are upscaled to be watchable
 
 
-def episode_frames(episode, num_stages: int, *, stage_bar: bool = True) -> list[np.ndarray]:
+def episode_frames(
+    episode: Episode, num_stages: int, *, stage_bar: bool = True
+) -> list[np.ndarray]:
     """One RGB frame per observation of ``episode`` (uint8 HxWx3, even sizes for H.264).
 
     The stage shown with observation ``t`` is the stage reward of the step that led to it.
