@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 import re
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -64,21 +65,29 @@ def read_manifest(folder: Path | None = None) -> dict[str, Any]:
 
 
 def write_manifest_entry(task: str, entry: dict[str, Any], folder: Path | None = None) -> Path:
-    """Add or replace ``task``'s entry (atomically: temp file + rename)."""
+    """Add or replace ``task``'s entry (atomically: temp file + rename, under a lock so that
+    two ``ship`` runs for different tasks cannot lose each other's entries)."""
+    import fcntl
+
     folder = folder or datasets_dir()
-    data = read_manifest(folder)
-    data["datasets"][get_spec(task).id] = entry
-    data["datasets"] = dict(sorted(data["datasets"].items()))
+    folder.mkdir(parents=True, exist_ok=True)
     path = folder / MANIFEST_NAME
-    tmp = path.with_suffix(".json.partial")
-    # one entry field per line, but lists of numbers (the seeds) on one line
-    text = re.sub(
-        r"\[\s*([-\d.,\s]+?)\s*\]",
-        lambda m: "[" + " ".join(m.group(1).split()) + "]",
-        json.dumps(data, indent=2),
-    )
-    tmp.write_text(text + "\n")
-    os.replace(tmp, path)
+    # the lock lives outside the folder, so that it never shows up in a git checkout
+    key = hashlib.sha256(str(folder.resolve()).encode()).hexdigest()[:16]
+    with open(Path(tempfile.gettempdir()) / f"stagegym-manifest-{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = read_manifest(folder)
+        data["datasets"][get_spec(task).id] = entry
+        data["datasets"] = dict(sorted(data["datasets"].items()))
+        # one entry field per line, but lists of numbers (the seeds) on one line
+        text = re.sub(
+            r"\[\s*([-\d.,\s]+?)\s*\]",
+            lambda m: "[" + " ".join(m.group(1).split()) + "]",
+            json.dumps(data, indent=2),
+        )
+        tmp = path.with_suffix(".json.partial")
+        tmp.write_text(text + "\n")
+        os.replace(tmp, path)
     return path
 
 
