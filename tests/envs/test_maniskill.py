@@ -73,13 +73,16 @@ def test_rgb_env(task_id: str) -> None:
             assert reward == info["stage"] and not terminated and not truncated
 
         # upright: the object's pixels sit where the camera model projects its centre
+        from mani_skill.utils.structs.pose import Pose
+
         ms = env.maniskill_env
         obj = getattr(ms, UPRIGHT_OBJECT[spec.name])
         centre = obj.pose.p[0].cpu().numpy()
         shown = env._sim_render_cameras()
-        obj.hide_visual()
+        pose = obj.pose
+        obj.set_pose(Pose.create_from_pq(p=[10.0, 10.0, -10.0]))  # out of every view
         hidden = env._sim_render_cameras()
-        obj.show_visual()
+        obj.set_pose(pose)
         checked = 0
         for cam in spec.cameras:
             mask = np.abs(shown[cam].astype(int) - hidden[cam].astype(int)).sum(-1) > 30
