@@ -149,12 +149,14 @@ def _task_ids(ids: list[str]) -> list[str]:
 
 
 def _print_results(results: list[Any], title: str) -> None:
+    from stagegym.specs import get_spec
+
     table = Table(title=title)
     for column in ("task", "expert", "episodes", "success", "rate", "mean T", "s/episode"):
         table.add_column(column, justify="right")
     for r in results:
         table.add_row(
-            r.task,
+            get_spec(r.task).name,
             r.expert,
             str(r.attempts),
             str(r.successes),
@@ -162,7 +164,8 @@ def _print_results(results: list[Any], title: str) -> None:
             f"{sum(r.lengths) / max(len(r.lengths), 1):.0f}",
             f"{r.seconds_per_episode:.2f}",
         )
-    Console().print(table)
+    # a pipe or log file gets the full table, not 80 columns of ellipses
+    Console(width=None if sys.stdout.isatty() else 120).print(table)
 
 
 def _cmd_ship(args: argparse.Namespace) -> int:
