@@ -25,11 +25,11 @@ setup: system-deps $(VENV)/.installed
 
 # The README's test command: every simulator installed, every marked test run.
 test: setup
-	STAGEGYM_REQUIRE_ALL=1 $(BIN)/python -m pytest -n $(JOBS) --durations=15
+	STAGEGYM_REQUIRE_ALL=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n $(JOBS) --durations=15
 
 # Only the fast tests (built-in task, no simulator).
 test-fast: $(VENV)/.installed
-	$(BIN)/python -m pytest -n $(JOBS) -m "not maniskill and not metaworld and not robosuite and not slow"
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n $(JOBS) -m "not maniskill and not metaworld and not robosuite and not slow"
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check .

@@ -215,7 +215,7 @@ class Demo3Agent:
             self.cfg.grad_clip_norm,
         )
         self.bc_optim.step()
-        return {"bc/loss": float(loss)}
+        return {"bc/loss": float(loss.detach())}
 
     def update(self, batch: Mapping[str, np.ndarray]) -> dict[str, float]:
         """One world-model + policy step on a batch of ``horizon``-step slices."""
@@ -287,10 +287,10 @@ class Demo3Agent:
         metrics.update(self._update_pi(torch.stack(zs).detach()))
         m.soft_update_target()
         metrics.update({
-            "train/consistency_loss": float(consistency / horizon),
-            "train/reward_loss": float(reward_loss / horizon),
-            "train/value_loss": float(value_loss / horizon),
-            "train/total_loss": float(total),
+            "train/consistency_loss": float(consistency.detach() / horizon),
+            "train/reward_loss": float(reward_loss.detach() / horizon),
+            "train/value_loss": float(value_loss.detach() / horizon),
+            "train/total_loss": float(total.detach()),
             "train/grad_norm": float(grad_norm),
         })  # fmt: skip
         return metrics

@@ -6,6 +6,11 @@ from __future__ import annotations
 import importlib.util
 import os
 
+# Two test workers share two cores: more than one BLAS/OpenMP thread per worker makes small
+# torch ops wait on descheduled threads (measured 200x slower), so each worker gets one.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
 import pytest
 
 _SIMULATORS = {"maniskill": "mani_skill", "metaworld": "metaworld", "robosuite": "robosuite"}

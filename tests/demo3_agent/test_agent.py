@@ -1,0 +1,137 @@
+"""The DEMO3 agent on the built-in task: maths, acting, updates, BC, a whole tiny run, resume."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from demo3_agent.agent import Demo3Agent
+from demo3_agent.buffer import EpisodeBuffer
+from demo3_agent.config import Demo3Config
+from demo3_agent.math import soft_ce, two_hot, two_hot_inv
+from demo3_agent.train import main, train
+
+TINY = dict(
+    task="StageGym/ToyPickPlace-v0",
+    model_size="1M",
+    latent_dim=32,
+    mlp_dim=64,
+    enc_dim=32,
+    num_q=2,
+    num_samples=16,
+    num_elites=4,
+    num_pi_trajs=4,
+    iterations=2,
+    batch_size=16,
+    device="cpu",
+)
+
+
+def _episode(rng: np.random.Generator, shapes: dict) -> dict:
+    obs = {
+        k: rng.integers(0, 255, (21, *s), dtype=np.uint8)
+        if k.startswith("rgb_")
+        else rng.normal(size=(21, *s)).astype(np.float32)
+        for k, s in shapes.items()
+    }
+    rewards = np.r_[np.zeros(8), np.ones(8), 2 * np.ones(4)]
+    return {"obs": obs, "action": rng.uniform(-1, 1, (20, 3)).astype(np.float32), "reward": rewards}
+
+
+def test_two_hot_round_trip_and_soft_ce() -> None:
+    x = torch.linspace(-50, 50, 11).unsqueeze(-1)
+    dist = two_hot(x, -10, 10, 101)
+    assert torch.allclose(dist.sum(-1), torch.ones(11))
+    assert torch.allclose(two_hot_inv(torch.log(dist + 1e-12), -10, 10), x, rtol=1e-3, atol=1e-3)
+    logits = torch.zeros(11, 101, requires_grad=True)
+    soft_ce(logits, x, -10, 10).mean().backward()
+    assert logits.grad is not None and logits.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("shapes", [{"state": (10,)}, {"rgb_top": (64, 64, 3), "proprio": (5,)}])
+def test_update_changes_the_model_and_reports_namespaced_losses(shapes: dict) -> None:
+    torch.manual_seed(0)
+    agent = Demo3Agent(Demo3Config(**TINY), shapes, action_dim=3, num_stages=2)
+    buf = EpisodeBuffer(1000, seed=0)
+    rng = np.random.default_rng(0)
+    buf.extend(_episode(rng, shapes) for _ in range(3))
+    before = [p.detach().clone() for p in agent.model.parameters()]
+    metrics = agent.update(buf.sample(16, 3))
+    assert all(k.startswith("train/") for k in metrics)
+    assert np.isfinite(list(metrics.values())).all()
+    assert metrics["train/disc_loss"] > 0
+    changed = sum(
+        not torch.equal(a, b) for a, b in zip(before, agent.model.parameters(), strict=True)
+    )
+    assert changed > len(before) // 2
+    obs = {k: v[0] for k, v in _episode(rng, shapes)["obs"].items()}
+    action = agent.act(obs, t0=True)
+    assert action.shape == (3,) and np.abs(action).max() <= 1
+
+
+def test_bc_fits_demo_actions() -> None:
+    torch.manual_seed(0)
+    cfg = Demo3Config(**{**TINY, "bc_lr": 3e-3})
+    agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+    rng = np.random.default_rng(1)
+    states = rng.normal(size=(201, 10)).astype(np.float32)
+    actions = np.tanh(states[:-1, :3] * 2).astype(np.float32)  # a deterministic expert
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.add({"obs": {"state": states}, "action": actions, "reward": np.zeros(200)})
+    first = agent.bc_update(buf.sample(64, 1))["bc/loss"]
+    for _ in range(300):
+        last = agent.bc_update(buf.sample(64, 1))["bc/loss"]
+    assert last < first - 1.0
+    agent.freeze_bc_policy()
+    predicted = np.stack([agent.act({"state": s}, use_bc=True) for s in states[:50]])
+    assert np.abs(predicted - actions[:50]).mean() < 0.25
+
+
+def test_learned_reward_is_non_zero_after_training() -> None:
+    torch.manual_seed(0)
+    agent = Demo3Agent(Demo3Config(**TINY), {"state": (10,)}, action_dim=3, num_stages=2)
+    rng = np.random.default_rng(2)
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(rng, {"state": (10,)}) for _ in range(4))
+    for _ in range(20):
+        agent.update(buf.sample(16, 3))
+    ep = _episode(rng, {"state": (10,)})
+    dense = agent.learned_reward({"state": ep["obs"]["state"][1:]}, ep["reward"])
+    learned = dense - ep["reward"]
+    assert np.abs(learned[ep["reward"] < 2]).max() > 1e-3
+    assert np.all(np.abs(learned) <= 1 / 3 + 1e-6) and np.all(learned[ep["reward"] == 2] == 0)
+
+
+def test_tiny_run_end_to_end_and_resume(tmp_path) -> None:
+    args = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
+    common = [*args, "--obs=state", "--bc-steps=40", "--bc-eval-every=20", "--eval-episodes=1",
+              "--eval-every=100", "--checkpoint-every=100", f"--run-dir={tmp_path}",
+              "--run-name=toy", "--no-progress"]  # fmt: skip
+    assert main([*common, "--steps=100"]) == 0
+    run = tmp_path / "toy"
+    results = json.loads((run / "results.json").read_text())
+    assert results["steps"] == 100 and results["final"]["success_rate"] >= 0
+    assert (run / "eval.csv").exists() and (run / "train.csv").exists()
+    assert (run / "learned_reward_100.png").exists() and (run / "success.png").exists()
+    assert len(list((run / "episodes").glob("episode_*.npz"))) == 1
+    with pytest.raises(FileExistsError, match="--resume"):
+        main([*common, "--steps=200"])
+    assert main([*common, "--steps=200", "--resume"]) == 0
+    results = json.loads((run / "results.json").read_text())
+    assert results["steps"] == 200 and len(results["curve"]) == 2
+    assert len(list((run / "episodes").glob("episode_*.npz"))) == 2
+
+
+def test_modes_set_the_ablation_switches() -> None:
+    assert (Demo3Config(mode="modem").learned_reward, Demo3Config(mode="modem").pretrain) == (
+        False,
+        True,
+    )
+    with pytest.raises(ValueError, match="beta"):
+        Demo3Config(beta=0.5)
+    with pytest.raises(ValueError, match="mode"):
+        Demo3Config(mode="sac")
+    assert train is not None
