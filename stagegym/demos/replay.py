@@ -177,7 +177,8 @@ def render_file(
 ) -> Path:
     """Write ``out``: every episode of ``source`` replayed with kwargs updated by ``overrides``
     (e.g. ``{"image_size": 96, "cameras": ["top"]}``). Recorded rewards are kept; replayed
-    rewards that differ produce a warning (``strict=True``: an error)."""
+    rewards that differ produce a warning (``strict=True``: an error). Each episode records
+    ``replay_reward_mismatches`` and ``replay_resyncs`` (see :class:`ReplayResult`)."""
     import gymnasium as gym
     from tqdm.auto import tqdm
 
@@ -206,6 +207,9 @@ def render_file(
             result = replay_episode(env, episode)
             if not result.rewards_match:
                 bad.append(f"demo_{episode.index} ({result.reward_mismatches} steps)")
+            # provenance: how faithfully this episode was re-rendered
+            result.episode.attrs["replay_reward_mismatches"] = result.reward_mismatches
+            result.episode.attrs["replay_resyncs"] = result.resyncs
             writer.add_episode(result.episode)
         if bad and strict:
             raise DemoFormatError(f"{source}: replayed rewards differ in {', '.join(bad)}")
