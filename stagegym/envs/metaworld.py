@@ -141,15 +141,6 @@ class MetaWorldTask(StageEnv):
         self._obs = np.zeros(39)
         self._mw_info: dict[str, Any] = {}
         self._mw_reward = 0.0
-        if self.cameras or self.render_mode is not None:
-            self._renderer = _mujoco.CameraRenderer(
-                self._model,
-                self._data,
-                self.image_size,
-                self.image_size,
-                quality=self.render_quality,
-                rotate=_ROTATED,
-            )
 
     def _subtree_geoms(self, body_name: str) -> frozenset[int]:
         model = self._model
@@ -225,13 +216,27 @@ class MetaWorldTask(StageEnv):
     def _sim_state_dim(self) -> int:
         return 39
 
+    def _camera_renderer(self) -> _mujoco.CameraRenderer:
+        # Made at the first frame, not at construction: AsyncVectorEnv builds a throwaway env
+        # in the parent process before forking its workers, and an EGL display initialised
+        # before a fork deadlocks the children's rendering.
+        if self._renderer is None:
+            self._renderer = _mujoco.CameraRenderer(
+                self._model,
+                self._data,
+                self.image_size,
+                self.image_size,
+                quality=self.render_quality,
+                rotate=_ROTATED,
+            )
+        return self._renderer
+
     def _sim_render_cameras(self) -> Mapping[str, np.ndarray]:
-        assert self._renderer is not None
-        return {cam: self._renderer.render(_CAMERAS[cam]) for cam in self.cameras}
+        renderer = self._camera_renderer()
+        return {cam: renderer.render(_CAMERAS[cam]) for cam in self.cameras}
 
     def _sim_render_front(self) -> np.ndarray:
-        assert self._renderer is not None
-        return self._renderer.render(_CAMERAS["front"])
+        return self._camera_renderer().render(_CAMERAS["front"])
 
     # ----------------------------------------------------------------- exact state
     def _sim_get_state(self) -> np.ndarray:

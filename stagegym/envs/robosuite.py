@@ -135,19 +135,6 @@ class RobosuiteTask(StageEnv):
         )
         self._raw_obs: dict[str, np.ndarray] = self._env.reset()
         self._reward = 0.0
-        if self.cameras or self.render_mode is not None:
-            sim = self._env.sim
-            self._renderer = _mujoco.CameraRenderer(
-                sim.model._model,
-                sim.data._data,
-                self.image_size,
-                self.image_size,
-                quality=self.render_quality,
-            )
-            # robosuite's renderer shows visual meshes (group 1) and hides collision geoms
-            # (group 0); so must we, or the collision hulls are drawn over the scene.
-            self._renderer.option.geomgroup[0] = 0
-            self._renderer.option.geomgroup[1] = 1
 
     def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
         # The placement samplers hold a reference to env.rng; reseed it in place.
@@ -197,13 +184,32 @@ class RobosuiteTask(StageEnv):
     def _sim_state_dim(self) -> int:
         return int(self._sim_privileged_state().size)
 
+    def _camera_renderer(self) -> _mujoco.CameraRenderer:
+        # Made at the first frame, not at construction: AsyncVectorEnv builds a throwaway env
+        # in the parent process before forking its workers, and an EGL display initialised
+        # before a fork deadlocks the children's rendering.
+        if self._renderer is None:
+            sim = self._env.sim
+            renderer = _mujoco.CameraRenderer(
+                sim.model._model,
+                sim.data._data,
+                self.image_size,
+                self.image_size,
+                quality=self.render_quality,
+            )
+            # robosuite's renderer shows visual meshes (group 1) and hides collision geoms
+            # (group 0); so must we, or the collision hulls are drawn over the scene.
+            renderer.option.geomgroup[0] = 0
+            renderer.option.geomgroup[1] = 1
+            self._renderer = renderer
+        return self._renderer
+
     def _sim_render_cameras(self) -> Mapping[str, np.ndarray]:
-        assert self._renderer is not None
-        return {cam: self._renderer.render(_CAMERAS[cam]) for cam in self.cameras}
+        renderer = self._camera_renderer()
+        return {cam: renderer.render(_CAMERAS[cam]) for cam in self.cameras}
 
     def _sim_render_front(self) -> np.ndarray:
-        assert self._renderer is not None
-        return self._renderer.render(_CAMERAS["agentview"])
+        return self._camera_renderer().render(_CAMERAS["agentview"])
 
     # ----------------------------------------------------------------- exact state
     def _sim_get_state(self) -> np.ndarray:

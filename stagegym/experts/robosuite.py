@@ -78,7 +78,7 @@ def osc_action(
 
     Example:
         >>> a = osc_action(np.zeros(3), np.eye(3), np.array([0.01, 0, 1.0]), np.eye(3), 1.0)
-        >>> a.round(2).tolist()
+        >>> [round(float(x), 2) for x in a]
         [0.2, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     """
     base_rot = np.eye(3) if base_rot is None else base_rot

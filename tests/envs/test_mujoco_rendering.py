@@ -211,3 +211,17 @@ def test_mujoco_gl_falls_back_then_fails_clearly(monkeypatch):
 @pytest.mark.metaworld
 def test_a_headless_backend_works_here():
     assert any(_mujoco._probe(backend) is None for backend in _mujoco.GL_BACKENDS)
+
+
+@pytest.mark.metaworld
+def test_async_vector_env_renders_in_its_workers():
+    """AsyncVectorEnv makes a throwaway env in the parent before forking its workers; the
+    renderer is made at the first frame, so the workers' EGL is not inherited half-made."""
+    envs = gym.make_vec(_MW, num_envs=2, vectorization_mode="async")
+    try:
+        obs, _ = envs.reset(seed=0)
+        obs, *_ = envs.step(envs.action_space.sample())
+        assert obs["rgb_front"].shape == (2, 224, 224, 3)
+        assert (obs["rgb_front"].reshape(2, -1).std(axis=1) > 20).all()
+    finally:
+        envs.close()
