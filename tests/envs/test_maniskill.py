@@ -88,9 +88,11 @@ def test_rgb_env(task_id: str) -> None:
             mask = np.abs(shown[cam].astype(int) - hidden[cam].astype(int)).sum(-1) > 30
             if mask.sum() < 10:
                 continue  # not in this camera's view
+            expected = _project(ms.scene.sensors[f"{cam}_camera"], centre)
+            if not np.all((expected > 10) & (expected < 117)):
+                continue  # centre out of view: the visible part's centroid says little
             rows, cols = np.nonzero(mask)
             seen = np.array([rows.mean(), cols.mean()])
-            expected = _project(ms.scene.sensors[f"{cam}_camera"], centre)
             flipped = np.array([127 - expected[0], 127 - expected[1]])
             assert np.linalg.norm(seen - expected) < 14, (cam, seen, expected)
             if np.linalg.norm(expected - flipped) > 30:
