@@ -430,7 +430,7 @@ class StageRewardLearner:
         """Each sample's own stage's discriminator logit (batched numpy in and out)."""
         stage_t = torch.as_tensor(np.asarray(stage, dtype=np.int64), device=self.device)
         self.discriminators.eval()
-        if isinstance(self.encoder, nn.Module):
+        if self.train_encoder:  # a frozen encoder (maybe an agent's) keeps its own mode
             self.encoder.eval()
         with torch.no_grad(), self._cpu_threads():
             z = self.encoder(self._to_torch(self._prep(obs)))
@@ -480,8 +480,8 @@ class StageRewardLearner:
                 return {}
             obs, stage, label = batch
             self.discriminators.train()
-            if isinstance(self.encoder, nn.Module):
-                self.encoder.train(self.train_encoder)
+            if self.train_encoder:
+                self.encoder.train()
             stage_t = torch.as_tensor(stage.astype(np.int64), device=self.device)
             label_t = torch.as_tensor(label.astype(np.int64), device=self.device)
             z = self._encode(self._to_torch(obs), train=True)
@@ -650,6 +650,10 @@ class DiscriminatorRewardWrapper(gym.Wrapper):
         beta: scale of the learned term, in ``[0, 1/3]``.
         demo_ratio: fraction of each batch drawn from the demos (when there are both).
         update_every: env steps between updates; gradient_steps: Adam steps per update.
+            The defaults (20 every 100) give 0.2 discriminator steps per env step; DEMO3
+            updates them with its world model, 1 per env step. The learned term drifts as
+            the discriminators learn, as it does in the paper: off-policy learners keep the
+            reward they saw when the sample was stored.
         batch_size, lr, hidden_dim: as in the paper (256, 3e-4, 32).
         capacity: online buffer size in samples (pages are only used as it fills).
         device: ``"auto"`` (CUDA if available), ``"cpu"``, ``"cuda:0"``, ...
