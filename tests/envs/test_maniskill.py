@@ -291,7 +291,7 @@ def _run(code: str, env: dict[str, str] | None = None, timeout: int = 240):
 
 
 def test_make_vec_async_and_no_asset_download(tmp_path) -> None:
-    """Fresh process: all 7 ids made headless, then rgb async workers; no asset folder."""
+    """Fresh process: all 7 ids made headless, rgb async workers, fork guard; no asset folder."""
     asset_dir = tmp_path / "ms_assets"
     code = """
         import gymnasium as gym, numpy as np, stagegym
@@ -308,6 +308,17 @@ def test_make_vec_async_and_no_asset_download(tmp_path) -> None:
         obs, r, te, tr, info = envs.step(np.zeros((2, 7), np.float32))
         assert r.shape == (2,) and info["stage"].shape == (2,)
         envs.close()
+        # once this process has rendered, fork children get a clear error instead of a hang
+        gym.make("StageGym/PickPlace-v0", cameras=("base",)).reset(seed=0)
+        envs = gym.make_vec("StageGym/PickPlace-v0", num_envs=2, vectorization_mode="async",
+                            cameras=("base",))
+        try:
+            envs.reset(seed=0)
+        except Exception as exc:
+            assert "forked" in str(exc) and "spawn" in str(exc), exc
+        else:
+            raise AssertionError("no RendererForkError")
+        envs.close(terminate=True)
         print("OK")
     """
     result = _run(code, {"MS_ASSET_DIR": str(asset_dir)})
