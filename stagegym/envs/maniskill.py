@@ -536,10 +536,13 @@ class PegInsertion(ManiSkillTask):
         import torch
 
         grasped = ms.agent.is_grasping(ms.peg, max_angle=20)
-        goal_inv = ms.goal_pose.inv()
-        head_yz = torch.linalg.norm((goal_inv * ms.peg_head_pose).p[:, 1:], dim=1)
-        centre_yz = torch.linalg.norm((goal_inv * ms.peg.pose).p[:, 1:], dim=1)
-        aligned = grasped & (head_yz < 0.01) & (centre_yz < 0.01)
+        if not bool(grasped.any()):  # skip the pose algebra (~1 ms on the CPU) when it can't hold
+            aligned = grasped.clone()
+        else:
+            goal_inv = ms.goal_pose.inv()
+            head_yz = torch.linalg.norm((goal_inv * ms.peg_head_pose).p[:, 1:], dim=1)
+            centre_yz = torch.linalg.norm((goal_inv * ms.peg.pose).p[:, 1:], dim=1)
+            aligned = grasped & (head_yz < 0.01) & (centre_yz < 0.01)
         return {"peg_grasped": grasped, "peg_aligned": aligned, "success": info["success"]}
 
 
