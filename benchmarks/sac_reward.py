@@ -17,6 +17,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -93,13 +94,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--demos", type=int, default=5, help="expert demos (paper: 5)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads (SAC's nets are small)"
+    )
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
     task = get_spec(args.task).id
     demos = _demos(task, gym.make(task, obs_mode="state", cameras=()), args.demos)
     plain = run(task, args.steps, False, None, args.seed)
     dense = run(task, args.steps, True, demos, args.seed)
     per_k = 1000 / args.steps
-    print(f"SAC on {task} (state obs), {args.steps} steps, {len(demos)} demos, seed {args.seed}")
+    print(
+        f"SAC on {task} (state obs), {args.steps} steps, {len(demos)} demos, seed {args.seed}, "
+        f"{args.threads} torch thread(s)"
+    )
     print(f"{'reward':<16}{'s / 1k steps':>13}{'ratio':>7}  episodes' max stage")
     for name, r in (("sparse stages", plain), ("learned dense", dense)):
         print(
