@@ -282,6 +282,9 @@ class ManiSkillTask(StageEnv):
             self._state_dim = int(self._ms.get_obs(info).shape[-1])
 
     def _ensure_renderer(self) -> None:
+        if self._ms is None:  # closed: a later reset() builds the simulator again
+            self._ms = self._make_ms(render=self._needs_renderer)
+            self._ms_renders = self._needs_renderer
         if self._ms_renders or not self._needs_renderer:
             return
         self._ms.close()
