@@ -117,6 +117,8 @@ class RobosuiteExpert:
     #: position gain: > 1 saturates the 5 cm per step command earlier, which shortens the
     #: slow final approach of the compliant OSC (it covers ~1.3 cm per step at best)
     gain: ClassVar[float] = 2.0
+    #: x-y error (m) over an object at which the descent to grasp it starts
+    align_tol: ClassVar[float] = 0.012
 
     def act(self, env: StageEnv, obs: dict[str, np.ndarray]) -> np.ndarray:
         target, grip = self.plan()
@@ -156,7 +158,7 @@ class RobosuiteExpert:
         above = obj + np.array([0.0, 0.0, 0.06])
         grasp = obj + np.array([0.0, 0.0, grasp_dz])
         if self.phase == 0:  # over the object, open
-            if np.linalg.norm((self.eef_pos() - above)[:2]) < 0.012:
+            if np.linalg.norm((self.eef_pos() - above)[:2]) < self.align_tol:
                 self.next_phase()
             return above, OPEN
         if self.phase == 1:  # straight down
@@ -226,11 +228,15 @@ class StackExpert(RobosuiteExpert):
 class PickPlaceCanExpert(RobosuiteExpert):
     """Grasp the can, carry it over its target bin quarter, lower, release, retreat."""
 
+    # The 0.7 m carry leaves little of the 100 steps: start down sooner (the descent target
+    # keeps correcting x-y, and the open fingers clear the can by 1.5 cm a side).
+    align_tol = 0.02
+
     def setup(self) -> None:
         rs = self._rs
         self._can = rs.obj_body_id[rs.objects[rs.object_id].name]
         self._goal = np.array(rs.target_bin_placements[rs.object_id])
-        self._carry_z = rs.bin2_pos[2] + 0.2
+        self._carry_z = rs.bin2_pos[2] + 0.18
 
     def plan(self) -> tuple[np.ndarray, float]:
         can = self.body_pos(self._can)
