@@ -18,8 +18,9 @@ Usage::
 3. **Experts** (``--experts N``): success rate of each registered ManiSkill expert over N
    seeded episodes (seeds 0..N-1), with the first success step and seconds per episode.
 
-Both envs of a row are stepped alternately in short blocks so that load from other processes
-affects them alike.
+Steps/s are per CPU-second of this process (``time.process_time``, all threads), and both
+envs of a row are stepped alternately in short blocks, so that load from other processes on a
+shared machine affects neither the ratio nor the rates much.
 """
 
 from __future__ import annotations
@@ -60,13 +61,15 @@ def raw_env(task_id: str, shader: str = "minimal") -> Any:
 
 
 def _time_steps(step, n: int) -> float:
-    start = time.perf_counter()
+    # CPU time of this process (all its threads, lavapipe's included), not wall time: other
+    # processes on a shared machine then do not skew the ratio
+    start = time.process_time()
     for _ in range(n):
         step()
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
-def bench_overhead(task_id: str, steps: int, blocks: int = 3) -> dict[str, float]:
+def bench_overhead(task_id: str, steps: int, blocks: int = 6) -> dict[str, float]:
     env = gym.make(task_id).unwrapped
     env.reset(seed=0)
     raw = raw_env(task_id)
@@ -180,7 +183,7 @@ def main() -> None:
         bench_experts(ids, args.experts)
         return
 
-    print("Wrapper overhead (random actions, 128 px, CPU sim + lavapipe)")
+    print("Wrapper overhead (random actions, 128 px, CPU sim + lavapipe; steps per CPU-second)")
     print(
         f"{'task':<22}{'stagegym/s':>11}{'raw/s':>8}{'ratio':>7}"
         f"{'agent/s':>9}{'raw x2/s':>10}{'ratio':>7}"
