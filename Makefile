@@ -43,6 +43,9 @@ bench: setup
 	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 # The README's main job: a scripted expert on a real task, with a video to watch.
+demos: setup
+	$(BIN)/stagegym demos ship
+
 run: setup
 	$(BIN)/stagegym rollout $(TASK) --policy expert --episodes 2 --out runs/rollout.mp4
 
