@@ -242,7 +242,8 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
                 logger.log(step, metrics)
                 bar.set_postfix(loss=f"{metrics['bc/loss']:.3f}")
             if step % cfg.bc_eval_every == 0 or step == cfg.bc_steps:
-                result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, use_bc=False)
+                # the policy itself is evaluated: the world model is not trained in phase 1
+                result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, use_bc=True)
                 logger.log(step, {f"bc/eval_{k}": v for k, v in result.items()})
                 score = result["success_rate"] + 1e-3 * result["max_stage"]
                 if score > best:
