@@ -11,6 +11,11 @@ Written once here, used by both backends:
   reflections: several times cheaper on a CPU rasteriser) or leaves the model's own
   (``quality="default"``), and returns images upright.
   It owns its context, so a simulator that rebuilds its own renderer cannot lose the settings.
+- Renderers are made at an env's first frame, not when it is built, so that
+  ``gym.make_vec(..., vectorization_mode="async")`` (which builds a throwaway env in the
+  parent, then forks) works. A process that has already rendered must not fork workers that
+  render (EGL's driver threads do not survive ``fork``): pass
+  ``vector_kwargs={"context": "spawn"}`` there.
 - :func:`get_physics_state` / :func:`set_physics_state`: the full MuJoCo integration state
   (time, qpos, qvel, act, warm start, controls, applied forces, mocap poses, ...) as one flat
   float64 vector, so that a restored state steps on exactly as the original did.

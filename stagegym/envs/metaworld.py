@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 #: Meta-World camera behind each StageGym camera name
-_CAMERAS = {"front": "corner4", "corner": "corner", "corner2": "corner2", "topview": "topview"}
+_CAMERAS = {"front": "corner4"}
 #: cameras whose model frame is upside down (their upright view is a 180-degree rotation)
 _ROTATED = ("corner", "corner2", "corner3", "corner4")
 #: per-episode attributes of Meta-World's env that its success and reward code read; saved

@@ -198,8 +198,9 @@ def test_mujoco_gl_user_choice_is_kept(monkeypatch):
 
 
 def test_mujoco_gl_falls_back_then_fails_clearly(monkeypatch):
-    monkeypatch.delenv("MUJOCO_GL", raising=False)
-    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
+        monkeypatch.setenv(name, "placeholder")  # so that undo restores the real value,
+        monkeypatch.delenv(name)  # including "unset", after ensure_mujoco_gl wrote to it
     monkeypatch.setattr(_mujoco, "_probe", lambda b: None if b == "osmesa" else "no EGL")
     assert _mujoco.ensure_mujoco_gl() == "osmesa"
     monkeypatch.delenv("MUJOCO_GL")
@@ -213,15 +214,27 @@ def test_a_headless_backend_works_here():
     assert any(_mujoco._probe(backend) is None for backend in _mujoco.GL_BACKENDS)
 
 
+_ASYNC_SCRIPT = """
+import gymnasium as gym, stagegym
+envs = gym.make_vec("%s", num_envs=2, vectorization_mode="async")
+obs, _ = envs.reset(seed=0)
+obs, *_ = envs.step(envs.action_space.sample())
+assert obs["rgb_front"].shape == (2, 224, 224, 3), obs["rgb_front"].shape
+assert (obs["rgb_front"].reshape(2, -1).std(axis=1) > 20).all()
+envs.close()
+print("ok")
+"""
+
+
 @pytest.mark.metaworld
 def test_async_vector_env_renders_in_its_workers():
     """AsyncVectorEnv makes a throwaway env in the parent before forking its workers; the
-    renderer is made at the first frame, so the workers' EGL is not inherited half-made."""
-    envs = gym.make_vec(_MW, num_envs=2, vectorization_mode="async")
-    try:
-        obs, _ = envs.reset(seed=0)
-        obs, *_ = envs.step(envs.action_space.sample())
-        assert obs["rgb_front"].shape == (2, 224, 224, 3)
-        assert (obs["rgb_front"].reshape(2, -1).std(axis=1) > 20).all()
-    finally:
-        envs.close()
+    renderer is made at the first frame, so no EGL state is inherited by the workers.
+    Run in a fresh process: a process that has rendered already cannot fork renderers."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", _ASYNC_SCRIPT % _MW], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
