@@ -44,10 +44,30 @@ __all__ = [
     "ensure_mujoco_gl",
     "get_physics_state",
     "physics_state_size",
+    "prepare_rendering",
     "set_physics_state",
 ]
 
 RENDER_QUALITIES = ("fast", "default")
+
+
+def prepare_rendering(
+    task_id: str, render_quality: str, cameras: Any, render_mode: str | None
+) -> None:
+    """Check ``render_quality`` and choose ``MUJOCO_GL`` for an env about to be built.
+
+    Both simulators read ``MUJOCO_GL`` when mujoco is first imported, so this runs before the
+    simulator check of :class:`~stagegym.core.StageEnv`; an env that will never render
+    (``cameras=()`` and no ``render_mode``) leaves ``MUJOCO_GL`` alone.
+    """
+    if render_quality not in RENDER_QUALITIES:
+        raise ValueError(
+            f"{task_id}: render_quality must be one of {RENDER_QUALITIES}, got {render_quality!r}"
+        )
+    if render_mode is not None or cameras is None or len(cameras) > 0:
+        ensure_mujoco_gl()
+
+
 #: ``mjtRndFlag`` members the fast quality switches off: the shadow map and planar reflections
 #: (each reflective surface re-renders the scene mirrored); together with MSAA off they make a
 #: frame 2-8x cheaper on a CPU rasteriser (see benchmarks/bench_mujoco.py)

@@ -89,18 +89,9 @@ class MetaWorldTask(StageEnv):
         render_mode: str | None = None,
         render_quality: str = "fast",
     ) -> None:
-        if render_quality not in _mujoco.RENDER_QUALITIES:
-            raise ValueError(
-                f"{self.task.id}: render_quality must be one of {_mujoco.RENDER_QUALITIES}, "
-                f"got {render_quality!r}"
-            )
+        _mujoco.prepare_rendering(self.task.id, render_quality, cameras, render_mode)
         self.render_quality = render_quality
         self._renderer: _mujoco.CameraRenderer | None = None
-        # MUJOCO_GL is read when mujoco is first imported, which the base class's simulator
-        # check does; choose it before then, and only when this env will render at all.
-        needs_gl = render_mode is not None or cameras is None or len(cameras) > 0
-        if needs_gl:
-            _mujoco.ensure_mujoco_gl()
         super().__init__(
             obs_mode=obs_mode,
             image_size=image_size,
