@@ -125,6 +125,7 @@ class RobosuiteTask(StageEnv):
             has_offscreen_renderer=False,
             use_camera_obs=False,
             hard_reset=False,
+            seed=0,  # robosuite resets once while it builds: make that reset the same everywhere
         )
         self._raw_obs: dict[str, np.ndarray] = self._env.reset()
         self._reward = 0.0

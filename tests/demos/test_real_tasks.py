@@ -42,7 +42,6 @@ def _round_trip(
     image_size: int,
     cameras=None,
     seeds=(3, 4),
-    exact_reset=True,
 ):
     path = _record(task, tmp_path / "demo.hdf5", seeds)
     ds = load(path)
@@ -63,10 +62,7 @@ def _round_trip(
     for key, value in fresh.items():
         replayed = result.episode.observations[key]
         assert replayed.shape == (9, *value.shape)
-        if exact_reset:
-            np.testing.assert_array_equal(replayed[0], value)
-        else:
-            assert np.mean(replayed[0] != value) < 0.005
+        np.testing.assert_array_equal(replayed[0], value)
     rgb.close()
 
     pytest.importorskip("minari")
@@ -98,7 +94,6 @@ def test_robosuite_round_trip(tmp_path, monkeypatch):
         image_size=48,
         cameras=["agentview"],
         seeds=(3,),
-        exact_reset=False,
     )
 
 

@@ -46,6 +46,11 @@ def test_reset_is_deterministic_and_varies_with_seed(envs, task_id):
     c, _ = env.reset(seed=5)
     assert a["state"].tobytes() == c["state"].tobytes()
     assert a["state"].tobytes() != b["state"].tobytes()
+    # a second instance, whose construction-time reset came from another history, agrees too
+    other = gym.make(task_id, obs_mode="state", cameras=())
+    d, _ = other.reset(seed=5)
+    assert a["state"].tobytes() == d["state"].tobytes()
+    other.close()
 
 
 def _drive_to_success(task_id: str, rs) -> None:
