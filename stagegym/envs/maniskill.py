@@ -354,14 +354,22 @@ class ManiSkillTask(StageEnv):
         self._invalidate()
         self._ms_obs, self._ms_info = self._ms.reset(seed=seed, options=dict(options))
         self._last_action = None
+        self._contacts_stale = True
 
     def _sim_step(self, action: np.ndarray) -> None:
+        self._contacts_stale = False
         self._last_action = action
         obs, reward, _, _, info = self._ms.step(action)
         self._ms_obs, self._ms_reward, self._ms_info = obs, reward, info
 
     def _sim_evaluate(self) -> Mapping[str, bool]:
-        return {name: bool(v[0]) for name, v in self._flags_batch().items()}
+        flags = {name: bool(v[0]) for name, v in self._flags_batch().items()}
+        if getattr(self, "_contacts_stale", False):
+            # PhysX keeps the contacts of the last simulated step until the next one, so right
+            # after reset ``is_grasping`` reads the previous episode's final grasp. No task
+            # starts with an object in hand: grasp flags are False until the first step.
+            flags.update({name: False for name in flags if name.endswith("_grasped")})
+        return flags
 
     def _sim_render_cameras(self) -> Mapping[str, np.ndarray]:
         return {cam: img[0] for cam, img in self._render_batch().items()}

@@ -235,6 +235,9 @@ def test_expert_reaches_every_stage(name: str, state_env) -> None:
         seen |= {k for k, v in info["stage_flags"].items() if v}
     assert seen == set(TASKS[task_id].stage_names)
     assert info["success"] and info["max_stage"] == 3 and info["stage"] == 3
+    # the next episode starts empty-handed: no grasp read from the last episode's contacts
+    _, info = env.reset(seed=1)
+    assert info["stage"] == 0 and not any(info["stage_flags"].values()), info["stage_flags"]
 
 
 def _set_pose(actor, p, q=(1.0, 0.0, 0.0, 0.0)) -> None:
