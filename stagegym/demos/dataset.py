@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from stagegym.demos.episode import Episode
+from stagegym.demos.episode import Episode, stage_labels
 from stagegym.demos.format import (
     REQUIRED_EPISODE_ATTRS,
     DemoFormatError,
@@ -378,7 +378,7 @@ class DemoDataset:
             self._lowdim = []
             for m in self._meta:
                 arrays = {k: self._read(f"{m['name']}/{k}") for k in (*keys, "actions", "rewards")}
-                arrays["stage_labels"] = _future_max(arrays["rewards"])
+                arrays["stage_labels"] = stage_labels(arrays["rewards"])
                 self._lowdim.append(arrays)
         return self._lowdim
 
@@ -536,10 +536,6 @@ def _compare_spaces(what: str, ours: spaces.Space, theirs: spaces.Space) -> list
             return [f"{what} bounds differ: file {ours}, env {theirs}"]
         return []
     return [] if ours == theirs else [f"{what} space: file {ours}, env {theirs}"]
-
-
-def _future_max(rewards: np.ndarray) -> np.ndarray:
-    return np.maximum.accumulate(np.asarray(rewards)[::-1])[::-1]
 
 
 def _text(value: Any) -> str:

@@ -6,7 +6,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Episode"]
+__all__ = ["Episode", "stage_labels"]
+
+
+def stage_labels(rewards: np.ndarray) -> np.ndarray:
+    """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` of one trajectory (numpy).
+
+    The torch/batched version is :func:`stagegym.reward.max_stage_labels`; this one keeps the
+    demo tools free of torch.
+    """
+    return np.maximum.accumulate(np.asarray(rewards)[::-1])[::-1].copy()
 
 
 @dataclass
@@ -76,7 +85,7 @@ class Episode:
 
     def stage_labels(self) -> np.ndarray:
         """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` (DESIGN.md, reward learning)."""
-        return np.maximum.accumulate(np.asarray(self.rewards)[::-1])[::-1].copy()
+        return stage_labels(self.rewards)
 
     def check(self, where: str = "episode") -> None:
         """Raise ``ValueError`` naming ``where`` if the array lengths are inconsistent."""
