@@ -102,7 +102,8 @@ class Demo3Agent:
         self.scale = RunningScale(cfg.tau, self.device)
         self.bc_model: WorldModel | None = None  # the frozen phase-1 policy
         self._prev_mean: torch.Tensor | None = None
-        self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon)], device=self.device)
+        # temporal weights rho^t for the H model steps and the H + 1 latents of the policy loss
+        self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon + 1)], device=self.device)
 
     # ------------------------------------------------------------------ helpers
     def _autocast(self) -> contextlib.AbstractContextManager:
@@ -222,6 +223,7 @@ class Demo3Agent:
         cfg, m = self.cfg, self.model
         data = self._batch(batch)
         horizon = data["action"].shape[0]
+        rho = self.rho[:horizon]
         obs = {k: data[k] for k in self.obs_keys}
         action, stage = data["action"].float(), data["reward"].float()
         with self._autocast():
@@ -258,20 +260,20 @@ class Demo3Agent:
             z = z0
             for t in range(horizon):
                 z = m.next(z, action[t])
-                consistency = consistency + self.rho[t] * F.mse_loss(z.float(), next_z[t].float())
+                consistency = consistency + rho[t] * F.mse_loss(z.float(), next_z[t].float())
                 zs.append(z)
             z_seq = torch.stack(zs[:-1])
             reward_logits = m.reward_logits(z_seq, action).float()
             q_logits = m.Q(z_seq, action).float()
         reward_loss = (soft_ce(reward_logits, target_reward.unsqueeze(-1), cfg.vmin, cfg.vmax)
-                       .squeeze(-1).mean(-1) * self.rho).sum()  # fmt: skip
+                       .squeeze(-1).mean(-1) * rho).sum()  # fmt: skip
         value_loss = (
             soft_ce(
                 q_logits, td_target.unsqueeze(0).expand(cfg.num_q, -1, -1, -1), cfg.vmin, cfg.vmax
             )
             .squeeze(-1)
             .mean((0, -1))
-            * self.rho
+            * rho
         ).sum()
         total = (
             cfg.consistency_coef * consistency
@@ -303,7 +305,7 @@ class Demo3Agent:
             q = m.Q_value(zs, action).float()
         self.scale.update(q[0])
         q = self.scale(q)
-        rho = torch.tensor([cfg.rho**t for t in range(zs.shape[0])], device=self.device)
+        rho = self.rho[: zs.shape[0]]
         loss = ((cfg.entropy_coef * info["log_prob"].float() - q).mean((1, 2)) * rho).mean()
         self.pi_optim.zero_grad(set_to_none=True)
         loss.backward()

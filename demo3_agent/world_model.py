@@ -76,9 +76,8 @@ class WorldModel(nn.Module):
             cfg.latent_dim, num_stages, hidden_dim=cfg.disc_dim
         )
         # TD-MPC2 initialises the last layers of reward and Q to zero: value 0 at start
-        for head in (self.reward[-1],):
-            nn.init.zeros_(head.weight)
-            nn.init.zeros_(head.bias)
+        nn.init.zeros_(self.reward[-1].weight)
+        nn.init.zeros_(self.reward[-1].bias)
         nn.init.zeros_(self.Qs.linears[-1].weight)
         nn.init.zeros_(self.Qs.linears[-1].bias)
         self.target_Qs.load_state_dict(self.Qs.state_dict())
