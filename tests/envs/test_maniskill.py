@@ -67,6 +67,7 @@ def test_rgb_env(task_id: str) -> None:
         assert set(obs_a) == {f"rgb_{c}" for c in spec.cameras} | {"proprio"} | (
             {"goal"} if env.has_goal else set()
         )
+        env.action_space.seed(0)  # unseeded actions moved the hand camera differently each run
         for _ in range(3):
             _, reward, terminated, truncated, info = env.step(env.action_space.sample())
             assert 0 <= info["stage"] <= spec.num_stages == 3
