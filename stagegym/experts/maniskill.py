@@ -12,6 +12,8 @@
 - :class:`PokeCubeExpert`: our own scripted expert from privileged state (ManiSkill ships no
   solution): grasp the peg's tail, lift it a little, line its head up behind the cube and
   push the cube along the peg axis onto the goal.
+- The two Unitree G1 humanoid tasks: scripted experts in :mod:`stagegym.experts.humanoid`
+  (joint-delta control through an IK of the robot), registered on import of this module.
 
 The success rates over 50 seeded episodes are printed by ``benchmarks/bench_maniskill.py
 --experts``.
@@ -337,3 +339,6 @@ register_expert(
     "StageGym/PegInsertion-v0", lambda: MotionPlannerExpert("solvePegInsertionSide", insert=True)
 )
 register_expert("StageGym/PokeCube-v0", PokeCubeExpert)
+
+# the G1 experts register themselves (same backend, so get_expert imports only this module)
+import stagegym.experts.humanoid  # noqa: E402, F401
