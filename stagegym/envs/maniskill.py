@@ -111,6 +111,17 @@ def _to_numpy(x: Any) -> np.ndarray:
     return np.asarray(x)
 
 
+def _reset_env_mask(num_envs: int, options: Mapping[str, Any]) -> np.ndarray:
+    """Which envs a ManiSkill ``reset(options=...)`` resets: ``options["env_idx"]`` or all."""
+    mask = np.zeros(num_envs, dtype=bool)
+    env_idx = options.get("env_idx")
+    if env_idx is None:
+        mask[:] = True
+    else:
+        mask[_to_numpy(env_idx).astype(np.int64).reshape(-1)] = True
+    return mask
+
+
 class ManiSkillTask(StageEnv):
     """Base class of the ManiSkill3 tasks (keywords of :class:`~stagegym.core.StageEnv` plus):
 
@@ -277,6 +288,10 @@ class ManiSkillTask(StageEnv):
         self._ms_info: dict[str, Any] | None = None
         self._ms_reward: Any = None
         self._last_action: Any = None
+        # per env: were its contacts left over from before its last reset? (see _flags_batch)
+        self._no_stale = np.zeros(self.num_envs, dtype=bool)
+        self._no_stale.flags.writeable = False
+        self._contacts_stale = self._no_stale
         info = self._ms.get_info()
         self._proprio_dim = int(self._proprio_batch().shape[-1])
         self._goal_dim = int(self._goal_batch().shape[-1]) if self.has_goal else 0
@@ -310,7 +325,16 @@ class ManiSkillTask(StageEnv):
 
     def _flags_batch(self) -> dict[str, np.ndarray]:
         flags = self._task_flags(self._ms, self._info_now())
-        return {name: _to_numpy(flags[name]).astype(bool).reshape(-1) for name in flags}
+        out = {name: _to_numpy(flags[name]).astype(bool).reshape(-1) for name in flags}
+        if self._contacts_stale.any():
+            # PhysX (CPU and GPU) keeps the contacts of the last simulated step until the next
+            # one, so right after reset ``is_grasping`` reads the previous episode's final
+            # grasp. No task starts with an object in hand: grasp flags are False in the envs
+            # just reset until their first step.
+            for name in out:
+                if name.endswith("_grasped"):
+                    out[name] = out[name] & ~self._contacts_stale
+        return out
 
     def _proprio_batch(self) -> np.ndarray:
         robot = self._ms.agent.robot
@@ -354,22 +378,16 @@ class ManiSkillTask(StageEnv):
         self._invalidate()
         self._ms_obs, self._ms_info = self._ms.reset(seed=seed, options=dict(options))
         self._last_action = None
-        self._contacts_stale = True
+        self._contacts_stale = self._contacts_stale | _reset_env_mask(self.num_envs, options)
 
     def _sim_step(self, action: np.ndarray) -> None:
-        self._contacts_stale = False
+        self._contacts_stale = self._no_stale
         self._last_action = action
         obs, reward, _, _, info = self._ms.step(action)
         self._ms_obs, self._ms_reward, self._ms_info = obs, reward, info
 
     def _sim_evaluate(self) -> Mapping[str, bool]:
-        flags = {name: bool(v[0]) for name, v in self._flags_batch().items()}
-        if getattr(self, "_contacts_stale", False):
-            # PhysX keeps the contacts of the last simulated step until the next one, so right
-            # after reset ``is_grasping`` reads the previous episode's final grasp. No task
-            # starts with an object in hand: grasp flags are False until the first step.
-            flags.update({name: False for name in flags if name.endswith("_grasped")})
-        return flags
+        return {name: bool(v[0]) for name, v in self._flags_batch().items()}
 
     def _sim_render_cameras(self) -> Mapping[str, np.ndarray]:
         return {cam: img[0] for cam, img in self._render_batch().items()}

@@ -202,6 +202,21 @@ def test_num_envs_needs_cuda() -> None:
         gym.make("StageGym/PickPlace-v0", num_envs=4, sim_backend="physx_cpu")
 
 
+def test_reset_masks_grasp_per_env() -> None:
+    """The post-reset grasp mask covers exactly the envs a (partial) reset touched."""
+    import torch
+
+    from stagegym.envs.maniskill import _reset_env_mask
+
+    assert _reset_env_mask(3, {}).tolist() == [True, True, True]
+    assert _reset_env_mask(4, {"env_idx": torch.tensor([1, 3])}).tolist() == [
+        False,
+        True,
+        False,
+        True,
+    ]
+
+
 @pytest.mark.gpu
 def test_gpu_batched() -> None:
     import torch
