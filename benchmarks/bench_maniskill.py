@@ -8,11 +8,17 @@ Usage::
 
 1. **Wrapper overhead.** For each id, the StageGym env and the raw ManiSkill env with the same
    cameras and image size (``obs_mode="rgb"``, ``pd_ee_delta_pose`` / the G1's joint control,
-   CPU sim) take random actions. To compare equal simulator work, both run *one* control step
-   per measured step: the StageGym env with its action repeat set to 1 for the measurement.
-   ``ratio`` = StageGym steps/s / raw steps/s (target >= 0.97). The last columns show the
-   agent step as shipped (action repeat 2, rendered once) against the raw env doing the same
-   two control steps (rendering twice, as ManiSkill does on every ``step``).
+   CPU sim) take the *same* random actions from the same seeded reset, so both follow the same
+   trajectory (checked: the robots' joint positions must agree at the end). That matters: the
+   render cost depends on what the cameras see (one PegInsertion random walk renders in
+   160-250 ms a step), so two independent random walks differ by 10 % and more for no fault
+   of either env. To compare equal simulator work, both run *one* control step per measured
+   step: the StageGym env with its action repeat set to 1 for the measurement. ``ratio`` =
+   StageGym steps/s / raw steps/s (target >= 0.97), with the lowest and highest ratio of the
+   interleaved blocks. The raw env computes ManiSkill's default reward (normalized dense);
+   ``--raw-reward sparse`` makes it skip that cost (the strictest baseline). The last columns
+   show the agent step as shipped (action repeat 2, rendered once) against the raw env doing
+   the same two control steps (rendering twice, as ManiSkill does on every ``step``).
 2. **Render settings.** Time per camera capture for ManiSkill's shader packs ``minimal``
    (adopted) and ``default`` on the base camera of one task, and mean absolute pixel difference.
 3. **Experts** (``--experts N``): success rate of each registered ManiSkill expert over N
@@ -31,6 +37,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 import stagegym
 from stagegym.envs.maniskill import CAMERA_UIDS
@@ -39,7 +46,7 @@ from stagegym.specs import TASKS
 MANISKILL_IDS = [i for i, s in TASKS.items() if s.backend == "maniskill"]
 
 
-def raw_env(task_id: str, shader: str = "minimal") -> Any:
+def raw_env(task_id: str, shader: str = "minimal", reward_mode: str | None = None) -> Any:
     """The raw ManiSkill env with the cameras and image size of the StageGym task."""
     from mani_skill.utils.registration import REGISTERED_ENVS
 
@@ -57,6 +64,8 @@ def raw_env(task_id: str, shader: str = "minimal") -> Any:
     kwargs["sensor_configs"]["shader_pack"] = shader
     if cls.robot_uids is not None:
         kwargs["robot_uids"] = cls.robot_uids
+    if reward_mode is not None:
+        kwargs["reward_mode"] = reward_mode
     return REGISTERED_ENVS[spec.backend_id].cls(**kwargs)
 
 
@@ -69,45 +78,61 @@ def _time_steps(step, n: int) -> float:
     return time.process_time() - start
 
 
-def bench_overhead(task_id: str, steps: int, blocks: int = 6) -> dict[str, float]:
+def _time_actions(step, actions: np.ndarray) -> float:
+    start = time.process_time()
+    for action in actions:
+        step(action)
+    return time.process_time() - start
+
+
+def bench_overhead(
+    task_id: str, steps: int, blocks: int = 6, raw_reward: str | None = None
+) -> dict[str, float]:
     env = gym.make(task_id).unwrapped
     env.reset(seed=0)
-    raw = raw_env(task_id)
+    raw = raw_env(task_id, reward_mode=raw_reward)
     raw.reset(seed=0)
     rng = np.random.default_rng(0)
     dim = env.action_space.shape[0]
-
-    def ours() -> None:
-        env.step(rng.uniform(-1, 1, dim).astype(np.float32))
-
-    def theirs() -> None:
-        raw.step(rng.uniform(-1, 1, dim).astype(np.float32))
-
-    def theirs_twice() -> None:
-        a = rng.uniform(-1, 1, dim).astype(np.float32)
-        raw.step(a)
-        raw.step(a)
-
-    ours(), theirs()  # warm-up
-    t_ours = t_raw = t_ours2 = t_raw2 = 0.0
     per = max(1, steps // blocks)
+
+    def draw(n: int) -> np.ndarray:
+        return rng.uniform(-1, 1, (n, dim)).astype(np.float32)
+
+    def raw_twice(action: np.ndarray) -> None:
+        raw.step(action)
+        raw.step(action)
+
+    env.action_repeat = 1
+    warm = draw(1)
+    _time_actions(env.step, warm), _time_actions(raw.step, warm)
+    ours, theirs, ours2, theirs2 = [], [], [], []
     for _ in range(blocks):
+        # each env gets the same actions, so both render the same scenes
+        actions = draw(per)
         env.action_repeat = 1
-        t_ours += _time_steps(ours, per)
-        t_raw += _time_steps(theirs, per)
+        ours.append(_time_actions(env.step, actions))
+        theirs.append(_time_actions(raw.step, actions))
+        actions = draw(per)
         env.action_repeat = env.task.action_repeat
-        t_ours2 += _time_steps(ours, per)
-        t_raw2 += _time_steps(theirs_twice, per)
+        ours2.append(_time_actions(env.step, actions))
+        theirs2.append(_time_actions(raw_twice, actions))
+    qpos_ours = env.maniskill_env.agent.robot.get_qpos().cpu().numpy()
+    qpos_raw = raw.agent.robot.get_qpos().cpu().numpy()
     n = per * blocks
     env.close()
     raw.close()
+    block_ratios = np.array(theirs) / np.array(ours)
     return {
-        "stagegym": n / t_ours,
-        "raw": n / t_raw,
-        "ratio": t_raw / t_ours,
-        "agent": n / t_ours2,
-        "raw_x2": n / t_raw2,
-        "agent_ratio": t_raw2 / t_ours2,
+        "stagegym": n / sum(ours),
+        "raw": n / sum(theirs),
+        "ratio": sum(theirs) / sum(ours),
+        "ratio_min": float(block_ratios.min()),
+        "ratio_max": float(block_ratios.max()),
+        "agent": n / sum(ours2),
+        "raw_x2": n / sum(theirs2),
+        "agent_ratio": sum(theirs2) / sum(ours2),
+        "qpos_diff": float(np.abs(qpos_ours - qpos_raw).max()),
     }
 
 
@@ -174,28 +199,46 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--tasks", nargs="*", help="task names (default: all 7)")
     parser.add_argument("--steps", type=int, default=30, help="measured steps per setting")
-    parser.add_argument("--shots", type=int, default=20, help="captures per shader")
+    parser.add_argument("--shots", type=int, default=20, help="captures per shader (0: skip)")
     parser.add_argument("--experts", type=int, default=0, help="expert episodes per task")
+    parser.add_argument(
+        "--raw-reward",
+        choices=["normalized_dense", "sparse"],
+        default=None,
+        help="reward mode of the raw env (default: ManiSkill's own, normalized_dense)",
+    )
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (both envs)")
     args = parser.parse_args()
     ids = [stagegym.get_spec(t).id for t in args.tasks] if args.tasks else MANISKILL_IDS
+    # ManiSkill's CPU sim does many tiny torch ops; extra threads only add contention
+    torch.set_num_threads(args.threads)
 
     if args.experts:
         bench_experts(ids, args.experts)
         return
 
-    print("Wrapper overhead (random actions, 128 px, CPU sim + lavapipe; steps per CPU-second)")
+    raw_reward = args.raw_reward or "normalized_dense"
     print(
-        f"{'task':<22}{'stagegym/s':>11}{'raw/s':>8}{'ratio':>7}"
+        "Wrapper overhead (same random actions, 128 px, CPU sim + lavapipe; steps per "
+        f"CPU-second; raw reward {raw_reward}, {torch.get_num_threads()} torch thread(s))"
+    )
+    print(
+        f"{'task':<22}{'stagegym/s':>11}{'raw/s':>8}{'ratio':>7}{'blocks':>12}"
         f"{'agent/s':>9}{'raw x2/s':>10}{'ratio':>7}"
     )
     for task_id in ids:
-        r = bench_overhead(task_id, args.steps)
+        r = bench_overhead(task_id, args.steps, raw_reward=args.raw_reward)
+        spread = f"{r['ratio_min']:.2f}-{r['ratio_max']:.2f}"
         print(
             f"{TASKS[task_id].name:<22}{r['stagegym']:>11.2f}{r['raw']:>8.2f}{r['ratio']:>7.2f}"
-            f"{r['agent']:>9.2f}{r['raw_x2']:>10.2f}{r['agent_ratio']:>7.2f}",
+            f"{spread:>12}{r['agent']:>9.2f}{r['raw_x2']:>10.2f}{r['agent_ratio']:>7.2f}",
             flush=True,
         )
+        if r["qpos_diff"] > 1e-4:
+            print(f"  warning: trajectories diverged (max |qpos diff| {r['qpos_diff']:.2e})")
 
+    if args.shots <= 0:
+        return
     task = ids[0]
     print(f"\nRender settings ({TASKS[task].name}, {TASKS[task].cameras[0]} camera, 128 px)")
     print(f"{'shader':<10}{'ms/capture':>11}{'speed-up':>9}{'mean |diff| vs minimal':>24}")
