@@ -110,12 +110,25 @@ class G1Kinematics:
         iters: int = 12,
         damping: float = 0.05,
         max_step: float = 0.3,
+        posture: np.ndarray | None = None,
+        posture_weight: float = 0.02,
+        inward_roll: float = 0.0,
     ) -> np.ndarray:
-        """Joint positions near ``q`` (only ``joints`` move) that best meet ``tasks``."""
+        """Joint positions near ``q`` (only ``joints`` move) that best meet ``tasks``;
+        ``posture``: joint positions the solution is weakly pulled towards (keeps the
+        redundant arm away from odd elbow-up solutions at the joint limits); ``inward_roll``
+        (rad) lets the shoulders roll that far past the torso-collision guard (when a held
+        object keeps the hands out)."""
         q = np.asarray(q, float).copy()
         cols = list(joints)
+        lower, upper = self.lower.copy(), self.upper.copy()
+        upper[4] += inward_roll
+        lower[3] -= inward_roll
         for _ in range(iters):
             rows, errs = [], []
+            if posture is not None:
+                rows.append(posture_weight * np.eye(len(cols)))
+                errs.append(posture_weight * (posture[cols] - q[cols]))
             for task in tasks:
                 p, rot = self.frame(q, task.link)
                 jac = self.model.compute_single_link_local_jacobian(q, self.links[task.link])
@@ -139,7 +152,7 @@ class G1Kinematics:
             norm = np.abs(dq).max()
             if norm > max_step:
                 dq *= max_step / norm
-            q[cols] = np.clip(q[cols] + dq, self.lower[cols], self.upper[cols])
+            q[cols] = np.clip(q[cols] + dq, lower[cols], upper[cols])
             if np.abs(err).max() < 1e-3:
                 break
         return q
@@ -269,14 +282,228 @@ class HumanoidPlaceAppleExpert(_G1Expert):
         return joint_action(q, q_target)
 
 
+def _yaw_rot(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw(pose: Any) -> float:
+    w, x, y, z = pose.q[0].detach().cpu().numpy().astype(float)
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
 class HumanoidTransportBoxExpert(_G1Expert):
-    """TransportBox: placeholder (filled in below)."""
+    """TransportBox: squeeze the box between both palms, lift, turn, set it down, let go.
+
+    The hand targets live in the box's frame: each tcp at an end face of the box (box x =
+    +-0.18 m: left hand at +x, right at -x), ``grasp_local`` towards the robot and above
+    the box centre, its palm normal along the inward face normal and its fingers pointing
+    away from the robot; an IK over both arms places the hands (the torso is commanded
+    apart). Phases: ``pregrasp`` (torso turned square to the box, tcps 8 cm outside the faces
+    and 12 cm up), ``descend`` (to grasp height), ``squeeze`` (tcp targets ``squeeze`` m
+    inside the faces: the blocked arms press the box), ``lift`` (the box 5 cm up), ``turn``
+    (arms frozen at their squeeze targets, torso turned until the box lies over the
+    destination table at +y), ``lower`` (back to resting height), ``release`` (tcps back out
+    to 8 cm outside the faces) and ``clear`` (hands up).
+    """
+
+    #: tcp target in the box frame at the +x face (the right hand mirrors x): close to the
+    #: box's near edge (y = 0.12) and high, so both arms reach (they are ~0.38 m long)
+    grasp_local = np.array([0.18, 0.09, 0.035])
+    palm_to_tcp = 0.035  # the tcp lies this far in front of the palm, along its normal (m)
+    standoff = 0.08
+    squeeze = 0.03
+    push = 0.03  # while holding, each tcp target lies this far inside the box (m)
+    lift = 0.10  # clears the destination table's edge with the box tilted a little
+    turn_step = 0.15  # max torso turn commanded per agent step while carrying (rad)
+    speed = 0.05
+    #: arm posture the IK leans towards: both hands forward and down, palms facing
+    posture = np.array([0.0, -0.1, -0.1, 0.6, -0.6, -0.1, 0.1, 0.4, 0.4, -0.6, 0.6])
+    above = 0.12  # pregrasp height above the grasp points (m)
+    high = 1.08  # tcp height while the torso first turns to the box (m)
+    inward_roll = 0.5  # shoulder roll allowed past the collision guard while squeezing (rad)
 
     def reset(self, env: StageEnv) -> None:
-        self._setup(env)
+        ms = self._setup(env)
+        self.rest = self._qpos(ms)
+        self.phase = "raise"
+        self.t = 0
+        self.torso_axis = self.kin.base_p[:2].copy()
+        box_p, box_yaw = _p(ms.box.pose), _yaw(ms.box.pose)
+        # square to the box: the robot's left-right axis along the box's long (x) axis
+        self.nominal = self.rest.copy()
+        self.nominal[:N_BODY] = self.posture
+        self.nominal[TORSO] = box_yaw - np.pi / 2
+        # the pregrasp posture, solved once from the nominal one (the arms start raised
+        # sideways, far from it: closed-loop IK from there finds elbow-up solutions)
+        targets = self._hand_targets(box_p, box_yaw, -self.standoff)
+        self.q_pre = self._solve(targets, self.nominal, lift=self.above, iters=300)
+        self.torso_goal = self.q_pre[TORSO]
+        self.grip: tuple[dict[str, Any], float, float] = ({}, 0.0, 0.0)
+        self.last_tcps: dict[str, np.ndarray] = {}
+        self.hold = self.rest.copy()
+
+    def _hand_targets(self, centre: np.ndarray, yaw: float, inset: float) -> dict[str, Any]:
+        """Tcp targets (world) and palm normals for a box at ``centre``/``yaw``; ``inset``:
+        how far the palms go inside the end faces (negative: outside)."""
+        rot = _yaw_rot(yaw)
+        x = self.grasp_local[0] - self.palm_to_tcp - inset
+        box_x, box_y = rot[:, 0], rot[:, 1]
+        return {
+            "left": (centre + rot @ np.array([x, *self.grasp_local[1:]]), -box_x),
+            "right": (centre + rot @ np.array([-x, *self.grasp_local[1:]]), box_x),
+            "fingers": -box_y,
+        }
+
+    def _stalled(self, tcps: dict[str, np.ndarray]) -> bool:
+        last, self.last_tcps = self.last_tcps, tcps
+        return self.t > 1 and all(np.linalg.norm(tcps[s] - last[s]) < 0.003 for s in tcps)
+
+    def _push_targets(
+        self, tcps: dict[str, np.ndarray], turn: float, push: float, dz: float
+    ) -> dict[str, Any]:
+        """Each tcp ``push`` m further in along its grasp-time palm normal (turned by
+        ``turn``) and ``dz`` higher than it is now: a steady squeeze that moves the box."""
+        targets, _, _ = self.grip
+        rot = _yaw_rot(turn)
+        moved: dict[str, Any] = {"fingers": rot @ targets["fingers"]}
+        for side in ("left", "right"):
+            normal = rot @ targets[side][1]
+            moved[side] = (tcps[side] + push * normal + np.array([0.0, 0.0, dz]), normal)
+        return moved
+
+    def _grip_targets(self, dz: float, turn: float, out: float | None = None) -> dict[str, Any]:
+        """The grasp-time squeeze targets turned by ``turn`` about the torso axis and raised
+        by ``dz``; ``out``: palms that far outside the faces instead of squeezing."""
+        targets, _, _ = self.grip
+        rot = _yaw_rot(turn)
+        axis = np.array([*self.torso_axis, 0.0])
+        moved: dict[str, Any] = {"fingers": rot @ targets["fingers"]}
+        for side in ("left", "right"):
+            p, normal = targets[side]
+            if out is not None:
+                p = p + (self.squeeze - out) * normal * -1.0
+            moved[side] = (axis + rot @ (p - axis) + np.array([0.0, 0.0, dz]), rot @ normal)
+        return moved
+
+    def _solve(
+        self,
+        targets: dict[str, Any],
+        q: np.ndarray,
+        *,
+        lift: float = 0.0,
+        ms: Any = None,
+        iters: int = 12,
+        inward_roll: float = 0.0,
+    ) -> np.ndarray:
+        """IK for both hands; with ``ms`` (closed loop) each tcp target is at most
+        ``speed`` from the measured tcp and the torso stays put, else the torso moves too."""
+        tasks = []
+        for side in ("left", "right"):
+            goal, normal = targets[side]
+            target = goal + np.array([0.0, 0.0, lift])
+            if ms is not None:
+                tcp = _p(getattr(ms.agent, f"{side}_tcp").pose)
+                target = _step_towards(tcp, target, self.speed)
+            # the left palm's normal is its -y axis, the right palm's its +y axis
+            local_normal = (0, -1, 0) if side == "left" else (0, 1, 0)
+            tasks += [
+                pos_task(f"{side}_tcp_link", target),
+                axis_task(f"{side}_palm_link", local_normal, normal, 0.3),
+                axis_task(f"{side}_palm_link", (1, 0, 0), targets["fingers"], 0.15),
+            ]
+        joints = (*LEFT_ARM, *RIGHT_ARM) if ms is not None else (TORSO, *LEFT_ARM, *RIGHT_ARM)
+        return self.kin.solve(
+            q, tasks, joints, iters=iters, posture=self.nominal, inward_roll=inward_roll
+        )
+
+    def _arms(
+        self, ms: Any, q: np.ndarray, targets: dict[str, Any], lift: float = 0.0
+    ) -> np.ndarray:
+        # squeezing: the box keeps the hands from the torso, the shoulders may roll in
+        inward = self.inward_roll if self.phase in ("squeeze", "lift", "lower") else 0.0
+        return self._solve(targets, q, lift=lift, ms=ms, inward_roll=inward)
 
     def act(self, env: StageEnv, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return np.zeros(N_JOINTS, np.float32)
+        ms = self._setup(env)
+        q = self._qpos(ms)
+        box_p, box_yaw = _p(ms.box.pose), _yaw(ms.box.pose)
+        tcps = {s: _p(getattr(ms.agent, f"{s}_tcp").pose) for s in ("left", "right")}
+        self.t += 1
+
+        def err(targets: dict[str, Any], lift: float = 0.0) -> float:
+            up = np.array([0.0, 0.0, lift])
+            return max(np.linalg.norm(targets[s][0] + up - tcps[s]) for s in ("left", "right"))
+
+        torso = self.torso_goal
+        q_target = None
+        if self.phase == "raise":
+            # the hands start beside the shoulders, the right one just above the box: lift
+            # both clear of it before the torso turns
+            torso = q[TORSO]
+            q_target = self.kin.solve(
+                q,
+                [pos_task(f"{s}_tcp_link", [*tcps[s][:2], self.high]) for s in tcps],
+                (*LEFT_ARM, *RIGHT_ARM),
+            )
+            if min(tcps[s][2] for s in tcps) > self.high - 0.03:
+                self.phase, self.t = "face", 0
+                self.hold = q_target.copy()
+        elif self.phase == "face":
+            q_target = self.hold.copy()
+            if abs(q[TORSO] - self.torso_goal) < 0.1:
+                self.phase, self.t = "pregrasp", 0
+        if self.phase == "pregrasp":
+            q_target = self.q_pre.copy()
+            if np.abs(q[:N_BODY] - self.q_pre[:N_BODY]).max() < 0.05 or self.t > 12:
+                self.phase, self.t = "descend", 0
+        elif self.phase == "descend":
+            targets = self._hand_targets(box_p, box_yaw, -self.standoff)
+            q_target = self._arms(ms, q, targets)
+            # the IK leaves a few cm for the far boxes: go on once the hands stop
+            if err(targets) < 0.02 or self._stalled(tcps) or self.t > 8:
+                self.phase, self.t = "squeeze", 0
+        elif self.phase == "squeeze":
+            targets = self._hand_targets(box_p, box_yaw, self.squeeze)
+            q_target = self._arms(ms, q, targets)
+            if bool(ms.get_info()["box_grasped"][0]) or self.t > 8:
+                # from here on the targets are the squeeze targets of this moment, moved
+                # rigidly with the wanted box (the held box's own pose would feed back)
+                self.phase, self.t = "lift", 0
+                self.grip = (targets, q[TORSO], box_p[2])
+        elif self.phase == "lift":
+            rise = float(np.clip(self.grip[2] + self.lift - box_p[2], 0.0, 0.03))
+            q_target = self._arms(ms, q, self._push_targets(tcps, 0.0, self.push, rise))
+            self.hold = q_target.copy()
+            if box_p[2] > self.grip[2] + self.lift - 0.01 or self.t > 10:
+                self.phase, self.t = "turn", 0
+        if self.phase == "turn":
+            rel = box_p[:2] - self.torso_axis
+            remaining = np.pi / 2 - np.arctan2(rel[1], rel[0])
+            torso = q[TORSO] + float(np.clip(remaining, -self.turn_step, self.turn_step))
+            q_target = self.hold.copy()
+            if abs(remaining) < 0.05:
+                self.phase, self.t = "lower", 0
+        if self.phase == "lower":
+            torso = q[TORSO]
+            drop = float(np.clip(self.grip[2] - box_p[2], -0.02, 0.0))
+            targets = self._push_targets(tcps, q[TORSO] - self.grip[1], self.push, drop)
+            q_target = self._arms(ms, q, targets)
+            if box_p[2] < self.grip[2] + 0.004 or self.t > 8:
+                self.phase, self.t = "release", 0
+        elif self.phase == "release":
+            torso = q[TORSO]
+            targets = self._grip_targets(0.0, q[TORSO] - self.grip[1], -self.standoff)
+            q_target = self._arms(ms, q, targets)
+            if self.t > 6:
+                self.phase, self.t = "clear", 0
+        elif self.phase == "clear":
+            torso = q[TORSO]
+            targets = self._grip_targets(0.15, q[TORSO] - self.grip[1], -self.standoff)
+            q_target = self._arms(ms, q, targets)
+        q_target[TORSO] = torso
+        q_target[N_BODY:] = self.rest[N_BODY:]
+        return joint_action(q, q_target)
 
 
 register_expert("StageGym/HumanoidPlaceApple-v0", HumanoidPlaceAppleExpert)
