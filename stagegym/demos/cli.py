@@ -177,6 +177,32 @@ def _cmd_ship(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from stagegym.demos.generate import verify_shipped
+    from stagegym.demos.manifest import read_manifest
+    from stagegym.specs import get_spec
+
+    tasks = _task_ids(args.ids) if args.ids else list(read_manifest()["datasets"])
+    table = Table(title="shipped demos: load, validate, replay")
+    for column in ("task", "episodes", "required", "successful", "replay reproduces", "s", "ok"):
+        table.add_column(column, justify="right")
+    failed = 0
+    for task in tasks:
+        r = verify_shipped(task, args.episodes, progress=not args.quiet)
+        failed += not r.ok
+        table.add_row(
+            get_spec(r.task).name,
+            str(r.episodes),
+            str(r.required),
+            str(r.successful),
+            f"{r.reproduced}/{r.replayed}",
+            f"{r.seconds:.0f}",
+            "yes" if r.ok else "NO",
+        )
+    Console(width=None if sys.stdout.isatty() else 120).print(table)
+    return 1 if failed else 0
+
+
 def _cmd_import_maniskill(args: argparse.Namespace) -> int:
     from stagegym.demos.interop import import_maniskill
 
@@ -248,6 +274,16 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_ship))
+
+    p = sub.add_parser(
+        "verify", help="check shipped demos: count, success, validate, replay reproduces"
+    )
+    p.add_argument("ids", nargs="*", help="tasks (default: every task in the manifest)")
+    p.add_argument(
+        "--episodes", type=int, default=None, help="replay only the first K episodes of each"
+    )
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_guard(_cmd_verify))
 
     p = sub.add_parser("import-maniskill", help="convert a ManiSkill trajectory .h5 (+ .json)")
     p.add_argument("traj", help="ManiSkill trajectory .h5")

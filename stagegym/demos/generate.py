@@ -27,11 +27,13 @@ from stagegym.specs import get_spec
 __all__ = [
     "COMPACT_KWARGS",
     "GenerateResult",
+    "VerifyResult",
     "evaluate_expert",
     "generate",
     "ship",
     "ship_count",
     "verify_replay",
+    "verify_shipped",
 ]
 
 #: env kwargs of compact recordings: privileged state and no cameras (nothing rendered)
@@ -193,20 +195,79 @@ def evaluate_expert(
     return result
 
 
-def verify_replay(path: str | os.PathLike[str]) -> tuple[int, int]:
+def verify_replay(
+    path: str | os.PathLike[str], episodes: int | None = None, *, progress: bool = False
+) -> tuple[int, int]:
     """(episodes whose actions, replayed open loop from their seed, reproduce the recorded
-    stage rewards, episodes) for the file at ``path``."""
+    stage rewards, episodes replayed) for the file at ``path``: all of them, or the first
+    ``episodes``. Validates the file against the env it names first."""
+    from tqdm.auto import tqdm
+
     from stagegym.demos.dataset import DemoDataset
     from stagegym.demos.replay import replay_episode
 
     with DemoDataset(path) as ds:
         env = ds.make_env()
+        count = len(ds) if episodes is None else min(episodes, len(ds))
         try:
             ds.validate(env)
-            good = sum(replay_episode(env, ep, mode="actions").rewards_match for ep in ds)
+            good = sum(
+                replay_episode(env, ds[i], mode="actions").rewards_match
+                for i in tqdm(range(count), desc=f"replay {Path(path).name}", disable=not progress)
+            )
         finally:
             env.close()
-        return good, len(ds)
+        return good, count
+
+
+@dataclass
+class VerifyResult:
+    """What :func:`verify_shipped` found for one task's shipped demos."""
+
+    task: str
+    episodes: int
+    required: int
+    successful: int
+    replayed: int
+    reproduced: int
+    seconds: float
+
+    @property
+    def ok(self) -> bool:
+        return (
+            self.successful >= self.required
+            and self.successful == self.episodes
+            and self.reproduced == self.replayed
+        )
+
+
+def verify_shipped(
+    task: str, episodes: int | None = None, *, progress: bool = False
+) -> VerifyResult:
+    """Check ``task``'s shipped demos the way a user meets them: ``load(task)`` opens the
+    file named by the manifest (hash checked), every episode ends successful, there are at
+    least the paper's count, the file validates against ``gym.make(task)`` (compact
+    observations) and each episode's actions, replayed from its seed, reproduce its stage
+    rewards (all episodes, or the first ``episodes``)."""
+    from stagegym.demos.dataset import load
+
+    spec = get_spec(task)
+    start = time.perf_counter()
+    with load(spec.id, render=False) as ds:
+        # the recorded flag and the recorded rewards must agree that the episode succeeded
+        successful = sum(ep.success and ep.rewards.max() >= ds.num_stages for ep in ds)
+        total = len(ds)
+        path = ds.path
+    good, replayed = verify_replay(path, episodes, progress=progress)
+    return VerifyResult(
+        task=spec.id,
+        episodes=total,
+        required=ship_count(spec.id),
+        successful=successful,
+        replayed=replayed,
+        reproduced=good,
+        seconds=time.perf_counter() - start,
+    )
 
 
 def ship(
