@@ -208,7 +208,9 @@ class Demo3Agent:
         obs0 = {k: data[k][0] for k in self.obs_keys}
         with self._autocast():
             z = self.model.encode(obs0)
-        loss = -self.model.log_prob_of(z.float(), data["action"][0].float()).mean()
+        loss = -self.model.log_prob_of(
+            z.float(), data["action"][0].float(), self.cfg.bc_min_log_std
+        ).mean()
         self.bc_optim.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(

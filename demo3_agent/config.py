@@ -144,6 +144,10 @@ class Demo3Config:
     """Phase 1: maximum BC gradient steps."""
     bc_lr: float = 3e-4
     """Phase 1 learning rate (policy and encoder)."""
+    bc_min_log_std: float = 0.0
+    """Phase 1: floor of the policy's log std inside the BC likelihood (see
+    ``WorldModel.log_prob_of``: without it the likelihood of saturated scripted actions
+    collapses sigma instead of fitting the mean)."""
     bc_eval_every: int = 2_000
     """Phase 1: evaluate the BC policy every this many steps (early stopping on the best)."""
     bc_patience: int = 3

@@ -139,10 +139,21 @@ class WorldModel(nn.Module):
         mean, action, log_prob = squash(mu, pre, log_prob)
         return (mean if deterministic else action), {"log_prob": log_prob, "mean": mean}
 
-    def log_prob_of(self, z: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """``log pi(action | z)`` of a given (demo) action in ``(-1, 1)``: the BC loss."""
+    def log_prob_of(
+        self, z: torch.Tensor, action: torch.Tensor, min_log_std: float | None = None
+    ) -> torch.Tensor:
+        """``log pi(action | z)`` of a given (demo) action in ``(-1, 1)``: the BC loss.
+
+        ``min_log_std`` floors the policy's log std in this likelihood. Scripted demos are
+        near-deterministic and often saturated (|a| = 1, i.e. +-3.8 before the tanh), and
+        without a floor the likelihood is maximised by shrinking sigma on the easy dimensions
+        while the mean of the others stays wrong (on the built-in task the BC policy then
+        succeeds 0/10 with a very low loss); with the floor the loss is a scaled squared error
+        in the pre-tanh space and the same demos give 10/10."""
         mu, raw_log_std = self.pi(z).chunk(2, -1)
         log_sigma = log_std(raw_log_std, self.cfg.log_std_min, self.cfg.log_std_max)
+        if min_log_std is not None:
+            log_sigma = log_sigma.clamp(min=min_log_std)
         clipped = action.clamp(-0.999, 0.999)
         pre = torch.atanh(clipped)
         eps = (pre - mu) / log_sigma.exp()
