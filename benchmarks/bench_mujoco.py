@@ -1,20 +1,32 @@
 """Steps/s with image observations: our 9 MuJoCo tasks against the raw simulator envs.
 
 For each Meta-World and robosuite task, one run measures three envs on the same random
-actions, each timed over ``reset() + --steps`` agent steps (the reset is part of an episode's
-cost; robosuite's default hard reset rebuilds the model and its renderer):
+actions:
 
 - ``ours``: ``gym.make("StageGym/<Task>-v0")`` (fast render settings, default cameras).
-- ``raw default``: the simulator's own env with its own render settings, producing the same
-  images per agent step: Meta-World ``gym.make("Meta-World/MT1", ...)`` stepped twice (our
-  action repeat) then ``render()`` of ``corner4`` at 224 px; robosuite ``robosuite.make`` with
-  camera observations of ``agentview`` and ``robot0_eye_in_hand`` at 128 px.
-- ``raw fast``: the same raw env with our settings applied (MSAA off, shadows and planar
-  reflections off; robosuite with ``hard_reset=False`` so that they persist).
+- ``raw default``: the simulator's own env as its user gets it, with its own render settings,
+  producing the same images per agent step: Meta-World ``gym.make("Meta-World/MT1", ...)``
+  stepped twice (our action repeat) then ``render()`` of ``corner4`` at 224 px; robosuite
+  ``robosuite.make`` with camera observations of ``agentview`` and ``robot0_eye_in_hand`` at
+  128 px (its default hard reset included).
+- ``raw equal``: the same raw env with our render settings (MSAA off, shadow map and planar
+  reflections off; robosuite with ``hard_reset=False`` so that they persist, as ours does).
 
-Ratios: ours / raw default (target >= 5x) and ours / raw fast (target >= 0.97x).
+Timing. Each task's three envs run in turns, in short blocks (one reset, then ``--steps``
+agent steps), ``--blocks`` times (the slow raw default env ``--default-blocks`` times), the
+order rotating from block to block; each block is
+timed in CPU seconds of this process (``time.process_time``: all its threads, so the
+OpenGL rasteriser's worker threads count too), so that other processes on a shared machine
+hardly move the numbers. A rate is the median over blocks. ``steps/s`` is per CPU-second
+over a whole episode of the task's horizon (100 agent steps): ``100 / (reset + 100 x step)``
+with the median reset and the median step; ``step only`` leaves the reset out.
 
-    python benchmarks/bench_mujoco.py [--steps 60] [--only MetaWorldAssembly,RobosuiteLift]
+Ratios: ours / raw default (target >= 5x) and ours / raw equal (target >= 0.97x).
+The breakdown (ms per agent step, medians over blocks) splits each env's step into the
+simulator step (physics, controller, the simulator's own observation code) and rendering.
+
+    python benchmarks/bench_mujoco.py [--steps 10] [--blocks 6] [--default-blocks 3]
+                                      [--only MetaWorldAssembly,RobosuiteLift]
 """
 
 from __future__ import annotations
@@ -22,41 +34,60 @@ from __future__ import annotations
 import argparse
 import logging
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import stagegym
 from stagegym.envs import _mujoco
-from stagegym.specs import TASKS
+from stagegym.specs import TASKS, TaskSpec
+
+TARGET_DEFAULT = 5.0
+TARGET_EQUAL = 0.97
+KINDS = ("ours", "raw default", "raw equal")
 
 
-def _time(reset, step, actions) -> float:
-    start = time.perf_counter()
-    reset()
-    for action in actions:
-        step(action)
-    return len(actions) / (time.perf_counter() - start)
+@dataclass
+class Runner:
+    """One env under test: ``reset()``, ``step(action)`` and the CPU seconds it spent
+    rendering (``render_s``, accumulated by the runner)."""
+
+    reset: Callable[[], Any]
+    step: Callable[[np.ndarray], Any]
+    close: Callable[[], Any]
+    render_s: list[float] = field(default_factory=lambda: [0.0])
 
 
-def _fast_scene(scene) -> None:
+def _timed(fn: Callable[..., Any], account: list[float]) -> Callable[..., Any]:
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        start = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            account[0] += time.process_time() - start
+
+    return wrapper
+
+
+def _fast_scene(scene: Any) -> None:
     import mujoco
 
     for flag in _mujoco.FAST_SCENE_FLAGS_OFF:
         scene.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
 
 
-def bench_ours(task_id: str, actions: np.ndarray) -> float:
-    env = gym.make(task_id)
-    env.reset(seed=0)
-    env.step(actions[0])  # warm-up: first frame, lazy imports
-    try:
-        return _time(lambda: env.reset(seed=1), env.step, actions)
-    finally:
-        env.close()
+def make_ours(spec: TaskSpec) -> Runner:
+    env = gym.make(spec.id)
+    runner = Runner(reset=lambda: env.reset(seed=1), step=env.step, close=env.close)
+    base = env.unwrapped
+    base._sim_render_cameras = _timed(base._sim_render_cameras, runner.render_s)
+    return runner
 
 
-def bench_raw_metaworld(spec, actions: np.ndarray, fast: bool) -> float:
+def make_raw_metaworld(spec: TaskSpec, fast: bool) -> Runner:
     env = gym.make(
         "Meta-World/MT1",
         env_name=spec.backend_id,
@@ -72,30 +103,39 @@ def bench_raw_metaworld(spec, actions: np.ndarray, fast: bool) -> float:
     env.render()
     if fast:
         _fast_scene(raw.mujoco_renderer._get_viewer("rgb_array").scn)
+    runner = Runner(reset=None, step=None, close=env.close)  # type: ignore[arg-type]
+    viewer = raw.mujoco_renderer._get_viewer("rgb_array")
 
-    def step(action):
+    def render() -> None:
+        # Gymnasium makes a viewer's GL context current only when that env has several
+        # viewers; with three envs in this process, the others' contexts would be current.
+        # A user with one env always has its own context current.
+        viewer.make_context_current()
+        env.render()
+
+    render = _timed(render, runner.render_s)
+
+    def step(action: np.ndarray) -> None:
         for _ in range(spec.action_repeat):
             env.step(action)
-        env.render()
+        render()
 
-    def reset():
+    def reset() -> None:
         env.reset()
-        env.render()
+        render()
 
-    try:
-        return _time(reset, step, actions)
-    finally:
-        env.close()
+    runner.reset, runner.step = reset, step
+    return runner
 
 
-def bench_raw_robosuite(spec, actions: np.ndarray, fast: bool) -> float:
+def make_raw_robosuite(spec: TaskSpec, fast: bool) -> Runner:
     import robosuite
     from robosuite.controllers import load_composite_controller_config
 
     from stagegym.envs.robosuite import robosuite_kwargs
 
     kwargs = robosuite_kwargs(spec.backend_id)
-    kwargs.update(horizon=len(actions) + 1, ignore_done=False)
+    kwargs.update(horizon=spec.horizon * 10, ignore_done=False)  # robosuite's own defaults
     env = robosuite.make(
         **kwargs,
         controller_configs=load_composite_controller_config(robot="Panda"),
@@ -113,45 +153,149 @@ def bench_raw_robosuite(spec, actions: np.ndarray, fast: bool) -> float:
         env.reset()
         _fast_scene(env.sim._render_context_offscreen.scn)
     env.reset()
-    try:
-        return _time(env.reset, env.step, actions.astype(np.float64))
-    finally:
-        env.close()
+    runner = Runner(reset=env.reset, step=None, close=env.close)  # type: ignore[arg-type]
+
+    # A hard reset builds a new MjSim: wrap each one's render (camera observables call it).
+    def watch_sim() -> None:
+        sim = env.sim
+        if not getattr(sim, "_bench_timed", False):
+            sim.render = _timed(sim.render, runner.render_s)
+            sim._bench_timed = True
+
+    # robosuite renders into whichever GL context is current; with three envs in this
+    # process make this env's own current first, as it always is for a user with one env
+    # (a hard reset makes its new context current when it builds it)
+    def reset() -> None:
+        env.sim._render_context_offscreen.gl_ctx.make_current()
+        env.reset()
+        watch_sim()
+
+    def step(action: np.ndarray) -> None:
+        env.sim._render_context_offscreen.gl_ctx.make_current()
+        env.step(action.astype(np.float64))
+
+    watch_sim()
+    runner.reset, runner.step = reset, step
+    return runner
+
+
+def _cpu(fn: Callable[[], Any]) -> float:
+    start = time.process_time()
+    fn()
+    return time.process_time() - start
+
+
+def bench_task(
+    spec: TaskSpec, steps: int, blocks: int, default_blocks: int
+) -> dict[str, dict[str, float]]:
+    """Per kind: median reset and step CPU seconds, and the median render part of a step.
+
+    The raw default env, several times slower and far from its target, takes part in the
+    first ``default_blocks`` blocks only."""
+    raw = make_raw_metaworld if spec.backend == "metaworld" else make_raw_robosuite
+    runners = {
+        "ours": make_ours(spec),
+        "raw default": raw(spec, fast=False),
+        "raw equal": raw(spec, fast=True),
+    }
+    rng = np.random.default_rng(0)
+    for runner in runners.values():  # warm-up: first frames, lazy imports, JIT
+        runner.reset()
+        runner.step(rng.uniform(-1, 1, spec.action_dim).astype(np.float32))
+    samples: dict[str, dict[str, list[float]]] = {
+        k: {"reset": [], "step": [], "render": []} for k in runners
+    }
+    for block in range(blocks):
+        actions = rng.uniform(-1, 1, (steps, spec.action_dim)).astype(np.float32)
+        order = KINDS[block % 3 :] + KINDS[: block % 3]
+        for kind in order:
+            if kind == "raw default" and block >= default_blocks:
+                continue
+            runner = runners[kind]
+            samples[kind]["reset"].append(_cpu(runner.reset))
+            runner.render_s[0] = 0.0
+
+            def run(runner: Runner = runner, actions: np.ndarray = actions) -> None:
+                for action in actions:
+                    runner.step(action)
+
+            samples[kind]["step"].append(_cpu(run) / steps)
+            samples[kind]["render"].append(runner.render_s[0] / steps)
+    for runner in runners.values():
+        runner.close()
+    return {k: {name: float(np.median(v)) for name, v in s.items()} for k, s in samples.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=60, help="agent steps per measurement")
+    parser.add_argument("--steps", type=int, default=10, help="agent steps per timed block")
+    parser.add_argument("--blocks", type=int, default=6, help="timed blocks per env")
+    parser.add_argument(
+        "--default-blocks", type=int, default=3, help="timed blocks of the raw default env"
+    )
     parser.add_argument("--only", default="", help="comma-separated task names")
     args = parser.parse_args()
     logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
-    _mujoco.ensure_mujoco_gl()
+    gl = _mujoco.ensure_mujoco_gl()
     names = set(filter(None, args.only.split(",")))
-    rows = []
-    for spec in TASKS.values():
-        if spec.backend not in ("metaworld", "robosuite") or (names and spec.name not in names):
-            continue
-        actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, spec.action_dim))
-        actions = actions.astype(np.float32)
-        raw = bench_raw_metaworld if spec.backend == "metaworld" else bench_raw_robosuite
-        ours = bench_ours(spec.id, actions)
-        default = raw(spec, actions, fast=False)
-        fast = raw(spec, actions, fast=True)
-        rows.append((spec.name, ours, default, fast))
-        print(f"  {spec.name}: ours {ours:.1f}, raw default {default:.1f}, raw fast {fast:.1f}")
+    specs = [
+        s
+        for s in TASKS.values()
+        if s.backend in ("metaworld", "robosuite") and (not names or s.name in names)
+    ]
+    wall = time.perf_counter()
+    results = {}
+    for spec in specs:
+        r = results[spec.name] = bench_task(spec, args.steps, args.blocks, args.default_blocks)
+        horizon = spec.horizon
+        episode = {k: horizon / (v["reset"] + horizon * v["step"]) for k, v in r.items()}
+        r["episode"] = episode
+        print(f"  {spec.name}: " + ", ".join(f"{k} {episode[k]:.1f}/s" for k in KINDS), flush=True)
 
-    print(f"\nsteps/s with image observations (reset + {args.steps} steps), stagegym "
-          f"{stagegym.__version__}, MUJOCO_GL={_mujoco.ensure_mujoco_gl()}")  # fmt: skip
+    print(
+        f"\nsteps per CPU-second with image observations, stagegym {stagegym.__version__}, "
+        f"MUJOCO_GL={gl}; median of {args.blocks} blocks ({args.default_blocks} for raw default) "
+        f"of reset + {args.steps} steps per env; "
+        f"steps/s over an episode of 100 steps (reset included)"
+    )
     header = (
-        f"{'task':<24}{'ours':>8}{'raw default':>13}{'raw fast':>10}{'x default':>11}{'x fast':>8}"
+        f"{'task':<24}{'ours':>7}{'raw def':>9}{'raw eq':>8}{'x default':>11}{'x equal':>9}"
+        f"{'met':>5}   {'step only: x def':>16}{'x eq':>7}"
     )
     print(header)
     print("-" * len(header))
-    for name, ours, default, fast in rows:
+    all_met = True
+    for spec in specs:
+        r = results[spec.name]
+        ep = r["episode"]
+        x_def, x_eq = ep["ours"] / ep["raw default"], ep["ours"] / ep["raw equal"]
+        s_def = r["raw default"]["step"] / r["ours"]["step"]
+        s_eq = r["raw equal"]["step"] / r["ours"]["step"]
+        met = x_def >= TARGET_DEFAULT and x_eq >= TARGET_EQUAL
+        all_met &= met
         print(
-            f"{name:<24}{ours:>8.1f}{default:>13.1f}{fast:>10.1f}"
-            f"{ours / default:>10.2f}x{ours / fast:>7.2f}x"
+            f"{spec.name:<24}{ep['ours']:>7.1f}{ep['raw default']:>9.2f}{ep['raw equal']:>8.1f}"
+            f"{x_def:>10.2f}x{x_eq:>8.2f}x{'yes' if met else 'NO':>5}"
+            f"   {s_def:>15.2f}x{s_eq:>6.2f}x"
         )
+    print(
+        f"\ntargets (x default >= {TARGET_DEFAULT}, x equal >= {TARGET_EQUAL}): "
+        f"{'met on every row' if all_met else 'NOT met on every row'}"
+    )
+
+    print("\nbreakdown, ms per agent step (CPU): reset | step = simulator + render")
+    print(f"{'task':<24}" + "".join(f"{k:>26}" for k in KINDS))
+    for spec in specs:
+        cells = []
+        for kind in KINDS:
+            v = results[spec.name][kind]
+            ms = {k: 1000 * x for k, x in v.items()}
+            cells.append(
+                f"{ms['reset']:>7.0f} | {ms['step']:5.1f} = {ms['step'] - ms['render']:4.1f}+"
+                f"{ms['render']:5.1f}"
+            )
+        print(f"{spec.name:<24}" + "".join(f"{c:>26}" for c in cells))
+    print(f"\ntotal wall time {time.perf_counter() - wall:.0f} s")
 
 
 if __name__ == "__main__":

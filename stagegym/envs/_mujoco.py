@@ -72,6 +72,8 @@ def prepare_rendering(
 #: (each reflective surface re-renders the scene mirrored); together with MSAA off they make a
 #: frame 2-8x cheaper on a CPU rasteriser (see benchmarks/bench_mujoco.py)
 FAST_SCENE_FLAGS_OFF = ("mjRND_SHADOW", "mjRND_REFLECTION")
+_OBJ_GEOM = 5  # mujoco.mjtObj.mjOBJ_GEOM, checked in CameraRenderer.__init__
+_GEOM_NONE = 1001  # mujoco.mjtGeom.mjGEOM_NONE: a scene geom that mjr_render skips
 #: headless OpenGL backends tried, in order, when ``MUJOCO_GL`` is unset
 GL_BACKENDS = ("egl", "osmesa")
 
@@ -164,7 +166,10 @@ class CameraRenderer:
     planar reflections off (:data:`FAST_SCENE_FLAGS_OFF` in this renderer's own scene, which
     nothing else resets).
     ``quality="default"`` keeps the model's settings. ``rotate`` names cameras mounted upside
-    down, whose upright view is a 180-degree rotation.
+    down, whose upright view is a 180-degree rotation. ``cull`` (fast quality only) leaves
+    out of each frame the geoms wholly outside the camera's view: the same image for less
+    work, worth it where much of the model is out of view (a wrist camera); a camera that
+    always sees the whole scene only pays the check (~0.5 ms a frame).
 
     Example (a red ball above a blue floor, seen from the side):
         >>> import mujoco
@@ -194,12 +199,15 @@ class CameraRenderer:
         quality: str = "fast",
         rotate: tuple[str, ...] = (),
         max_geom: int = 2000,
+        cull: bool = True,
     ) -> None:
         if quality not in RENDER_QUALITIES:
             raise ValueError(f"render_quality must be one of {RENDER_QUALITIES}, got {quality!r}")
         import mujoco
 
         self._mj = mujoco
+        if (mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtGeom.mjGEOM_NONE) != (_OBJ_GEOM, _GEOM_NONE):
+            raise RuntimeError("this MuJoCo numbers its object/geom types differently")
         self.model = model
         self.data = data
         self.width = int(width)
@@ -226,6 +234,13 @@ class CameraRenderer:
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._camera_ids: dict[str, int] = {}
+        #: skip the geoms wholly outside the camera's view (see _cull_outside_view); only with
+        #: the shadow map and reflections off, through which an unseen geom can still show
+        self.cull = cull and quality == "fast"
+        self._box_centre, self._box_half = _geom_boxes(model)
+        self._cullable = _worth_culling(model) & (self._box_half[:, 0] < np.inf)
+        self._slot_count = -1  # scene slots of the bounded geoms, mapped at the first frame
+        self._slots = self._slot_ids = np.zeros(0, dtype=np.intp)
         # Free the context before mujoco.egl's own exit hook terminates the EGL display
         # (hooks run last-registered first); freed later, the GL context's __del__ raises.
         self._resources = [self._gl, self._context]
@@ -264,6 +279,8 @@ class CameraRenderer:
             mj.mjtCatBit.mjCAT_ALL,
             self._scene,
         )
+        if self.cull:
+            self._cull_outside_view()
         mj.mjr_render(self._viewport, self._scene, self._context)
         mj.mjr_readPixels(self._rgb, None, self._viewport, self._context)
         # OpenGL rows run bottom-up: a vertical flip makes a normally mounted camera upright;
@@ -272,6 +289,76 @@ class CameraRenderer:
         if camera in self._rotate:
             return self._rgb[:, ::-1].copy()
         return self._rgb[::-1].copy()
+
+    def _cull_outside_view(self) -> None:
+        """Drop from this frame's scene the geoms that lie wholly outside the camera's view.
+
+        The image is unchanged (such a geom covers no pixel, and with the shadow map and
+        reflections off it affects no other pixel either), but a CPU rasteriser transforms
+        and lights every vertex it is given, seen or not: the Panda's visual meshes alone
+        have ~170k triangles, most of them out of a wrist camera's view. Each geom is
+        bounded by its box in its own frame (:func:`_geom_boxes`); it is dropped when that
+        box lies beyond one of the frustum's side planes or behind its near plane.
+        """
+        scene = self._scene
+        geoms = scene.geoms
+        if scene.ngeom != self._slot_count:
+            self._map_slots()
+        if not self._slot_ids.size:
+            return
+        ids = self._slot_ids
+        cam_id = self._camera.fixedcamid
+        rot_cam = self.data.cam_xmat[cam_id].reshape(3, 3)
+        # a camera looks down its -z axis with +y up (the scene's two stereo eyes sit ipd
+        # apart either side of this point; a mono frame is drawn from their midpoint)
+        right, up, forward = rot_cam[:, 0], rot_cam[:, 1], -rot_cam[:, 2]
+        gl_cam = scene.camera[0]
+        near, top, bottom = gl_cam.frustum_near, gl_cam.frustum_top, gl_cam.frustum_bottom
+        # MuJoCo fills a zero frustum width in from the viewport's aspect ratio
+        half = gl_cam.frustum_width or 0.5 * (top - bottom) * self.width / self.height
+        left, rightmost = gl_cam.frustum_center - half, gl_cam.frustum_center + half
+        # outward normals of the near plane and the four side planes (through the eye)
+        normals = np.array(
+            [
+                -forward,
+                near * right - rightmost * forward,
+                -near * right + left * forward,
+                near * up - top * forward,
+                -near * up + bottom * forward,
+            ]
+        )
+        normals /= np.sqrt((normals * normals).sum(1, keepdims=True))
+        # per geom and plane: the box's axes along the normal, (geoms, 3 axes, 5 planes)
+        along = self.data.geom_xmat[ids].reshape(-1, 3, 3).transpose(0, 2, 1) @ normals.T
+        centre = self._box_centre[ids]
+        # signed distance of the box centre beyond each plane (the near plane lies `near`
+        # in front of the eye) and the box's reach along its normal
+        beyond = (self.data.geom_xpos[ids] - self.data.cam_xpos[cam_id]) @ normals.T
+        beyond += (centre[:, :, None] * along).sum(1)
+        beyond[:, 0] += near
+        reach = (np.abs(along) * self._box_half[ids, :, None]).sum(1)
+        outside = (beyond > reach * 1.05 + 1e-3).any(axis=1)
+        for slot, gid in zip(self._slots[outside].tolist(), ids[outside].tolist(), strict=True):
+            geom = geoms[slot]
+            # the slot map was made at an earlier frame: cull only what it still names
+            if geom.objtype == _OBJ_GEOM and geom.objid == gid:
+                geom.type = _GEOM_NONE
+            else:
+                self._slot_count = -1  # remap at the next frame
+
+    def _map_slots(self) -> None:
+        """Note which scene slots hold which cullable model geoms (the scene lists them in
+        the same order at every frame while the set of drawn geoms stays the same)."""
+        slots, ids = [], []
+        geoms = self._scene.geoms
+        for i in range(self._scene.ngeom):
+            geom = geoms[i]
+            if geom.objtype == _OBJ_GEOM and self._cullable[geom.objid]:
+                slots.append(i)
+                ids.append(geom.objid)
+        self._slots = np.asarray(slots, dtype=np.intp)
+        self._slot_ids = np.asarray(ids, dtype=np.intp)
+        self._slot_count = self._scene.ngeom
 
     def close(self) -> None:
         """Free the GL resources (idempotent)."""
@@ -284,6 +371,51 @@ class CameraRenderer:
     def __del__(self) -> None:
         if getattr(self, "_gl", None) is not None:
             self.close()
+
+
+def _geom_boxes(model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per geom, a box in its own frame holding everything drawn for it: ``(centre, half
+    sizes)``, each ``(ngeom, 3)``. Meshes get the box of their vertices; other shapes
+    MuJoCo's ``geom_aabb``; planes and height fields an infinite one (never culled)."""
+    import mujoco
+
+    aabb = np.asarray(model.geom_aabb, dtype=np.float64).reshape(model.ngeom, 6)
+    centre, half = aabb[:, :3].copy(), aabb[:, 3:].copy()
+    for g in range(model.ngeom):
+        kind = model.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = model.geom_dataid[g]
+            start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            verts = np.asarray(model.mesh_vert[start : start + count], dtype=np.float64)
+            low, high = verts.min(0), verts.max(0)
+            centre[g], half[g] = (low + high) / 2, (high - low) / 2
+        elif kind in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD):
+            half[g] = np.inf
+    return centre, half
+
+
+#: fewest triangles that make a mesh worth testing against the view (the test itself costs
+#: a few microseconds a geom; a box or a small mesh is drawn faster than that)
+_CULL_MIN_FACES = 200
+
+
+def _worth_culling(model: Any) -> np.ndarray:
+    """Per geom: drawn with enough triangles to be worth leaving out when out of view
+    (meshes of :data:`_CULL_MIN_FACES` or more; spheres, capsules, cylinders and
+    ellipsoids, which MuJoCo tessellates into hundreds)."""
+    import mujoco
+
+    kinds = mujoco.mjtGeom
+    round_kinds = (
+        kinds.mjGEOM_SPHERE,
+        kinds.mjGEOM_CAPSULE,
+        kinds.mjGEOM_CYLINDER,
+        kinds.mjGEOM_ELLIPSOID,
+    )
+    worth = np.isin(model.geom_type, round_kinds)
+    meshes = model.geom_type == kinds.mjGEOM_MESH
+    faces = model.mesh_facenum[np.maximum(model.geom_dataid, 0)]
+    return worth | (meshes & (faces >= _CULL_MIN_FACES))
 
 
 def _release_hook(resources: list[Any]) -> Any:

@@ -219,6 +219,9 @@ class MetaWorldTask(StageEnv):
                 self.image_size,
                 quality=self.render_quality,
                 rotate=_ROTATED,
+                # corner4 sees the whole scene (view culling found nothing to leave out on
+                # any of the five tasks), so the check would only cost time
+                cull=False,
             )
         return self._renderer
 

@@ -127,6 +127,8 @@ class RobosuiteTask(StageEnv):
             hard_reset=False,
             seed=0,  # robosuite resets once while it builds: make that reset the same everywhere
         )
+        self._in_step = [False]
+        _install_lean_step(self._env, self._in_step)
         self._raw_obs: dict[str, np.ndarray] = self._env.reset()
         self._reward = 0.0
 
@@ -140,11 +142,18 @@ class RobosuiteTask(StageEnv):
     def _observations(self) -> dict[str, np.ndarray]:
         # Recomputed from the current simulator state: robosuite's step returns each
         # sensor's last sample, taken on a sub-step clock of its own that a restored state
-        # cannot reproduce.
+        # cannot reproduce. Two passes: robosuite's sensors share a cache, and some read an
+        # entry that the same pass only computes later (PickPlace's can-to-gripper pose
+        # reads the can pose), so the first pass brings the whole cache up to this state.
+        self._env._update_observables(force=True)
         return self._env._get_observations(force_update=True)
 
     def _sim_step(self, action: np.ndarray) -> None:
-        _, reward, _, _ = self._env.step(action.astype(np.float64))
+        self._in_step[0] = True
+        try:
+            _, reward, _, _ = self._env.step(action.astype(np.float64))
+        finally:
+            self._in_step[0] = False
         self._raw_obs = self._observations()
         self._reward = float(reward)
 
@@ -258,6 +267,41 @@ class RobosuiteTask(StageEnv):
             _set_controller_state(controller, value)
         _mujoco.set_physics_state(model, sim.data._data, physics)
         self._raw_obs = self._observations()
+
+
+def _install_lean_step(env: Any, in_step: list[bool]) -> None:
+    """Leave out of robosuite's step the work whose results we never read.
+
+    robosuite's ``step`` runs 25 physics substeps per agent step and, after each, samples
+    every observable (robot proprio, object states) into its observation buffers; at the end
+    it assembles an observation dict. We ignore both: :meth:`RobosuiteTask._observations`
+    recomputes the observables from the final state (``force_update=True``), which gives
+    the same values. So while our step runs (``in_step[0]``) the unforced updates and the
+    unforced dict are skipped; any other caller gets robosuite's own behaviour.
+    Its ``_pre_action`` also recomputes the robot's action size (a concatenation of the
+    controllers' limits) three times per substep to split the action among robots; with
+    one robot the whole action is that robot's (its ``control`` still checks the size).
+    None of this touches the physics: the same controller code sets the same torques.
+    """
+    if len(env.robots) != 1:
+        raise ValueError(f"expected one robot, got {len(env.robots)}")
+    update_observables, get_observations = env._update_observables, env._get_observations
+
+    def lean_update_observables(force: bool = False) -> None:
+        if force or not in_step[0]:
+            update_observables(force=force)
+
+    def lean_get_observations(force_update: bool = False) -> dict[str, Any]:
+        if force_update or not in_step[0]:
+            return get_observations(force_update=force_update)
+        return {}
+
+    def lean_pre_action(action: np.ndarray, policy_step: bool = False) -> None:
+        env.robots[0].control(action, policy_step=policy_step)
+
+    env._update_observables = lean_update_observables
+    env._get_observations = lean_get_observations
+    env._pre_action = lean_pre_action
 
 
 _CONTROLLER_FIELDS = ("initial_joint", "initial_ref_pos", "initial_ref_ori_mat")

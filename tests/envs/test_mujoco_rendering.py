@@ -238,3 +238,70 @@ def test_async_vector_env_renders_in_its_workers():
         [sys.executable, "-c", _ASYNC_SCRIPT % _MW], capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
+
+
+_CULL_XML = """<mujoco><asset>
+  <mesh name="rod" vertex="0.6 -.02 -.02  3 -.02 -.02  0.6 .02 -.02  3 .02 -.02
+                           0.6 -.02 .02  3 -.02 .02  0.6 .02 .02  3 .02 .02"/>
+</asset><worldbody><light pos="0 -1 3" dir="0 0.3 -1"/>
+  <camera name="front" pos="0 -2 0.5" xyaxes="1 0 0 0 0 1" fovy="45"/>
+  <geom name="floor" type="plane" size="5 5 .1" rgba="0 0 1 1"/>
+  <geom name="seen" type="sphere" pos="0 0 0.5" size=".15" rgba="1 0 0 1"/>
+  <geom name="behind" type="sphere" pos="0 -3 0.5" size=".3" rgba="0 1 0 1"/>
+  <geom name="aside" type="capsule" pos="3 0 0.5" size=".1 .3" rgba="1 1 0 1"/>
+  <geom name="rod" type="mesh" mesh="rod" pos="0 0 0.5" rgba="1 0 1 1"/>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.metaworld  # needs mujoco, as the Meta-World extra brings it
+def test_view_culling_drops_only_what_the_camera_cannot_see():
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(_CULL_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    renderer = _mujoco.CameraRenderer(model, data, 64, 64)
+    try:
+        assert renderer.cull
+        culled = renderer.render("front")
+        names = {
+            model.geom(g.objid).name
+            for g in renderer._scene.geoms[: renderer._scene.ngeom]
+            if g.type == mujoco.mjtGeom.mjGEOM_NONE
+        }
+        # the rod's centre is outside the view but its near end is inside: kept
+        assert names == {"behind", "aside"}
+        renderer.cull = False
+        assert culled.tobytes() == renderer.render("front").tobytes()
+        magenta = (culled[..., 0] > 150) & (culled[..., 2] > 150) & (culled[..., 1] < 100)
+        assert magenta[:, 48:].any()  # the rod's visible end, at the right edge
+    finally:
+        renderer.close()
+    default = _mujoco.CameraRenderer(model, data, 64, 64, quality="default")
+    try:
+        assert not default.cull  # through shadows or reflections an unseen geom can show
+    finally:
+        default.close()
+
+
+@pytest.mark.robosuite
+def test_robosuite_view_culling_keeps_frames_byte_identical():
+    env = gym.make(_RS)
+    try:
+        env.reset(seed=2)
+        raw = env.unwrapped
+        renderer = raw._renderer
+        rng = np.random.default_rng(0)
+        dropped = 0
+        for _ in range(8):
+            obs = env.step(rng.uniform(-1, 1, 7).astype(np.float32))[0]
+            scene = renderer._scene
+            dropped += sum(g.type == 1001 for g in scene.geoms[: scene.ngeom])  # eye_in_hand
+            renderer.cull = False
+            plain = raw._sim_render_cameras()
+            renderer.cull = True
+            for cam in raw.cameras:
+                assert obs[f"rgb_{cam}"].tobytes() == plain[cam].tobytes(), cam
+        assert dropped > 8 * 20  # most of the arm is out of the wrist camera's view
+    finally:
+        env.close()

@@ -141,3 +141,26 @@ def test_dense_reward_is_robosuites(envs):
         assert 0.0 < rewards[-1] < 1.0 and len(set(rewards)) > 1  # shaped reaching reward
     finally:
         env.close()
+
+
+def test_lean_step_matches_robosuites_own_step(envs):
+    """Our step skips robosuite's per-substep observable sampling (we recompute the
+    observables from the final state); on PickPlaceCan, whose can-to-gripper sensor reads
+    the can pose from the shared cache, observations, rewards and states stay identical."""
+    task_id = "StageGym/RobosuitePickPlaceCan-v0"
+    lean = envs[task_id]
+    own = gym.make(task_id, obs_mode="state", cameras=())
+    try:
+        for name in ("_update_observables", "_get_observations", "_pre_action"):
+            delattr(own.unwrapped.sim_env, name)  # back to robosuite's own methods
+        a, b = lean.reset(seed=8)[0], own.reset(seed=8)[0]
+        actions = np.random.default_rng(1).uniform(-1, 1, (12, 7)).astype(np.float32)
+        for action in actions:
+            assert all(a[k].tobytes() == b[k].tobytes() for k in a)
+            a, ra, *_ = lean.step(action)
+            b, rb, *_ = own.step(action)
+            assert ra == rb
+            assert lean.unwrapped.sim_env.reward() == own.unwrapped.sim_env.reward()
+        assert lean.unwrapped.get_sim_state().tobytes() == own.unwrapped.get_sim_state().tobytes()
+    finally:
+        own.close()
