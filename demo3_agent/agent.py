@@ -105,6 +105,14 @@ class Demo3Agent:
         # temporal weights rho^t for the H model steps and the H + 1 latents of the policy loss
         self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon + 1)], device=self.device)
 
+    @staticmethod
+    def describe_device(cfg: Demo3Config) -> str:
+        """``cuda (NVIDIA H100 ...)`` or ``cpu (N threads)``, for logs."""
+        device = resolve_device(cfg.device)
+        if device.type == "cuda":
+            return f"cuda ({torch.cuda.get_device_name(device)})"
+        return f"cpu ({torch.get_num_threads()} threads)"
+
     # ------------------------------------------------------------------ helpers
     def _autocast(self) -> contextlib.AbstractContextManager:
         if not self.autocast:

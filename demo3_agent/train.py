@@ -162,19 +162,34 @@ def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path
     plt.close(fig)
 
 
-def _plot_success(curve: list[dict[str, float]], path: Path, title: str) -> None:
+def _plot_success(
+    curve: list[dict[str, float]],
+    path: Path,
+    title: str,
+    num_stages: int,
+    bc: dict[str, float] | None = None,
+) -> None:
+    """Success rate and mean highest stage vs interactions (the phase-1 BC policy at 0)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5, 3.2))
+    fig, (ax, ax_stage) = plt.subplots(1, 2, figsize=(9, 3.2))
     steps = [c["step"] for c in curve]
-    ax.plot(steps, [c["success_rate"] for c in curve], marker="o")
+    ax.plot(steps, [c["success_rate"] for c in curve], marker="o", label="planner")
+    ax_stage.plot(steps, [c["max_stage"] for c in curve], marker="o", label="planner")
+    if bc is not None:
+        ax.plot([0], [bc["success_rate"]], "s", color="C1", label="phase 1 (BC)")
+        ax_stage.plot([0], [bc["max_stage"]], "s", color="C1", label="phase 1 (BC)")
     ax.set_ylim(-0.05, 1.05)
-    ax.set_xlabel("interactions")
     ax.set_ylabel("success rate")
-    ax.set_title(title)
+    ax_stage.set_ylim(-0.1, num_stages + 0.1)
+    ax_stage.set_ylabel("highest stage reached (mean)")
+    for a in (ax, ax_stage):
+        a.set_xlabel("interactions")
+        a.legend(fontsize=7)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -219,7 +234,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
         demo_episodes = []
 
     state: dict[str, Any] = {"phase1_done": not cfg.pretrain, "step": 0, "episode": 0,
-                             "curve": [], "bc_best": None}  # fmt: skip
+                             "curve": [], "bc_best": None, "bc_eval": None}  # fmt: skip
     if resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=agent.device, weights_only=False)
         agent.load_state_dict(ckpt["agent"])
@@ -248,6 +263,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
                 score = result["success_rate"] + 1e-3 * result["max_stage"]
                 if score > best:
                     best, stale = score, 0
+                    state["bc_eval"] = result
                     best_state = {
                         k: v.detach().clone() for k, v in agent.model.state_dict().items()
                     }
@@ -268,7 +284,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
     last_ckpt, next_eval = state["step"], (state["step"] // cfg.eval_every + 1) * cfg.eval_every
     bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                disable=not progress)  # fmt: skip
-    started = time.time()
+    started, first_step = time.time(), state["step"]
     updates_owed = 0.0
     metrics: dict[str, float] = {}
     while state["step"] < cfg.steps:
@@ -332,7 +348,9 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
             last_ckpt = state["step"]
     bar.close()
-    hours_per_100k = (time.time() - started) / 3600 / max(cfg.steps, 1) * 100_000
+    # wall clock of this process's phase-2 steps, evaluations included
+    steps_run = state["step"] - first_step
+    hours_per_100k = (time.time() - started) / 3600 / max(steps_run, 1) * 100_000
     results = {
         "task": spec.id,
         "mode": cfg.mode,
@@ -341,11 +359,18 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
         "final": state["curve"][-1] if state["curve"] else None,
         "curve": state["curve"],
         "bc_best": state["bc_best"],
+        "bc_eval": state.get("bc_eval"),
         "hours_per_100k": hours_per_100k,
     }
     (run_dir / "results.json").write_text(json.dumps(results, indent=2))
     if state["curve"]:
-        _plot_success(state["curve"], run_dir / "success.png", f"{spec.name} ({cfg.mode})")
+        _plot_success(
+            state["curve"],
+            run_dir / "success.png",
+            f"{spec.name} ({cfg.mode}, seed {cfg.seed})",
+            spec.num_stages,
+            state.get("bc_eval"),
+        )
     logger.close()
     env.close()
     eval_env.close()
@@ -409,11 +434,16 @@ def main(argv: list[str] | None = None) -> int:
     results = train(cfg, resume=args.resume, progress=not args.no_progress)
     final = results["final"] or {}
     run_dir = Path(cfg.run_dir) / cfg.name
+    bc = results.get("bc_eval") or {}
     print(
         f"{results['task']} {cfg.mode} seed {cfg.seed}: {results['steps']} steps, final success "
         f"rate {final.get('success_rate', float('nan')):.2f}, max stage "
-        f"{final.get('max_stage', float('nan')):.2f}; results in {run_dir}"
+        f"{final.get('max_stage', float('nan')):.2f} (phase-1 BC policy: success "
+        f"{bc.get('success_rate', float('nan')):.2f}, max stage "
+        f"{bc.get('max_stage', float('nan')):.2f}); "
+        f"{results['hours_per_100k']:.1f} h per 100k steps on {Demo3Agent.describe_device(cfg)}"
     )
+    print(f"results in {run_dir}: success.png, results.json, videos/, train.csv, eval.csv, tb/")
     return 0
 
 
