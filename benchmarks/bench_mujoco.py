@@ -25,7 +25,7 @@ Ratios: ours / raw default (target >= 5x) and ours / raw equal (target >= 0.97x)
 The breakdown (ms per agent step, medians over blocks) splits each env's step into the
 simulator step (physics, controller, the simulator's own observation code) and rendering.
 
-    python benchmarks/bench_mujoco.py [--steps 10] [--blocks 6] [--default-blocks 3]
+    python benchmarks/bench_mujoco.py [--steps 10] [--blocks 10] [--default-blocks 3]
                                       [--only MetaWorldAssembly,RobosuiteLift]
 """
 
@@ -229,7 +229,7 @@ def bench_task(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10, help="agent steps per timed block")
-    parser.add_argument("--blocks", type=int, default=6, help="timed blocks per env")
+    parser.add_argument("--blocks", type=int, default=10, help="timed blocks per env")
     parser.add_argument(
         "--default-blocks", type=int, default=3, help="timed blocks of the raw default env"
     )
