@@ -9,7 +9,9 @@ Written once here, used by both backends:
   It makes its context current before every frame (several envs in one process each render
   their own scene), applies the fast settings (no MSAA, no shadow map, no planar
   reflections: several times cheaper on a CPU rasteriser) or leaves the model's own
-  (``quality="default"``), and returns images upright.
+  (``quality="default"``), and returns images upright. With the fast settings it also leaves
+  out of each frame the geoms wholly outside the camera's view (the same image: a CPU
+  rasteriser transforms every vertex it is given, seen or not).
   It owns its context, so a simulator that rebuilds its own renderer cannot lose the settings.
 - Renderers are made at an env's first frame, not when it is built, so that
   ``gym.make_vec(..., vectorization_mode="async")`` (which builds a throwaway env in the

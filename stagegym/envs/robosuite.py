@@ -18,7 +18,10 @@ switched off (``ignore_done=True``) and the shared base class truncates at 100 s
 Rendering: robosuite's ``hard_reset=True`` rebuilds the model and its render context at every
 reset. We use ``hard_reset=False`` (the placement samplers still redraw every object pose at
 each reset) and render the cameras with our own :class:`~stagegym.envs._mujoco.CameraRenderer`
-on robosuite's model, so the fast settings hold for the whole life of the env. Seeding: the
+on robosuite's model, so the fast settings hold for the whole life of the env (and geoms
+out of a camera's view, most of the arm for the wrist camera, are left out of its frames).
+Our step skips robosuite's per-substep sampling of its observables and recomputes them
+from the final state (the same values; see ``_install_lean_step``). Seeding: the
 episode seed resets robosuite's generator (``env.rng``, shared by its placement samplers and
 the robot's joint-noise draw) in place at every reset.
 """
