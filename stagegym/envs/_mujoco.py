@@ -216,6 +216,13 @@ class CameraRenderer:
         self.height = int(height)
         self.quality = quality
         self._rotate = frozenset(rotate)
+        #: skip the geoms wholly outside the camera's view (see _cull_outside_view); only with
+        #: the shadow map and reflections off, through which an unseen geom can still show
+        self.cull = cull and quality == "fast"
+        self._box_centre, self._box_half = _geom_boxes(model)
+        self._cullable = _worth_culling(model) & (self._box_half[:, 0] < np.inf)
+        self._slot_count = -1  # scene slots of the cullable geoms, mapped at the first frame
+        self._slots = self._slot_ids = np.zeros(0, dtype=np.intp)
         # The offscreen buffer must hold the largest image we will ask for.
         model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), self.width)
         model.vis.global_.offheight = max(int(model.vis.global_.offheight), self.height)
@@ -236,13 +243,6 @@ class CameraRenderer:
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._camera_ids: dict[str, int] = {}
-        #: skip the geoms wholly outside the camera's view (see _cull_outside_view); only with
-        #: the shadow map and reflections off, through which an unseen geom can still show
-        self.cull = cull and quality == "fast"
-        self._box_centre, self._box_half = _geom_boxes(model)
-        self._cullable = _worth_culling(model) & (self._box_half[:, 0] < np.inf)
-        self._slot_count = -1  # scene slots of the bounded geoms, mapped at the first frame
-        self._slots = self._slot_ids = np.zeros(0, dtype=np.intp)
         # Free the context before mujoco.egl's own exit hook terminates the EGL display
         # (hooks run last-registered first); freed later, the GL context's __del__ raises.
         self._resources = [self._gl, self._context]
@@ -421,8 +421,9 @@ def _worth_culling(model: Any) -> np.ndarray:
     )
     worth = np.isin(model.geom_type, round_kinds)
     meshes = model.geom_type == kinds.mjGEOM_MESH
-    faces = model.mesh_facenum[np.maximum(model.geom_dataid, 0)]
-    return worth | (meshes & (faces >= _CULL_MIN_FACES))
+    faces = np.zeros(model.ngeom, dtype=np.int64)
+    faces[meshes] = model.mesh_facenum[model.geom_dataid[meshes]]
+    return worth | (faces >= _CULL_MIN_FACES)
 
 
 def _release_hook(resources: list[Any]) -> Any:
