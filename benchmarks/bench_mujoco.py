@@ -26,7 +26,7 @@ The breakdown (ms per agent step, medians over blocks) splits each env's step in
 simulator step (physics, controller, the simulator's own observation code) and rendering.
 
     python benchmarks/bench_mujoco.py [--steps 10] [--blocks 10] [--default-blocks 3]
-                                      [--only MetaWorldAssembly,RobosuiteLift]
+                                      [--only MetaWorldAssembly,RobosuiteLift] [--detail 20]
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ class Runner:
     step: Callable[[np.ndarray], Any]
     close: Callable[[], Any]
     render_s: list[float] = field(default_factory=lambda: [0.0])
+    env: Any = None  # the env under the runner (ours: the StageEnv)
 
 
 def _timed(fn: Callable[..., Any], account: list[float]) -> Callable[..., Any]:
@@ -81,8 +82,8 @@ def _fast_scene(scene: Any) -> None:
 
 def make_ours(spec: TaskSpec) -> Runner:
     env = gym.make(spec.id)
-    runner = Runner(reset=lambda: env.reset(seed=1), step=env.step, close=env.close)
     base = env.unwrapped
+    runner = Runner(reset=lambda: env.reset(seed=1), step=env.step, close=env.close, env=base)
     base._sim_render_cameras = _timed(base._sim_render_cameras, runner.render_s)
     return runner
 
@@ -153,7 +154,7 @@ def make_raw_robosuite(spec: TaskSpec, fast: bool) -> Runner:
         env.reset()
         _fast_scene(env.sim._render_context_offscreen.scn)
     env.reset()
-    runner = Runner(reset=env.reset, step=None, close=env.close)  # type: ignore[arg-type]
+    runner = Runner(reset=env.reset, step=None, close=env.close, env=env)  # type: ignore[arg-type]
 
     # A hard reset builds a new MjSim: wrap each one's render (camera observables call it).
     def watch_sim() -> None:
@@ -226,6 +227,53 @@ def bench_task(
     return {k: {name: float(np.median(v)) for name, v in s.items()} for k, s in samples.items()}
 
 
+_PARTS = ("physics", "controller", "observables", "reward", "render", "other")
+
+
+def detail_robosuite(spec: TaskSpec, steps: int) -> dict[str, dict[str, float]]:
+    """ms of CPU per agent step in each part of a robosuite step, ours and raw default.
+
+    A pass of its own, after the timed blocks (its instrumentation adds calls to every
+    substep): ``physics`` = MuJoCo's ``mj_step1`` + ``mj_step2`` over the 25 substeps,
+    ``controller`` = robosuite's ``_pre_action`` (OSC + gripper), ``observables`` = its
+    observable sampling and dict (ours: the refresh after the step; raw: without the camera
+    frames taken inside it), ``reward`` = ``_post_action``, ``render`` = the camera frames,
+    ``other`` = the rest (ours: the step contract, stage flags, ``info``)."""
+    out = {}
+    for kind in ("ours", "raw default"):
+        runner = make_ours(spec) if kind == "ours" else make_raw_robosuite(spec, fast=False)
+        rng = np.random.default_rng(0)
+        runner.reset()
+        runner.step(rng.uniform(-1, 1, spec.action_dim).astype(np.float32))
+        acc = {p: [0.0] for p in _PARTS}
+        if kind == "ours":
+            rs = runner.env.sim_env
+            runner.env._observations = _timed(runner.env._observations, acc["observables"])
+        else:
+            rs = runner.env
+            rs._update_observables = _timed(rs._update_observables, acc["observables"])
+            rs._get_observations = _timed(rs._get_observations, acc["observables"])
+        rs.sim.step1 = _timed(rs.sim.step1, acc["physics"])
+        rs.sim.step2 = _timed(rs.sim.step2, acc["physics"])
+        rs._pre_action = _timed(rs._pre_action, acc["controller"])
+        rs._post_action = _timed(rs._post_action, acc["reward"])
+        actions = rng.uniform(-1, 1, (steps, spec.action_dim)).astype(np.float32)
+        runner.render_s[0] = 0.0
+        start = time.process_time()
+        for action in actions:
+            runner.step(action)
+        total = 1000 * (time.process_time() - start) / steps
+        ms = {p: 1000 * v[0] / steps for p, v in acc.items()}
+        ms["render"] = 1000 * runner.render_s[0] / steps
+        if kind == "raw default":  # its camera frames are taken inside the observables
+            ms["observables"] -= ms["render"]
+        ms["other"] = total - sum(ms[p] for p in _PARTS if p != "other")
+        ms["total"] = total
+        out[kind] = ms
+        runner.close()
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10, help="agent steps per timed block")
@@ -234,6 +282,14 @@ def main() -> None:
         "--default-blocks", type=int, default=3, help="timed blocks of the raw default env"
     )
     parser.add_argument("--only", default="", help="comma-separated task names")
+    parser.add_argument(
+        "--detail",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="also split robosuite steps into physics/controller/observables/render (ours "
+        "vs raw default) over STEPS instrumented steps",
+    )
     args = parser.parse_args()
     logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
     gl = _mujoco.ensure_mujoco_gl()
@@ -295,6 +351,18 @@ def main() -> None:
                 f"{ms['render']:5.1f}"
             )
         print(f"{spec.name:<24}" + "".join(f"{c:>26}" for c in cells))
+    rs_specs = [s for s in specs if s.backend == "robosuite"]
+    if args.detail and rs_specs:
+        print(
+            f"\nrobosuite step in parts, ms CPU per agent step ({args.detail} instrumented steps)"
+        )
+        print(f"{'task':<24}{'env':<13}" + "".join(f"{p:>12}" for p in (*_PARTS, "total")))
+        for spec in rs_specs:
+            for kind, ms in detail_robosuite(spec, args.detail).items():
+                print(
+                    f"{spec.name:<24}{kind:<13}"
+                    + "".join(f"{ms[p]:>12.1f}" for p in (*_PARTS, "total"))
+                )
     print(f"\ntotal wall time {time.perf_counter() - wall:.0f} s")
 
 
