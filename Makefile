@@ -3,7 +3,12 @@
 PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
-TASK ?= StageGym/PickPlace-v0
+# `make run`: the task, its freshly generated demos, and a CPU-sized DEMO3 run (RUN_STEPS=100000
+# and the agent's defaults for the paper's budget)
+TASK ?= MetaWorldAssembly
+DEMOS ?= 5
+RUN_STEPS ?= 1000
+RUN_DIR ?= runs/quickstart
 JOBS ?= 2
 
 .PHONY: setup system-deps test test-fast lint format bench run demos clean
@@ -42,12 +47,22 @@ format: $(VENV)/.installed
 bench: setup
 	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-# The README's main job: a scripted expert on a real task, with a video to watch.
 demos: setup
 	$(BIN)/stagegym demos ship
 
-run: setup
-	$(BIN)/stagegym rollout $(TASK) --policy expert --episodes 2 --out runs/rollout.mp4
+# The README's main job: generate demos with the task's scripted expert, then train DEMO3 on
+# them (phase 1 BC, phase 2 interaction with the learned stage reward). A second `make run`
+# resumes an interrupted run. Results: $(RUN_DIR)/<task>-demo3-s1/{success.png,results.json,
+# videos/,learned_reward_*.png} (+ TensorBoard logs).
+$(RUN_DIR)/demos/$(TASK).hdf5: | $(VENV)/.installed
+	$(BIN)/stagegym demos generate $(TASK) -n $(DEMOS) --compact --out $@
+
+run: setup $(RUN_DIR)/demos/$(TASK).hdf5
+	OMP_NUM_THREADS=1 $(BIN)/python -m demo3_agent.train --task $(TASK) \
+		--demos $(RUN_DIR)/demos/$(TASK).hdf5 --steps $(RUN_STEPS) --run-dir $(RUN_DIR) \
+		--image-size 64 --model-size 1M --batch-size 128 --num-samples 256 --iterations 4 \
+		--num-elites 32 --num-pi-trajs 16 --bc-steps 1000 --bc-eval-every 500 \
+		--eval-every 500 --eval-episodes 5 --checkpoint-every 500 --resume
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache runs
