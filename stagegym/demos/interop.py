@@ -163,16 +163,13 @@ def import_maniskill(
     except OSError as exc:
         env.close()
         raise DemoFormatError(f"{traj}: not a readable HDF5 file ({exc})") from exc
-    writer = DemoWriter(
+    writer = DemoWriter.for_env(
         out,
+        env,
         mode="w",
         env_id=spec.id,
         env_kwargs=kwargs,
-        num_stages=base.num_stages,
-        observation_space=env.observation_space,
-        action_space=env.action_space,
         source=f"maniskill:{traj.name}",
-        stage_names=base.stage_names,
         extra_attrs={"imported_from": traj.name, "maniskill_env_id": ms_id},
     )
     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Any
@@ -96,17 +97,16 @@ class RecordDemos(gym.Wrapper):
             )
         self.commit_every = commit_every
         self.path = Path(path)
-        self._writer_args = {
-            "env_id": env_id,
-            "env_kwargs": env_kwargs,
-            "num_stages": int(getattr(base, "num_stages", 1)),
-            "observation_space": env.observation_space,
-            "action_space": env.action_space,
-            "source": source,
-            "stage_names": getattr(base, "stage_names", None),
-            "store_observations": self.record_observations,
-        }
-        self._writer: DemoWriter | None = DemoWriter(path, mode=mode, **self._writer_args)
+        self._open_writer = functools.partial(
+            DemoWriter.for_env,
+            self.path,
+            env,
+            env_id=env_id,
+            env_kwargs=env_kwargs,
+            source=source,
+            store_observations=self.record_observations,
+        )
+        self._writer: DemoWriter | None = self._open_writer(mode=mode)
         self._buffer: dict[str, Any] | None = None
         self._since_commit = 0
         self.episodes_seen = 0
@@ -192,7 +192,7 @@ class RecordDemos(gym.Wrapper):
         self._since_commit += 1
         if self.commit_every and self._since_commit >= self.commit_every:
             self._writer.commit()
-            self._writer = DemoWriter(self.path, mode="a", **self._writer_args)
+            self._writer = self._open_writer(mode="a")
             self._since_commit = 0
 
     def __del__(self) -> None:

@@ -187,16 +187,13 @@ def render_file(
     src = DemoDataset(source)
     kwargs = replay_kwargs(src.env_kwargs, overrides or {})
     env = gym.make(src.env_id, **kwargs)
-    writer = DemoWriter(
+    writer = DemoWriter.for_env(
         out,
+        env,
         mode="w",
         env_id=src.env_id,
         env_kwargs=kwargs,
-        num_stages=src.num_stages,
-        observation_space=env.observation_space,
-        action_space=env.action_space,
         source=src.source,
-        stage_names=getattr(env.unwrapped, "stage_names", None),
         extra_attrs={"rendered_from": str(Path(source).name)},
     )
     bad: list[str] = []

@@ -125,6 +125,35 @@ class DemoWriter:
         self._obs_space = observation_space
         self.store_observations = bool(store_observations)
 
+    @classmethod
+    def for_env(
+        cls,
+        path: str | os.PathLike[str],
+        env: Any,
+        *,
+        env_id: str,
+        env_kwargs: Mapping[str, Any],
+        source: str,
+        mode: str = "a",
+        extra_attrs: Mapping[str, Any] | None = None,
+        store_observations: bool = True,
+    ) -> DemoWriter:
+        """A writer whose header (stage count and names, spaces) is read off ``env``."""
+        base = env.unwrapped
+        return cls(
+            path,
+            env_id=env_id,
+            env_kwargs=env_kwargs,
+            num_stages=int(getattr(base, "num_stages", 1)),
+            observation_space=env.observation_space,
+            action_space=env.action_space,
+            source=source,
+            mode=mode,
+            stage_names=getattr(base, "stage_names", None),
+            extra_attrs=extra_attrs,
+            store_observations=store_observations,
+        )
+
     def _check_compatible(self, header: Mapping[str, Any]) -> None:
         with open_demo_file(self.path) as f:
             keys = (
