@@ -83,7 +83,14 @@ def _fast_scene(scene: Any) -> None:
 def make_ours(spec: TaskSpec) -> Runner:
     env = gym.make(spec.id)
     base = env.unwrapped
-    runner = Runner(reset=lambda: env.reset(seed=1), step=env.step, close=env.close, env=base)
+    seeds = iter(range(1, 1 << 30))
+
+    def reset() -> Any:
+        # a new episode each time, as the raw envs' unseeded resets draw theirs: a frame's
+        # cost depends a little on where the objects are
+        return env.reset(seed=next(seeds))
+
+    runner = Runner(reset=reset, step=env.step, close=env.close, env=base)
     base._sim_render_cameras = _timed(base._sim_render_cameras, runner.render_s)
     return runner
 
