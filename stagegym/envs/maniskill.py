@@ -122,6 +122,25 @@ def _reset_env_mask(num_envs: int, options: Mapping[str, Any]) -> np.ndarray:
     return mask
 
 
+def _panda_is_grasping(agent: Any, obj: Any, max_angle: float = 85) -> Any:
+    """``agent.is_grasping(obj, max_angle=...)`` (Panda), skipping it when it must be False.
+
+    ManiSkill's test needs >= 0.5 N of contact force on *both* fingers; only then does the
+    angle test matter. Checking the forces first (two contact queries, ~0.1 ms) avoids the
+    finger-pose algebra (~1 ms of small torch ops on the CPU) in the common case of no grasp;
+    the result is the same tensor either way.
+    """
+    import torch
+
+    scene, min_force = agent.scene, 0.5  # ManiSkill's default min_force
+    left = torch.linalg.norm(scene.get_pairwise_contact_forces(agent.finger1_link, obj), dim=1)
+    right = torch.linalg.norm(scene.get_pairwise_contact_forces(agent.finger2_link, obj), dim=1)
+    both = (left >= min_force) & (right >= min_force)
+    if not bool(both.any()):
+        return both
+    return agent.is_grasping(obj, min_force=min_force, max_angle=max_angle)
+
+
 class ManiSkillTask(StageEnv):
     """Base class of the ManiSkill3 tasks (keywords of :class:`~stagegym.core.StageEnv` plus):
 
@@ -566,7 +585,7 @@ class PegInsertion(ManiSkillTask):
     def _task_flags(self, ms: Any, info: dict[str, Any]) -> dict[str, Any]:
         import torch
 
-        grasped = ms.agent.is_grasping(ms.peg, max_angle=20)
+        grasped = _panda_is_grasping(ms.agent, ms.peg, max_angle=20)
         if not bool(grasped.any()):  # skip the pose algebra (~1 ms on the CPU) when it can't hold
             aligned = grasped.clone()
         else:
@@ -718,7 +737,7 @@ class LiftPegUpright(ManiSkillTask):
         axis_z = quaternion_to_matrix(ms.peg.pose.q)[:, 2, 0]  # world z of the peg's x axis
         upright = axis_z.abs() >= float(np.cos(UPRIGHT_TILT))
         return {
-            "peg_grasped": ms.agent.is_grasping(ms.peg),
+            "peg_grasped": _panda_is_grasping(ms.agent, ms.peg),
             "peg_upright": upright,
             "success": info["success"],
         }
