@@ -65,10 +65,10 @@ class Task:
     link: str
     target: np.ndarray
     offset: np.ndarray
-    weight: float = 1.0
+    weight: Any = 1.0  # "pos": a scalar or one weight per world axis
 
 
-def pos_task(link: str, target: Any, weight: float = 1.0, offset: Any = (0, 0, 0)) -> Task:
+def pos_task(link: str, target: Any, weight: Any = 1.0, offset: Any = (0, 0, 0)) -> Task:
     return Task("pos", link, np.asarray(target, float), np.asarray(offset, float), weight)
 
 
@@ -126,9 +126,12 @@ class G1Kinematics:
         lower[3] -= inward_roll
         for _ in range(iters):
             rows, errs = [], []
-            if posture is not None:
-                rows.append(posture_weight * np.eye(len(cols)))
-                errs.append(posture_weight * (posture[cols] - q[cols]))
+            if posture is not None:  # the torso is free: it is what centres the hands
+                arm = [c for c in cols if c != TORSO]
+                pull = np.zeros((len(arm), len(cols)))
+                pull[np.arange(len(arm)), [cols.index(c) for c in arm]] = posture_weight
+                rows.append(pull)
+                errs.append(posture_weight * (posture[arm] - q[arm]))
             for task in tasks:
                 p, rot = self.frame(q, task.link)
                 jac = self.model.compute_single_link_local_jacobian(q, self.links[task.link])
@@ -139,8 +142,9 @@ class G1Kinematics:
                     arm = rot @ task.offset
                     point = p + arm
                     jp = jv - _skew(arm) @ jw
-                    rows.append(task.weight * jp)
-                    errs.append(task.weight * (task.target - point))
+                    weight = np.broadcast_to(task.weight, (3,))[:, None]
+                    rows.append(weight * jp)
+                    errs.append(weight[:, 0] * (task.target - point))
                 else:
                     axis = rot @ task.offset
                     rows.append(task.weight * (-_skew(axis) @ jw))
@@ -295,16 +299,29 @@ def _yaw(pose: Any) -> float:
 class HumanoidTransportBoxExpert(_G1Expert):
     """TransportBox: squeeze the box between both palms, lift, turn, set it down, let go.
 
-    The hand targets live in the box's frame: each tcp at an end face of the box (box x =
-    +-0.18 m: left hand at +x, right at -x), ``grasp_local`` towards the robot and above
-    the box centre, its palm normal along the inward face normal and its fingers pointing
-    away from the robot; an IK over both arms places the hands (the torso is commanded
-    apart). Phases: ``pregrasp`` (torso turned square to the box, tcps 8 cm outside the faces
-    and 12 cm up), ``descend`` (to grasp height), ``squeeze`` (tcp targets ``squeeze`` m
-    inside the faces: the blocked arms press the box), ``lift`` (the box 5 cm up), ``turn``
-    (arms frozen at their squeeze targets, torso turned until the box lies over the
-    destination table at +y), ``lower`` (back to resting height), ``release`` (tcps back out
-    to 8 cm outside the faces) and ``clear`` (hands up).
+    The grasp targets live in the box's frame: each tcp at an end face of the box (box x =
+    +-0.18 m: left hand at +x, right at -x), ``grasp_local`` towards the robot (the far
+    half of the box is out of the arms' ~0.38 m reach) and a little above the box centre
+    (ManiSkill's grasp test wants the tcps below its grasp points + 4 cm), the palm normal
+    along the inward face normal, the fingers pointing away from the robot. Phases:
+
+    - ``raise`` both hands to 1.08 m (the right one starts just above the box), ``face``:
+      turn the torso with the arms frozen;
+    - ``pregrasp``: joint-space move to a posture planned at reset (IK over torso and both
+      arms from a hands-forward posture, three torso starts: square to the box, facing its
+      centre, half way) with the tcps 8 cm outside the faces and 12 cm up;
+    - ``descend`` (closed-loop IK over the arms, torso held), ``squeeze``: tcp targets 3 cm
+      inside the faces, the blocked arms press the box (~100-150 N per hand; the shoulders
+      may roll in past the torso-collision guard now);
+    - ``lift`` 10 cm (clears the destination table's edge): targets 3 cm inside of and up to
+      3 cm above the measured tcps; ``turn``: arms frozen at the last lift targets, the
+      torso turned by at most ``turn_step`` per step until the box lies at +y (over the
+      destination table); ``lower`` to the grasp height; ``release``: tcps 8 cm outside the
+      faces again; ``clear``: hands 15 cm up.
+
+    Failures (measured over seeds 0..49): boxes far (> ~0.42 m from the torso axis) and
+    turned by ~30 degrees, whose far face the hand reaches only at its edge: the box slips
+    out during the lift or the turn.
     """
 
     #: tcp target in the box frame at the +x face (the right hand mirrors x): close to the
@@ -321,6 +338,7 @@ class HumanoidTransportBoxExpert(_G1Expert):
     posture = np.array([0.0, -0.1, -0.1, 0.6, -0.6, -0.1, 0.1, 0.4, 0.4, -0.6, 0.6])
     above = 0.12  # pregrasp height above the grasp points (m)
     high = 1.08  # tcp height while the torso first turns to the box (m)
+    fingers_weight = 0.15  # IK weight of the fingers' direction (the palm normal's: 0.3)
     inward_roll = 0.5  # shoulder roll allowed past the collision guard while squeezing (rad)
 
     def reset(self, env: StageEnv) -> None:
@@ -337,23 +355,43 @@ class HumanoidTransportBoxExpert(_G1Expert):
         # the pregrasp posture, solved once from the nominal one (the arms start raised
         # sideways, far from it: closed-loop IK from there finds elbow-up solutions)
         targets = self._hand_targets(box_p, box_yaw, -self.standoff)
-        self.q_pre = self._solve(targets, self.nominal, lift=self.above, iters=300)
+        self.q_pre = self._plan(targets, box_p)
         self.torso_goal = self.q_pre[TORSO]
         self.grip: tuple[dict[str, Any], float, float] = ({}, 0.0, 0.0)
         self.last_tcps: dict[str, np.ndarray] = {}
         self.hold = self.rest.copy()
 
     def _hand_targets(self, centre: np.ndarray, yaw: float, inset: float) -> dict[str, Any]:
-        """Tcp targets (world) and palm normals for a box at ``centre``/``yaw``; ``inset``:
-        how far the palms go inside the end faces (negative: outside)."""
+        """Tcp targets (world) and palm normals for a box at ``centre``/``yaw``, and the
+        fingers' direction; ``inset``: how far the palms go inside the end faces (negative:
+        outside)."""
         rot = _yaw_rot(yaw)
-        x = self.grasp_local[0] - self.palm_to_tcp - inset
         box_x, box_y = rot[:, 0], rot[:, 1]
-        return {
-            "left": (centre + rot @ np.array([x, *self.grasp_local[1:]]), -box_x),
-            "right": (centre + rot @ np.array([-x, *self.grasp_local[1:]]), box_x),
-            "fingers": -box_y,
-        }
+        _, y, z = self.grasp_local
+        out: dict[str, Any] = {"fingers": -box_y}
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            x = sign * (self.grasp_local[0] - self.palm_to_tcp - inset)
+            out[side] = (centre + rot @ np.array([x, y, z]), -sign * box_x)
+        return out
+
+    def _plan(self, targets: dict[str, Any], box_p: np.ndarray) -> np.ndarray:
+        """The pregrasp posture: IK from the nominal posture with the torso square to the
+        box, facing its centre and half way between; the one nearest the targets."""
+        rel = box_p[:2] - self.torso_axis
+        square, facing = self.nominal[TORSO], float(np.arctan2(rel[1], rel[0]))
+        best, best_err = self.nominal, np.inf
+        for torso in (square, facing, (square + facing) / 2):
+            start = self.nominal.copy()
+            start[TORSO] = torso
+            q = self._solve(targets, start, lift=self.above, iters=200)
+            up = np.array([0.0, 0.0, self.above])
+            err = sum(
+                np.linalg.norm(self.kin.frame(q, f"{s}_tcp_link")[0] - targets[s][0] - up)
+                for s in ("left", "right")
+            )
+            if err < best_err:
+                best, best_err = q, err
+        return best
 
     def _stalled(self, tcps: dict[str, np.ndarray]) -> bool:
         last, self.last_tcps = self.last_tcps, tcps
@@ -363,7 +401,9 @@ class HumanoidTransportBoxExpert(_G1Expert):
         self, tcps: dict[str, np.ndarray], turn: float, push: float, dz: float
     ) -> dict[str, Any]:
         """Each tcp ``push`` m further in along its grasp-time palm normal (turned by
-        ``turn``) and ``dz`` higher than it is now: a steady squeeze that moves the box."""
+        ``turn``) and ``dz`` higher than it is now: a steady squeeze that moves the box.
+        (Measured: targets fixed at the grasp-time tcps instead drop the box more often,
+        36 vs 43 of 50 seeds.)"""
         targets, _, _ = self.grip
         rot = _yaw_rot(turn)
         moved: dict[str, Any] = {"fingers": rot @ targets["fingers"]}
@@ -372,17 +412,17 @@ class HumanoidTransportBoxExpert(_G1Expert):
             moved[side] = (tcps[side] + push * normal + np.array([0.0, 0.0, dz]), normal)
         return moved
 
-    def _grip_targets(self, dz: float, turn: float, out: float | None = None) -> dict[str, Any]:
-        """The grasp-time squeeze targets turned by ``turn`` about the torso axis and raised
-        by ``dz``; ``out``: palms that far outside the faces instead of squeezing."""
-        targets, _, _ = self.grip
+    def _grip_targets(self, dz: float, turn: float, inset: float) -> dict[str, Any]:
+        """The tcps where they first pressed the box, ``inset`` m further in along their
+        palm normals (negative: out), turned by ``turn`` about the torso axis and raised by
+        ``dz`` (where the hands let go of the box)."""
+        grip, _, _ = self.grip
         rot = _yaw_rot(turn)
         axis = np.array([*self.torso_axis, 0.0])
-        moved: dict[str, Any] = {"fingers": rot @ targets["fingers"]}
+        moved: dict[str, Any] = {"fingers": rot @ grip["fingers"]}
         for side in ("left", "right"):
-            p, normal = targets[side]
-            if out is not None:
-                p = p + (self.squeeze - out) * normal * -1.0
+            p, normal = grip[side]
+            p = p + inset * normal
             moved[side] = (axis + rot @ (p - axis) + np.array([0.0, 0.0, dz]), rot @ normal)
         return moved
 
@@ -410,11 +450,17 @@ class HumanoidTransportBoxExpert(_G1Expert):
             tasks += [
                 pos_task(f"{side}_tcp_link", target),
                 axis_task(f"{side}_palm_link", local_normal, normal, 0.3),
-                axis_task(f"{side}_palm_link", (1, 0, 0), targets["fingers"], 0.15),
+                axis_task(f"{side}_palm_link", (1, 0, 0), targets["fingers"], self.fingers_weight),
             ]
         joints = (*LEFT_ARM, *RIGHT_ARM) if ms is not None else (TORSO, *LEFT_ARM, *RIGHT_ARM)
         return self.kin.solve(
-            q, tasks, joints, iters=iters, posture=self.nominal, inward_roll=inward_roll
+            q,
+            tasks,
+            joints,
+            iters=iters,
+            posture=self.nominal,
+            inward_roll=inward_roll,
+            max_step=0.3 if ms is not None else 0.1,
         )
 
     def _arms(
@@ -467,10 +513,9 @@ class HumanoidTransportBoxExpert(_G1Expert):
             targets = self._hand_targets(box_p, box_yaw, self.squeeze)
             q_target = self._arms(ms, q, targets)
             if bool(ms.get_info()["box_grasped"][0]) or self.t > 8:
-                # from here on the targets are the squeeze targets of this moment, moved
-                # rigidly with the wanted box (the held box's own pose would feed back)
                 self.phase, self.t = "lift", 0
-                self.grip = (targets, q[TORSO], box_p[2])
+                grip = {s: (tcps[s], targets[s][1]) for s in tcps}
+                self.grip = ({**grip, "fingers": targets["fingers"]}, q[TORSO], box_p[2])
         elif self.phase == "lift":
             rise = float(np.clip(self.grip[2] + self.lift - box_p[2], 0.0, 0.03))
             q_target = self._arms(ms, q, self._push_targets(tcps, 0.0, self.push, rise))
