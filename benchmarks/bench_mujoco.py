@@ -12,17 +12,18 @@ actions:
 - ``raw equal``: the same raw env with our render settings (MSAA off, shadow map and planar
   reflections off; robosuite with ``hard_reset=False`` so that they persist, as ours does).
 
-Timing. Each task's three envs run in turns, in short blocks (one reset, then ``--steps``
-agent steps), ``--blocks`` times (the slow raw default env ``--default-blocks`` times), the
-order rotating from block to block; each block is
-timed in CPU seconds of this process (``time.process_time``: all its threads, so the
-OpenGL rasteriser's worker threads count too), so that other processes on a shared machine
-hardly move the numbers. A rate is the median over blocks. ``steps/s`` is per CPU-second
-over a whole episode of the task's horizon (100 agent steps): ``100 / (reset + 100 x step)``
-with the median reset and the median step; ``step only`` leaves the reset out.
+Timing. Each task's three envs take turns at every agent step (the order rotating), on the
+same random actions, each starting a new episode every ``--steps`` steps, for ``--blocks``
+episodes (the slow raw default env ``--default-blocks`` episodes). Every step and reset is
+timed in CPU seconds of this process (``time.process_time``: all its threads, so the OpenGL
+rasteriser's worker threads count too); taking turns step by step, all three envs see the
+same load from other processes on a shared machine. Rates come from medians:
+``steps/s`` is per CPU-second over a whole episode of the task's horizon (100 agent steps),
+``100 / (reset + 100 x step)`` with the median reset and the median step; ``step only``
+leaves the reset out.
 
 Ratios: ours / raw default (target >= 5x) and ours / raw equal (target >= 0.97x).
-The breakdown (ms per agent step, medians over blocks) splits each env's step into the
+The breakdown (ms per agent step, medians) splits each env's step into the
 simulator step (physics, controller, the simulator's own observation code) and rendering.
 
     python benchmarks/bench_mujoco.py [--steps 10] [--blocks 10] [--default-blocks 3]
@@ -198,8 +199,10 @@ def bench_task(
 ) -> dict[str, dict[str, float]]:
     """Per kind: median reset and step CPU seconds, and the median render part of a step.
 
-    The raw default env, several times slower and far from its target, takes part in the
-    first ``default_blocks`` blocks only."""
+    The envs take turns at every agent step (the order rotating), so that all three see the
+    same state of a shared machine; each starts a new episode every ``steps`` steps. The raw
+    default env, several times slower and far from its target, takes part in the first
+    ``default_blocks`` episodes only."""
     raw = make_raw_metaworld if spec.backend == "metaworld" else make_raw_robosuite
     runners = {
         "ours": make_ours(spec),
@@ -213,22 +216,19 @@ def bench_task(
     samples: dict[str, dict[str, list[float]]] = {
         k: {"reset": [], "step": [], "render": []} for k in runners
     }
-    for block in range(blocks):
-        actions = rng.uniform(-1, 1, (steps, spec.action_dim)).astype(np.float32)
-        order = KINDS[block % 3 :] + KINDS[: block % 3]
+    for turn in range(blocks * steps):
+        action = rng.uniform(-1, 1, spec.action_dim).astype(np.float32)
+        block = turn // steps
+        order = KINDS[turn % 3 :] + KINDS[: turn % 3]
         for kind in order:
             if kind == "raw default" and block >= default_blocks:
                 continue
-            runner = runners[kind]
-            samples[kind]["reset"].append(_cpu(runner.reset))
+            runner, sample = runners[kind], samples[kind]
+            if turn % steps == 0:
+                sample["reset"].append(_cpu(runner.reset))
             runner.render_s[0] = 0.0
-
-            def run(runner: Runner = runner, actions: np.ndarray = actions) -> None:
-                for action in actions:
-                    runner.step(action)
-
-            samples[kind]["step"].append(_cpu(run) / steps)
-            samples[kind]["render"].append(runner.render_s[0] / steps)
+            sample["step"].append(_cpu(lambda r=runner, a=action: r.step(a)))
+            sample["render"].append(runner.render_s[0])
     for runner in runners.values():
         runner.close()
     return {k: {name: float(np.median(v)) for name, v in s.items()} for k, s in samples.items()}
@@ -283,10 +283,10 @@ def detail_robosuite(spec: TaskSpec, steps: int) -> dict[str, dict[str, float]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=10, help="agent steps per timed block")
-    parser.add_argument("--blocks", type=int, default=10, help="timed blocks per env")
+    parser.add_argument("--steps", type=int, default=10, help="agent steps per episode")
+    parser.add_argument("--blocks", type=int, default=10, help="episodes per env")
     parser.add_argument(
-        "--default-blocks", type=int, default=3, help="timed blocks of the raw default env"
+        "--default-blocks", type=int, default=3, help="episodes of the raw default env"
     )
     parser.add_argument("--only", default="", help="comma-separated task names")
     parser.add_argument(
@@ -317,8 +317,8 @@ def main() -> None:
 
     print(
         f"\nsteps per CPU-second with image observations, stagegym {stagegym.__version__}, "
-        f"MUJOCO_GL={gl}; median of {args.blocks} blocks ({args.default_blocks} for raw default) "
-        f"of reset + {args.steps} steps per env; "
+        f"MUJOCO_GL={gl}; medians over {args.blocks} episodes ({args.default_blocks} for raw "
+        f"default) of reset + {args.steps} steps per env, the envs taking turns at every step; "
         f"steps/s over an episode of 100 steps (reset included)"
     )
     header = (
