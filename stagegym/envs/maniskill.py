@@ -180,6 +180,13 @@ class ManiSkillTask(StageEnv):
     robot_uids: ClassVar[str | None] = "panda_wristcam"
     #: ManiSkill control mode (the Panda's 7-dim end-effector delta pose + gripper)
     control_mode: ClassVar[str] = "pd_ee_delta_pose"
+    #: rebuild the ManiSkill scene on every CPU ``reset`` (``reconfigure=True``). PhysX keeps
+    #: internal state across resets that ``get_state`` does not hold (the order of its
+    #: contact pairs, measured: the same seed and actions gave the same states up to the
+    #: first hand-box contact and then diverged, depending on the episodes run before); a
+    #: rebuilt scene makes every episode independent of the env's history, so recorded
+    #: actions replay exactly in a fresh env. Costs ~0.2 s per reset (G1 tasks).
+    rebuild_on_reset: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -395,7 +402,10 @@ class ManiSkillTask(StageEnv):
     def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
         self._ensure_renderer()
         self._invalidate()
-        self._ms_obs, self._ms_info = self._ms.reset(seed=seed, options=dict(options))
+        options = dict(options)
+        if self.rebuild_on_reset and self.num_envs == 1:
+            options.setdefault("reconfigure", True)
+        self._ms_obs, self._ms_info = self._ms.reset(seed=seed, options=options)
         self._last_action = None
         self._contacts_stale = self._contacts_stale | _reset_env_mask(self.num_envs, options)
 
@@ -753,6 +763,8 @@ class _G1Task(ManiSkillTask):
     robot_uids = None
     control_mode = "pd_joint_delta_pos"
     available_cameras = ("head", "base")
+    # contact-rich two-hand grasps: TransportBox demos did not replay (2 of 5) without it
+    rebuild_on_reset = True
 
     def _ee_poses(self, ms: Any) -> list[Any]:
         return [ms.agent.right_tcp.pose, ms.agent.left_tcp.pose]
