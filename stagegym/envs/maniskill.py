@@ -789,12 +789,16 @@ class HumanoidPlaceApple(_G1Task):
     position and the right hand is outside the bowl, at least 0.125 m above it.
 
     **Stages:** (1) ``apple_grasped``: ManiSkill's ``is_grasped``
-    (``right_hand_is_grasping(apple, max_angle=110)``); (2) ``apple_above_bowl``: the apple's
-    xy is within :data:`APPLE_ABOVE_BOWL_XY` (0.05 m) of the bowl's xy, at any height
-    (held over it or lying in it); (3) ``success``.
+    (``right_hand_is_grasping(apple, max_angle=110)``: >= 0.5 N of contact between the apple
+    and the thumb tip ``right_two_link`` and between it and a finger tip, ``right_four_link``
+    or ``right_six_link``, each within 110 degrees of the link's opening direction; a real
+    grasp is needed, an apple placed in the closed hand sets no contact); (2)
+    ``apple_above_bowl``: the apple's xy is within :data:`APPLE_ABOVE_BOWL_XY` (0.05 m) of
+    the bowl's xy, at any height (held over it or lying in it); (3) ``success``.
 
     Cameras: ``head`` (robot head camera) and ``base`` (ManiSkill's fixed scene camera).
-    ``proprio`` carries both hands' tcp poses.
+    ``proprio`` carries both hands' tcp poses. Expert:
+    :class:`~stagegym.experts.humanoid.HumanoidPlaceAppleExpert`.
     """
 
     task = TASKS["StageGym/HumanoidPlaceApple-v0"]
@@ -831,7 +835,12 @@ class HumanoidTransportBox(_G1Task):
     xy is over the destination table, |x| < 0.78 m and 0.3 < y < 1.0 m, at any height);
     (3) ``success``.
 
-    Cameras: ``head`` and ``base`` (ManiSkill's fixed scene camera).
+    The box (4.1 kg, friction 0.3) only stays between two palms pressing with ~100 N or more;
+    ``success`` needs no ``box_grasped`` before it (measured: a box carried with the tcps
+    above the grasp points + 0.04 m never sets it and still counts).
+
+    Cameras: ``head`` and ``base`` (ManiSkill's fixed scene camera). Expert:
+    :class:`~stagegym.experts.humanoid.HumanoidTransportBoxExpert`.
     """
 
     task = TASKS["StageGym/HumanoidTransportBox-v0"]
