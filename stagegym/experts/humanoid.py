@@ -14,6 +14,9 @@ the (scaled) action, so it behaves like a velocity command: measured from rest, 
 step (2 control steps) moves a free body joint by ~0.79 x 0.2 rad and a finger joint by
 ~0.78 x 0.5 rad per unit action. :func:`joint_action` divides the wanted joint motion by
 these rates.
+
+Measured success over seeds 0..49 (``stagegym demos generate HumanoidPlaceApple
+HumanoidTransportBox -n 50 --report``): PlaceApple 50/50, TransportBox 44/50.
 """
 
 from __future__ import annotations
@@ -200,14 +203,17 @@ class HumanoidPlaceAppleExpert(_G1Expert):
     palm normal ``n`` (palm +y) and finger direction (palm +x). Phases: ``reach`` the tcp to
     7 cm behind the grasp point along ``-n`` (and 3 cm higher), holding that orientation;
     ``approach`` along ``n`` until the apple sits at the tcp, between palm, thumb and the
-    two fingers; ``close`` the right fingers and thumb; ``lift`` 10 cm; ``carry`` the
-    (measured) apple to above the bowl; ``release`` (open the hand); ``retract`` the hand
-    straight up, above bowl + 0.125 m (ManiSkill's success test).
+    two fingers; ``close`` the right fingers and thumb (at least 4 steps, until ManiSkill's
+    ``is_grasped`` holds, at most 8); ``lift`` 10 cm; ``carry`` the (measured) apple to above
+    the bowl (an apple that slips out on the way sends the hand back to ``reach``);
+    ``release`` (open the hand); ``retract`` the hand straight up, above bowl + 0.125 m
+    (ManiSkill's success test).
     """
 
-    grasp_raise = 0.012  # grasp point above the apple centre (m)
+    grasp_raise = 0.006  # grasp point above the apple centre (m); 0.012: 48 of 50 seeds
     standoff = 0.07  # pre-grasp distance along -n (m)
     carry_height = 0.10  # lift and carry the apple this much above the table (m)
+    lost = 0.07  # apple this far from the tcp while lifting/carrying: grasp it again (m)
     speed = 0.04  # max target advance per agent step (m)
 
     def reset(self, env: StageEnv) -> None:
@@ -258,9 +264,15 @@ class HumanoidPlaceAppleExpert(_G1Expert):
             stalled = np.linalg.norm(tcp - self.last_tcp) < 0.002
             if dist < 0.008 or (stalled and dist < 0.02):
                 self.phase, self.t, self.hold = "close", 0, tcp
+        if self.phase in ("lift", "carry") and np.linalg.norm(apple - tcp) > self.lost:
+            self.phase, self.t = "reach", 0  # the apple slipped out: grasp it again
+            goal = grasp - self.standoff * self.normal + np.array([0.0, 0.0, 0.03])
         if self.phase == "close":
             goal, hand = self.hold, closed
-            if self.t >= 4:
+            # keep closing until ManiSkill's grasp test holds (lifting on a first brush of
+            # contact let the apple slip, measured on 2 of 50 seeds)
+            grasped = bool(ms.get_info()["is_grasped"][0])
+            if (self.t >= 4 and grasped) or self.t >= 8:
                 self.phase = "lift"
                 self.hold = tcp + np.array([0.0, 0.0, self.carry_height])
         if self.phase == "lift":
