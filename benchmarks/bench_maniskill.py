@@ -24,9 +24,10 @@ Usage::
 3. **Experts** (``--experts N``): success rate of each registered ManiSkill expert over N
    seeded episodes (seeds 0..N-1), with the first success step and seconds per episode.
 
-Steps/s are per CPU-second of this process (``time.process_time``, all threads), and both
-envs of a row are stepped alternately in short blocks, so that load from other processes on a
-shared machine affects neither the ratio nor the rates much.
+Steps/s are per CPU-second of this process (``time.process_time``, all threads), and the two
+envs of a row take turns on every step, so that load from other processes on a shared machine
+affects the ratio little (it still moves the rates: lavapipe's CPU time per frame grows under
+load). ``blocks`` is the range of the ratio over the 6 blocks of ``--steps / 6`` steps.
 """
 
 from __future__ import annotations
@@ -78,11 +79,20 @@ def _time_steps(step, n: int) -> float:
     return time.process_time() - start
 
 
-def _time_actions(step, actions: np.ndarray) -> float:
-    start = time.process_time()
-    for action in actions:
-        step(action)
-    return time.process_time() - start
+def _time_pair(ours, theirs, actions: np.ndarray) -> tuple[float, float]:
+    # the two envs take turns on every action (who goes first alternates), so a change in the
+    # machine's load hits both alike
+    t_ours = t_theirs = 0.0
+    for i, action in enumerate(actions):
+        for step in (ours, theirs) if i % 2 == 0 else (theirs, ours):
+            start = time.process_time()
+            step(action)
+            seconds = time.process_time() - start
+            if step is ours:
+                t_ours += seconds
+            else:
+                t_theirs += seconds
+    return t_ours, t_theirs
 
 
 def bench_overhead(
@@ -104,19 +114,18 @@ def bench_overhead(
         raw.step(action)
 
     env.action_repeat = 1
-    warm = draw(1)
-    _time_actions(env.step, warm), _time_actions(raw.step, warm)
+    _time_pair(env.step, raw.step, draw(1))  # warm-up
     ours, theirs, ours2, theirs2 = [], [], [], []
     for _ in range(blocks):
         # each env gets the same actions, so both render the same scenes
-        actions = draw(per)
         env.action_repeat = 1
-        ours.append(_time_actions(env.step, actions))
-        theirs.append(_time_actions(raw.step, actions))
-        actions = draw(per)
+        t_ours, t_theirs = _time_pair(env.step, raw.step, draw(per))
+        ours.append(t_ours)
+        theirs.append(t_theirs)
         env.action_repeat = env.task.action_repeat
-        ours2.append(_time_actions(env.step, actions))
-        theirs2.append(_time_actions(raw_twice, actions))
+        t_ours, t_theirs = _time_pair(env.step, raw_twice, draw(per))
+        ours2.append(t_ours)
+        theirs2.append(t_theirs)
     qpos_ours = env.maniskill_env.agent.robot.get_qpos().cpu().numpy()
     qpos_raw = raw.agent.robot.get_qpos().cpu().numpy()
     n = per * blocks
