@@ -3,8 +3,8 @@
 For each of the 16 paper tasks: ``load(id)`` finds the file through the manifest (hash
 checked), holds at least the paper's count of episodes, all successful, the file validates
 against the task's env, and the first episodes' actions replayed from their seeds reproduce
-their stage rewards. Replaying every episode of every file takes tens of minutes on 2 cores
-(PegInsertion alone has 100), so CI replays two per task; ``stagegym demos verify`` replays
+their stage rewards. Replaying every episode of every file takes about ten CPU-minutes
+(PegInsertion's 100 alone ~4), so CI replays two per task; ``stagegym demos verify`` replays
 them all (and ``stagegym demos ship`` refuses to write a file that does not replay).
 """
 
