@@ -164,6 +164,10 @@ def _print_results(results: list[Any], title: str) -> None:
             f"{sum(r.lengths) / max(len(r.lengths), 1):.0f}",
             f"{r.seconds_per_episode:.2f}",
         )
+    _print_table(table)
+
+
+def _print_table(table: Table) -> None:
     # a pipe or log file gets the full table, not 80 columns of ellipses
     Console(width=None if sys.stdout.isatty() else 120).print(table)
 
@@ -199,7 +203,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
             f"{r.seconds:.0f}",
             "yes" if r.ok else "NO",
         )
-    Console(width=None if sys.stdout.isatty() else 120).print(table)
+    _print_table(table)
     return 1 if failed else 0
 
 

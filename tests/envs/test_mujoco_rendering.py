@@ -286,6 +286,8 @@ def test_view_culling_drops_only_what_the_camera_cannot_see():
 
 @pytest.mark.robosuite
 def test_robosuite_view_culling_keeps_frames_byte_identical():
+    import mujoco
+
     env = gym.make(_RS)
     try:
         env.reset(seed=2)
@@ -296,7 +298,8 @@ def test_robosuite_view_culling_keeps_frames_byte_identical():
         for _ in range(8):
             obs = env.step(rng.uniform(-1, 1, 7).astype(np.float32))[0]
             scene = renderer._scene
-            dropped += sum(g.type == 1001 for g in scene.geoms[: scene.ngeom])  # eye_in_hand
+            none = mujoco.mjtGeom.mjGEOM_NONE
+            dropped += sum(g.type == none for g in scene.geoms[: scene.ngeom])  # eye_in_hand
             renderer.cull = False
             plain = raw._sim_render_cameras()
             renderer.cull = True
