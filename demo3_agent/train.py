@@ -34,6 +34,7 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
+from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 
 __all__ = ["evaluate", "main", "make_env", "train"]
 
@@ -102,38 +103,15 @@ def evaluate(
     *,
     use_bc: bool = False,
     video_path: Path | None = None,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """Success rate, max stage and return over ``episodes`` seeded evaluation episodes."""
-    from stagegym.rollout import compose_frame
-
-    successes, stages, returns = [], [], []
-    frames: list[np.ndarray] = []
-    num_stages = env.unwrapped.num_stages
-    for episode in range(episodes):
-        obs, info = env.reset(seed=seed + episode)
-        done, total, t = False, 0.0, 0
-        record = video_path is not None and episode == 0 and any(k.startswith("rgb_") for k in obs)
-        while not done:
-            if record:
-                frames.append(compose_frame(obs, info["stage"], num_stages))
-            action = agent.act(obs, t0=t == 0, eval_mode=True, use_bc=use_bc)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += reward
-            t += 1
-            done = terminated or truncated
-        successes.append(info["success"])
-        stages.append(info["max_stage"])
-        returns.append(total)
-    if frames and video_path is not None:
-        import imageio.v2 as imageio
-
-        video_path.parent.mkdir(parents=True, exist_ok=True)
-        imageio.mimwrite(video_path, frames, fps=20, macro_block_size=1)
-    return {
-        "success_rate": float(np.mean(successes)),
-        "max_stage": float(np.mean(stages)),
-        "return": float(np.mean(returns)),
-    }
+    return evaluate_policy(
+        lambda obs, t: agent.act(obs, t0=t == 0, eval_mode=True, use_bc=use_bc),
+        env,
+        episodes,
+        seed,
+        video_path=video_path,
+    )
 
 
 def _atomic_torch_save(obj: Any, path: Path) -> None:
@@ -157,39 +135,6 @@ def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path
     ax.set_xlabel("step")
     ax.set_ylabel("stage reward + learned term")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _plot_success(
-    curve: list[dict[str, float]],
-    path: Path,
-    title: str,
-    num_stages: int,
-    bc: dict[str, float] | None = None,
-) -> None:
-    """Success rate and mean highest stage vs interactions (the phase-1 BC policy at 0)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax, ax_stage) = plt.subplots(1, 2, figsize=(9, 3.2))
-    steps = [c["step"] for c in curve]
-    ax.plot(steps, [c["success_rate"] for c in curve], marker="o", label="planner")
-    ax_stage.plot(steps, [c["max_stage"] for c in curve], marker="o", label="planner")
-    if bc is not None:
-        ax.plot([0], [bc["success_rate"]], "s", color="C1", label="phase 1 (BC)")
-        ax_stage.plot([0], [bc["max_stage"]], "s", color="C1", label="phase 1 (BC)")
-    ax.set_ylim(-0.05, 1.05)
-    ax.set_ylabel("success rate")
-    ax_stage.set_ylim(-0.1, num_stages + 0.1)
-    ax_stage.set_ylabel("highest stage reached (mean)")
-    for a in (ax, ax_stage):
-        a.set_xlabel("interactions")
-        a.legend(fontsize=7)
-    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -259,7 +204,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             if step % cfg.bc_eval_every == 0 or step == cfg.bc_steps:
                 # the policy itself is evaluated: the world model is not trained in phase 1
                 result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, use_bc=True)
-                logger.log(step, {f"bc/eval_{k}": v for k, v in result.items()})
+                logger.log(step, scalar_metrics(result, "bc/eval"))
                 score = result["success_rate"] + 1e-3 * result["max_stage"]
                 if score > best:
                     best, stale = score, 0
@@ -337,7 +282,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, video_path=video)
             result["step"] = state["step"]
             state["curve"].append(result)
-            logger.log(state["step"], {f"eval/{k}": v for k, v in result.items() if k != "step"})
+            logger.log(state["step"], scalar_metrics(result, "eval"))
             if cfg.learned_reward and demo_episodes:
                 plot_eps = [dict(demo_episodes[0], label="demo (success)"),
                             dict(finished_episode, label="latest rollout")]  # fmt: skip
@@ -353,23 +298,28 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
     hours_per_100k = (time.time() - started) / 3600 / max(steps_run, 1) * 100_000
     results = {
         "task": spec.id,
+        "method": cfg.mode,
         "mode": cfg.mode,
         "seed": cfg.seed,
         "steps": state["step"],
+        "budget": cfg.steps,
+        "complete": state["step"] >= cfg.steps,
         "final": state["curve"][-1] if state["curve"] else None,
         "curve": state["curve"],
         "bc_best": state["bc_best"],
         "bc_eval": state.get("bc_eval"),
         "hours_per_100k": hours_per_100k,
+        "device": Demo3Agent.describe_device(cfg),
     }
-    (run_dir / "results.json").write_text(json.dumps(results, indent=2))
+    write_results(run_dir, results)
     if state["curve"]:
-        _plot_success(
+        plot_success(
             state["curve"],
             run_dir / "success.png",
             f"{spec.name} ({cfg.mode}, seed {cfg.seed})",
             spec.num_stages,
-            state.get("bc_eval"),
+            label="planner",
+            start=state.get("bc_eval"),
         )
     logger.close()
     env.close()

@@ -1,0 +1,195 @@
+"""Evaluation episodes and run results, shared by every learner on the suite.
+
+DEMO3 (``demo3_agent``), the SB3 baselines (``stagegym.baselines``) and the benchmark harness
+(``stagegym.harness``) all speak the same ``results.json``, so one harness can compare them:
+
+.. code-block:: text
+
+    {"version": 1, "task": "StageGym/<Name>-v0", "method": "demo3", "seed": 1,
+     "steps": 5000, "budget": 5000, "complete": true, "hours_per_100k": 3.1,
+     "device": "cpu (1 threads)",
+     "curve": [{"step": 2500, "success_rate": 0.2, "max_stage": 1.4, "return": 55.0,
+                "successes": [0, 1, 0, 0, 0]}, ...],
+     "final": <the last curve point or null>, ...}   # learners may add their own keys
+
+``curve`` holds one point per evaluation; ``successes`` is the per-episode outcome behind
+``success_rate`` (what a confidence interval over episodes needs). A run is ``complete`` when
+it reached its ``budget`` of environment interactions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = [
+    "RESULTS_FILE",
+    "RESULTS_VERSION",
+    "ResultsError",
+    "evaluate_policy",
+    "plot_success",
+    "read_results",
+    "scalar_metrics",
+    "write_results",
+]
+
+RESULTS_FILE = "results.json"
+RESULTS_VERSION = 1
+_REQUIRED = ("task", "method", "seed", "steps", "budget", "complete", "curve")
+_POINT_KEYS = ("step", "success_rate", "max_stage", "return")
+
+#: ``act(obs, t)``: the action for observation ``obs`` at step ``t`` of the episode
+Policy = Callable[[dict[str, np.ndarray], int], np.ndarray]
+
+
+class ResultsError(ValueError):
+    """A ``results.json`` that is missing, unreadable or lacks the fields above."""
+
+
+def evaluate_policy(
+    act: Policy,
+    env: gym.Env,
+    episodes: int,
+    seed: int,
+    *,
+    video_path: str | Path | None = None,
+) -> dict[str, Any]:
+    """Run ``episodes`` episodes seeded ``seed, seed + 1, ...`` and summarise them.
+
+    Returns ``success_rate``, ``max_stage`` and ``return`` (means over the episodes) and
+    ``successes`` (0/1 per episode: success at the episode's end, as the paper counts it).
+    With ``video_path``, the first episode's camera frames (stage bar underneath) are
+    written there as an mp4.
+
+    Example:
+        >>> import gymnasium as gym, stagegym
+        >>> env = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state", cameras=())
+        >>> result = evaluate_policy(lambda obs, t: env.action_space.sample(), env, 2, seed=0)
+        >>> sorted(result), len(result["successes"])
+        (['max_stage', 'return', 'success_rate', 'successes'], 2)
+    """
+    from stagegym.rollout import compose_frame
+
+    successes, stages, returns = [], [], []
+    frames: list[np.ndarray] = []
+    num_stages = env.unwrapped.num_stages
+    for episode in range(episodes):
+        obs, info = env.reset(seed=seed + episode)
+        record = video_path is not None and episode == 0 and any(k.startswith("rgb_") for k in obs)
+        done, total, t = False, 0.0, 0
+        while not done:
+            if record:
+                frames.append(compose_frame(obs, info["stage"], num_stages))
+            obs, reward, terminated, truncated, info = env.step(act(obs, t))
+            total += float(reward)
+            t += 1
+            done = terminated or truncated
+        successes.append(int(bool(info["success"])))
+        stages.append(float(info["max_stage"]))
+        returns.append(total)
+    if frames and video_path is not None:
+        import imageio.v2 as imageio
+
+        Path(video_path).parent.mkdir(parents=True, exist_ok=True)
+        imageio.mimwrite(video_path, frames, fps=20, macro_block_size=1)
+    return {
+        "success_rate": float(np.mean(successes)),
+        "max_stage": float(np.mean(stages)),
+        "return": float(np.mean(returns)),
+        "successes": successes,
+    }
+
+
+def scalar_metrics(result: Mapping[str, Any], prefix: str) -> dict[str, float]:
+    """The scalar entries of an evaluation result as ``{prefix}/{key}`` log keys.
+
+    Example:
+        >>> scalar_metrics({"success_rate": 0.5, "successes": [0, 1], "step": 10}, "eval")
+        {'eval/success_rate': 0.5}
+    """
+    return {
+        f"{prefix}/{key}": float(value)
+        for key, value in result.items()
+        if key != "step" and isinstance(value, (int, float, np.floating, np.integer))
+    }
+
+
+def write_results(run_dir: str | Path, results: Mapping[str, Any]) -> Path:
+    """Write ``run_dir/results.json`` atomically (a crash never leaves half a file)."""
+    missing = [key for key in _REQUIRED if key not in results]
+    if missing:
+        raise ResultsError(f"results for {run_dir} lack {missing}")
+    path = Path(run_dir) / RESULTS_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps({"version": RESULTS_VERSION, **results}, indent=2))
+    os.replace(tmp, path)
+    return path
+
+
+def read_results(path: str | Path) -> dict[str, Any]:
+    """Read a ``results.json`` (or the one in a run folder), checking its fields."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / RESULTS_FILE
+    try:
+        results = json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ResultsError(f"no {RESULTS_FILE} at {path}") from exc
+    except json.JSONDecodeError as exc:
+        raise ResultsError(f"{path} is not valid JSON ({exc})") from exc
+    if not isinstance(results, dict):
+        raise ResultsError(f"{path}: expected a JSON object, got {type(results).__name__}")
+    missing = [key for key in _REQUIRED if key not in results]
+    if missing:
+        raise ResultsError(f"{path} lacks {missing} (written by an older StageGym?)")
+    for i, point in enumerate(results["curve"]):
+        absent = [key for key in _POINT_KEYS if key not in point]
+        if absent:
+            raise ResultsError(f"{path}: curve point {i} lacks {absent}")
+    return results
+
+
+def plot_success(
+    curve: Sequence[Mapping[str, Any]],
+    path: str | Path,
+    title: str,
+    num_stages: int,
+    *,
+    label: str = "agent",
+    start: Mapping[str, Any] | None = None,
+    start_label: str = "phase 1 (BC)",
+) -> None:
+    """Success rate and mean highest stage vs interactions, side by side, as a png.
+
+    ``start`` is an evaluation drawn at 0 interactions (DEMO3's phase-1 BC policy).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax_stage) = plt.subplots(1, 2, figsize=(9, 3.2))
+    steps = [c["step"] for c in curve]
+    ax.plot(steps, [c["success_rate"] for c in curve], marker="o", label=label)
+    ax_stage.plot(steps, [c["max_stage"] for c in curve], marker="o", label=label)
+    if start is not None:
+        ax.plot([0], [start["success_rate"]], "s", color="C1", label=start_label)
+        ax_stage.plot([0], [start["max_stage"]], "s", color="C1", label=start_label)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel("success rate")
+    ax_stage.set_ylim(-0.1, num_stages + 0.1)
+    ax_stage.set_ylabel("highest stage reached (mean)")
+    for a in (ax, ax_stage):
+        a.set_xlabel("interactions")
+        a.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
