@@ -26,6 +26,15 @@ Ratios: ours / raw default (target >= 5x) and ours / raw equal (target >= 0.97x)
 The breakdown (ms per agent step, medians) splits each env's step into the
 simulator step (physics, controller, the simulator's own observation code) and rendering.
 
+RobosuiteDoor sits at ~4.4-5.8x the raw default from run to run (the one row under 5x in
+most runs). Its front camera sees the whole Panda and its pedestal, ~139k triangles, and the
+wrist camera ~42k: on Mesa's llvmpipe a frame then costs what its vertices cost, whatever
+its pixels (measured: the front camera 14.8 ms CPU at 16x16 px, 20.1 ms at 128 px, 24.7 ms
+at 256 px; without the headlight, the lights or the skybox within 1-2 ms of that; the same
+with ``LP_NUM_THREADS`` 1 or unset, EGL or OSMesa). Nothing left out of the frame would
+keep it exact: the pedestal alone (33k triangles) changes ~2,600 front and ~600 wrist
+pixels. Its remaining ~7 ms are robosuite's physics and OSC controller (25 substeps).
+
     python benchmarks/bench_mujoco.py [--steps 10] [--blocks 10] [--default-blocks 3]
                                       [--only MetaWorldAssembly,RobosuiteLift] [--detail 20]
 """

@@ -15,7 +15,6 @@ TensorBoard logs, ``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``,
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import random
@@ -34,6 +33,7 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
+from stagegym.dataclass_cli import add_dataclass_arguments, parse_dataclass_args
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 
 __all__ = ["evaluate", "main", "make_env", "train"]
@@ -340,47 +340,23 @@ def _sample_batch(
     )
 
 
-def _parse_value(field: dataclasses.Field, text: str) -> Any:
-    kind = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", "")
-    if "bool" in kind:
-        if text.lower() in ("1", "true", "yes", "on"):
-            return True
-        if text.lower() in ("0", "false", "no", "off"):
-            return False
-        raise argparse.ArgumentTypeError(f"{field.name}: expected a boolean, got {text!r}")
-    if text.lower() == "none" and "None" in kind:
-        return None
-    if kind.startswith("int"):
-        return int(float(text))
-    if kind.startswith("float"):
-        return float(text)
-    return text
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m demo3_agent.train", description=__doc__.splitlines()[0]
     )
-    for field in dataclasses.fields(Demo3Config):
-        if field.name == "extra":
-            continue
-        flag = "--" + field.name.replace("_", "-")
-        parser.add_argument(flag, dest=field.name, default=None, metavar=field.name.upper(),
-                            help=f"(default: {field.default!r})")  # fmt: skip
+    add_dataclass_arguments(parser, Demo3Config, skip=("extra",))
     parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    fields = {f.name: f for f in dataclasses.fields(Demo3Config)}
-    values = {
-        name: _parse_value(fields[name], raw)
-        for name, raw in vars(args).items()
-        if name in fields and raw is not None
-    }
-    cfg = Demo3Config(**values)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg = Demo3Config(**parse_dataclass_args(args, Demo3Config))
+    except (argparse.ArgumentTypeError, ValueError) as exc:
+        parser.error(str(exc))
     results = train(cfg, resume=args.resume, progress=not args.no_progress)
     final = results["final"] or {}
     run_dir = Path(cfg.run_dir) / cfg.name

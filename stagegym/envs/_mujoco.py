@@ -33,9 +33,12 @@ import atexit
 import os
 import subprocess
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from stagegym.core import StageEnv
 
 __all__ = [
     "FAST_SCENE_FLAGS_OFF",
@@ -43,6 +46,7 @@ __all__ = [
     "RENDER_QUALITIES",
     "CameraRenderer",
     "MujocoGLError",
+    "MujocoStageEnv",
     "ensure_mujoco_gl",
     "get_physics_state",
     "physics_state_size",
@@ -474,3 +478,49 @@ def set_physics_state(model: Any, data: Any, state: np.ndarray) -> None:
     # mj_forward's constraint solve overwrites qacc_warmstart, which seeds the next step's
     # solve; put the saved one back, or the replay drifts (by ~1e-35, but drifts).
     mujoco.mj_setState(model, data, state, spec)
+
+
+class MujocoStageEnv(StageEnv):
+    """Base of the Meta-World and robosuite adapters: a simulator env held in ``self._env``,
+    cameras drawn by one :class:`CameraRenderer` (``self._renderer``, made at the first frame).
+
+    Extra keyword: ``render_quality``, ``"fast"`` (default: MSAA, shadows and reflections off)
+    or ``"default"`` (the model's own settings).
+    """
+
+    def __init__(
+        self,
+        *,
+        obs_mode: str = "rgb",
+        image_size: int | None = None,
+        cameras: Sequence[str] | None = None,
+        reward_mode: str = "stages",
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        render_quality: str = "fast",
+    ) -> None:
+        prepare_rendering(self.task.id, render_quality, cameras, render_mode)
+        self.render_quality = render_quality
+        self._renderer: CameraRenderer | None = None
+        super().__init__(
+            obs_mode=obs_mode,
+            image_size=image_size,
+            cameras=cameras,
+            reward_mode=reward_mode,
+            terminate_on_success=terminate_on_success,
+            render_mode=render_mode,
+        )
+
+    @property
+    def sim_env(self) -> Any:
+        """The underlying simulator env (privileged access for experts and tests)."""
+        return self._env
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        env = getattr(self, "_env", None)
+        if env is not None:
+            env.close()
+        super().close()

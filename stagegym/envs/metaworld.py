@@ -33,7 +33,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from stagegym.core import StageEnv
 from stagegym.envs import _mujoco
 from stagegym.specs import TASKS
 
@@ -67,7 +66,7 @@ _FINGER_BODIES = ("leftclaw", "rightclaw")
 _NO_LIMIT = 2**62
 
 
-class MetaWorldTask(StageEnv):
+class MetaWorldTask(_mujoco.MujocoStageEnv):
     """Base of the Meta-World tasks (see the module docstring).
 
     Extra keyword: ``render_quality`` -- ``"fast"`` (default: MSAA, shadows and reflections off) or
@@ -77,34 +76,6 @@ class MetaWorldTask(StageEnv):
     available_cameras: ClassVar[tuple[str, ...]] = tuple(_CAMERAS)
     #: body whose geoms make up the object to grasp
     grasp_body: ClassVar[str]
-
-    def __init__(
-        self,
-        *,
-        obs_mode: str = "rgb",
-        image_size: int | None = None,
-        cameras: tuple[str, ...] | list[str] | None = None,
-        reward_mode: str = "stages",
-        terminate_on_success: bool = False,
-        render_mode: str | None = None,
-        render_quality: str = "fast",
-    ) -> None:
-        _mujoco.prepare_rendering(self.task.id, render_quality, cameras, render_mode)
-        self.render_quality = render_quality
-        self._renderer: _mujoco.CameraRenderer | None = None
-        super().__init__(
-            obs_mode=obs_mode,
-            image_size=image_size,
-            cameras=cameras,
-            reward_mode=reward_mode,
-            terminate_on_success=terminate_on_success,
-            render_mode=render_mode,
-        )
-
-    @property
-    def sim_env(self) -> Any:
-        """The underlying Meta-World env (privileged access for experts and tests)."""
-        return self._env
 
     @property
     def sim_observation(self) -> np.ndarray:
@@ -153,15 +124,6 @@ class MetaWorldTask(StageEnv):
         obs, reward, _, _, info = self._env.step(action)
         self._obs = np.asarray(obs, dtype=np.float64)
         self._mw_reward, self._mw_info = float(reward), info
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        env = getattr(self, "_env", None)
-        if env is not None:
-            env.close()
-        super().close()
 
     # ----------------------------------------------------------------- stages and reward
     def is_grasped(self) -> bool:

@@ -34,7 +34,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from stagegym.core import StageEnv
 from stagegym.envs import _mujoco
 from stagegym.specs import TASKS
 
@@ -77,7 +76,7 @@ def robosuite_kwargs(env_name: str) -> dict[str, Any]:
     }
 
 
-class RobosuiteTask(StageEnv):
+class RobosuiteTask(_mujoco.MujocoStageEnv):
     """Base of the robosuite tasks (see the module docstring).
 
     Extra keyword: ``render_quality`` -- ``"fast"`` (default: MSAA, shadows and reflections off) or
@@ -85,34 +84,6 @@ class RobosuiteTask(StageEnv):
     """
 
     available_cameras: ClassVar[tuple[str, ...]] = tuple(_CAMERAS)
-
-    def __init__(
-        self,
-        *,
-        obs_mode: str = "rgb",
-        image_size: int | None = None,
-        cameras: tuple[str, ...] | list[str] | None = None,
-        reward_mode: str = "stages",
-        terminate_on_success: bool = False,
-        render_mode: str | None = None,
-        render_quality: str = "fast",
-    ) -> None:
-        _mujoco.prepare_rendering(self.task.id, render_quality, cameras, render_mode)
-        self.render_quality = render_quality
-        self._renderer: _mujoco.CameraRenderer | None = None
-        super().__init__(
-            obs_mode=obs_mode,
-            image_size=image_size,
-            cameras=cameras,
-            reward_mode=reward_mode,
-            terminate_on_success=terminate_on_success,
-            render_mode=render_mode,
-        )
-
-    @property
-    def sim_env(self) -> Any:
-        """The underlying robosuite environment (privileged access for experts and tests)."""
-        return self._env
 
     # ----------------------------------------------------------------- build / reset / step
     def _sim_build(self) -> None:
@@ -159,15 +130,6 @@ class RobosuiteTask(StageEnv):
             self._in_step[0] = False
         self._raw_obs = self._observations()
         self._reward = float(reward)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        env = getattr(self, "_env", None)
-        if env is not None:
-            env.close()
-        super().close()
 
     # ----------------------------------------------------------------- stages and reward
     def _sim_evaluate(self) -> Mapping[str, bool]:

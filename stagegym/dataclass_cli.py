@@ -1,0 +1,116 @@
+"""Command-line flags from a config dataclass, its field docstrings as their help.
+
+The training entry points (``python -m demo3_agent.train``, ``python -m
+stagegym.baselines.train``) keep every setting in one typed dataclass with a docstring under
+each field; this module turns such a class into ``--flag`` options (``seed_steps`` ->
+``--seed-steps``) and parses the given ones back into typed values, so that the flags, their
+help and the config never drift apart.
+
+Example:
+    >>> from dataclasses import dataclass
+    >>> @dataclass
+    ... class Config:
+    ...     steps: int = 100
+    ...     '''Environment interactions.'''
+    ...     device: str | None = None
+    ...     '''``None``: the best available.'''
+    >>> import argparse
+    >>> parser = argparse.ArgumentParser()
+    >>> add_dataclass_arguments(parser, Config)
+    >>> parse_dataclass_args(parser.parse_args(["--steps", "5e3"]), Config)
+    {'steps': 5000}
+
+(A class typed at a prompt has no source to read its docstrings from, so this example's flags
+have no help text; a class in a module gets its field docstrings as help.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import itertools
+import textwrap
+from collections.abc import Iterable
+from typing import Any
+
+__all__ = ["add_dataclass_arguments", "field_docs", "parse_dataclass_args", "parse_field_value"]
+
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """``{field: docstring}`` for the string literals written right under a class's fields."""
+    try:
+        source = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):  # no source (an interactive class): no help text
+        return {}
+    body = ast.parse(source).body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, following in itertools.pairwise(body):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(following, ast.Expr)
+            and isinstance(following.value, ast.Constant)
+            and isinstance(following.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(following.value.value.split())
+    return docs
+
+
+def _kind(field: dataclasses.Field) -> str:
+    return field.type if isinstance(field.type, str) else getattr(field.type, "__name__", "")
+
+
+def parse_field_value(field: dataclasses.Field, text: str) -> Any:
+    """The typed value of ``text`` for ``field`` (bool, int, float, ``None``, else str)."""
+    kind = _kind(field)
+    if text.lower() == "none" and "None" in kind:
+        return None
+    if "bool" in kind:
+        if text.lower() in _TRUE:
+            return True
+        if text.lower() in _FALSE:
+            return False
+        raise argparse.ArgumentTypeError(f"--{field.name}: expected a boolean, got {text!r}")
+    try:
+        if kind.startswith("int"):
+            return int(float(text))  # "5e3" is a natural way to write 5000 steps
+        if kind.startswith("float"):
+            return float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--{field.name.replace('_', '-')}: expected {kind}, got {text!r}"
+        ) from exc
+    return text
+
+
+def add_dataclass_arguments(
+    parser: argparse.ArgumentParser, cls: type, skip: Iterable[str] = ()
+) -> None:
+    """One ``--flag`` per field of ``cls`` (default ``None``: the dataclass default holds)."""
+    docs, skipped = field_docs(cls), set(skip)
+    for field in dataclasses.fields(cls):
+        if field.name in skipped:
+            continue
+        default = field.default if field.default is not dataclasses.MISSING else "(required)"
+        text = docs.get(field.name, "")
+        parser.add_argument(
+            "--" + field.name.replace("_", "-"),
+            dest=field.name,
+            default=None,
+            metavar=_kind(field).split(" ")[0].upper() or "VALUE",
+            help=f"{text} (default: {default!r})".replace("%", "%%").strip(),
+        )
+
+
+def parse_dataclass_args(args: argparse.Namespace, cls: type) -> dict[str, Any]:
+    """The fields of ``cls`` given on the command line, typed (absent ones left out)."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    return {
+        name: parse_field_value(fields[name], raw)
+        for name, raw in vars(args).items()
+        if name in fields and raw is not None
+    }
