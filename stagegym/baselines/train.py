@@ -1,0 +1,560 @@
+"""Train an SB3 baseline (SAC or PPO) on a StageGym task: ``python -m stagegym.baselines.train``.
+
+The policy is SB3's ``MultiInputPolicy``: a NatureCNN per ``rgb_*`` camera (SB3's
+``VecTransposeImage`` turns the HWC uint8 images channel-first) and a flatten of the vector
+keys, or only the vector keys with ``--obs state`` (the env made with ``obs_mode="state",
+cameras=()``). ``--learned-reward true`` wraps the training env in
+:class:`~stagegym.wrappers.DiscriminatorRewardWrapper` with the task's demos; evaluation
+always runs on the plain env, so ``eval/return`` is the stage-reward return either way.
+
+Every ``eval_every`` env steps (and at the end of the budget) :class:`EvalCheckpointCallback`
+evaluates the deterministic policy with :func:`stagegym.evaluation.evaluate_policy` on fixed
+seeds, logs ``eval/*``, and commits a checkpoint (model, SAC's replay buffer, the reward
+learner, the curve) together with ``results.json`` and ``success.png``. ``--resume``
+continues from the last checkpoint to the (possibly raised) ``--steps`` budget.
+
+Outputs in ``<run-dir>/<run-name>/``: ``config.json``, ``progress.csv`` and ``tb/``
+(SB3's logger: ``train/*``, ``eval/*``, ``reward/*``, ``rollout/*``), ``checkpoint/``,
+``videos/eval_<step>.mp4`` (image observations), ``results.json`` and ``success.png``.
+
+Example (a few seconds on one CPU thread):
+    >>> import tempfile
+    >>> from stagegym.baselines.config import BaselineConfig
+    >>> cfg = BaselineConfig(task="ToyPickPlace", obs="state", steps=200, learning_starts=100,
+    ...                      eval_every=100, eval_episodes=1, run_dir=tempfile.mkdtemp())
+    >>> results = train(cfg, progress=False)
+    >>> results["method"], [point["step"] for point in results["curve"]], results["complete"]
+    ('sac', [100, 200], True)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+try:
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.buffers import DictReplayBuffer
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+except ImportError as exc:  # pragma: no cover - depends on the install
+    raise ImportError(
+        f"stagegym.baselines needs stable-baselines3 ({exc}); install the extra: "
+        "pip install 'stagegym[sb3]'"
+    ) from exc
+from tqdm.auto import tqdm
+
+import stagegym
+from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig, field_docs
+from stagegym.evaluation import (
+    RESULTS_FILE,
+    evaluate_policy,
+    plot_success,
+    read_results,
+    scalar_metrics,
+    write_results,
+)
+from stagegym.wrappers import DiscriminatorRewardWrapper, resolve_device
+
+__all__ = [
+    "EvalCheckpointCallback",
+    "build_model",
+    "build_parser",
+    "eval_seed",
+    "load_demos",
+    "main",
+    "make_env",
+    "train",
+]
+
+CHECKPOINT_DIR = "checkpoint"
+# config fields a resumed run must share with the run it continues
+_IDENTITY = ("algo", "learned_reward", "task", "seed", "obs", "image_size", "net_arch")
+
+
+def eval_seed(cfg: BaselineConfig) -> int:
+    """The first evaluation episode's seed: fixed per run seed, apart from training seeds."""
+    return 10**6 + cfg.seed * 1000
+
+
+def make_env(cfg: BaselineConfig, **overrides: Any) -> gym.Env:
+    """The task as the policy sees it (``obs="state"`` drops the cameras)."""
+    kwargs: dict[str, Any] = {}
+    if cfg.obs == "state":
+        kwargs.update(obs_mode="state", cameras=())
+    elif cfg.image_size is not None:
+        kwargs["image_size"] = cfg.image_size
+    kwargs.update(overrides)
+    env = gym.make(cfg.task, **kwargs)
+    for key, space in env.observation_space.spaces.items():
+        if key.startswith("rgb_") and min(space.shape[:2]) < MIN_IMAGE_SIZE:
+            raise ValueError(
+                f"{cfg.task}: observation {key!r} is {space.shape[0]}x{space.shape[1]} px; "
+                f"SB3's NatureCNN needs at least {MIN_IMAGE_SIZE} px (set image_size)"
+            )
+    return env
+
+
+def load_demos(cfg: BaselineConfig, env: gym.Env, progress: bool = False) -> list[Any]:
+    """The demos for the learned reward, rendered with the env's cameras and image size."""
+    from stagegym.demos import load
+
+    spec = stagegym.get_spec(cfg.task)
+    base = env.unwrapped
+    if cfg.obs == "state":
+        ds = load(cfg.demos or spec.id, obs_mode="state", cameras=[], progress=progress)
+    else:
+        ds = load(
+            cfg.demos or spec.id,
+            image_size=base.image_size,
+            cameras=list(base.cameras),
+            progress=progress,
+        )
+    count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
+    episodes = [ds[i] for i in range(min(count, len(ds)))]
+    if not episodes:
+        raise ValueError(f"{ds.path}: no demonstrations for the learned reward")
+    return episodes
+
+
+def _device_name(device: torch.device) -> str:
+    if device.type == "cuda":
+        return f"cuda ({torch.cuda.get_device_name(device)})"
+    return f"cpu ({torch.get_num_threads()} threads)"
+
+
+def build_model(cfg: BaselineConfig, vec_env: DummyVecEnv) -> BaseAlgorithm:
+    """A fresh SAC or PPO model with the config's hyperparameters, seeded with ``cfg.seed``."""
+    common = dict(
+        policy="MultiInputPolicy",
+        env=vec_env,
+        learning_rate=cfg.learning_rate,
+        batch_size=cfg.algo_batch_size,
+        gamma=cfg.gamma,
+        policy_kwargs={"net_arch": cfg.algo_net_arch},
+        seed=cfg.seed,
+        device=resolve_device(cfg.device),
+        verbose=0,
+    )
+    if cfg.algo == "sac":
+        return SAC(
+            **common,
+            # a buffer larger than the budget is never filled, but it is pickled whole
+            buffer_size=min(cfg.buffer_size, cfg.steps),
+            learning_starts=cfg.learning_starts,
+            tau=cfg.tau,
+            train_freq=cfg.train_freq,
+            gradient_steps=cfg.gradient_steps,
+            ent_coef=cfg.ent_coef,
+        )
+    return PPO(
+        **common,
+        n_steps=cfg.n_steps,
+        n_epochs=cfg.n_epochs,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range,
+        ent_coef=0.0 if cfg.ent_coef == "auto" else float(cfg.ent_coef),
+    )
+
+
+def _grow_replay_buffer(model: SAC, capacity: int) -> None:
+    """Give a resumed SAC run whose budget was raised a replay buffer sized for it."""
+    old = model.replay_buffer
+    if old is None or old.buffer_size >= capacity or not isinstance(old, DictReplayBuffer):
+        return
+    new = DictReplayBuffer(
+        capacity,
+        old.observation_space,
+        old.action_space,
+        device=old.device,
+        n_envs=old.n_envs,
+        handle_timeout_termination=old.handle_timeout_termination,
+    )
+    # oldest first, so that the ring buffer keeps overwriting in arrival order
+    order = np.roll(np.arange(old.buffer_size), -old.pos) if old.full else np.arange(old.pos)
+    for key in old.observations:
+        new.observations[key][: len(order)] = old.observations[key][order]
+        new.next_observations[key][: len(order)] = old.next_observations[key][order]
+    for name in ("actions", "rewards", "dones", "timeouts"):
+        getattr(new, name)[: len(order)] = getattr(old, name)[order]
+    new.pos, new.full = len(order) % capacity, len(order) >= capacity
+    model.replay_buffer = new
+
+
+class _ResumableCSV(CSVOutputFormat):
+    """SB3's CSV writer, keeping the rows of the run it resumes (SB3's truncates the file)."""
+
+    def __init__(self, filename: str | Path):
+        earlier = Path(filename).read_text() if Path(filename).exists() else ""
+        super().__init__(str(filename))
+        if earlier.strip():
+            self.file.write(earlier if earlier.endswith("\n") else earlier + "\n")
+            self.file.flush()
+            self.keys = earlier.splitlines()[0].split(self.separator)
+
+
+def _make_logger(run_dir: Path) -> Logger:
+    csv_format = _ResumableCSV(run_dir / "progress.csv")
+    tensorboard = make_output_format("tensorboard", str(run_dir / "tb"))
+    return Logger(str(run_dir), [csv_format, tensorboard])
+
+
+def _atomic_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def _latest_checkpoint(run_dir: Path) -> Path | None:
+    """The last complete checkpoint folder (``checkpoint.old`` survives a crash mid-swap)."""
+    for name in (CHECKPOINT_DIR, CHECKPOINT_DIR + ".old"):
+        if (run_dir / name / "state.json").exists():
+            return run_dir / name
+    return None
+
+
+class EvalCheckpointCallback(BaseCallback):
+    """Evaluates every ``cfg.eval_every`` env steps and commits checkpoint + results.
+
+    Also logs each finished training episode's ``train/episode_success`` and
+    ``train/episode_max_stage`` and, with the learned reward, ``reward/*`` (the learned term,
+    the discriminators' updates, loss and per-stage accuracy).
+
+    SAC stores the step's transition and trains after ``on_step``, so its checkpoint waits
+    for the next rollout (or the end of training): resuming then repeats nothing and loses
+    nothing. PPO's rollout buffer is not saved (it is on-policy); it checkpoints at once.
+    """
+
+    def __init__(
+        self,
+        cfg: BaselineConfig,
+        run_dir: Path,
+        eval_env: gym.Env,
+        state: dict[str, Any],
+        *,
+        reward_wrapper: DiscriminatorRewardWrapper | None = None,
+        progress: bool = True,
+    ) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.run_dir = run_dir
+        self.eval_env = eval_env
+        self.state = state
+        self.reward_wrapper = reward_wrapper
+        self.progress = progress
+        self.spec = stagegym.get_spec(cfg.task)
+        self.started = time.perf_counter()
+        self.first_step = int(state["step"])
+        self._pending = False
+        self._bar: tqdm | None = None
+
+    # ---------------------------------------------------------------- SB3 hooks
+    def _on_training_start(self) -> None:
+        self._bar = tqdm(
+            total=self.cfg.steps,
+            initial=self.model.num_timesteps,
+            desc=f"{self.cfg.method} {self.spec.name}",
+            disable=not self.progress,
+        )
+
+    def _on_step(self) -> bool:
+        step = self.num_timesteps
+        if self._bar is not None:
+            self._bar.update(step - self._bar.n)
+        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+            if "learned_reward" in info:
+                self.logger.record_mean("reward/learned_term", info["learned_reward"])
+            if done:
+                self.logger.record_mean("train/episode_success", float(info["success"]))
+                self.logger.record_mean("train/episode_max_stage", float(info["max_stage"]))
+        if step % self.cfg.eval_every == 0 or step >= self.cfg.steps:
+            self._evaluate(step)
+            if self.cfg.algo == "ppo":
+                self._commit()
+        # SAC's learn() stops at the budget itself; PPO would finish its rollout past it
+        return self.cfg.algo == "sac" or step < self.cfg.steps
+
+    def _on_rollout_start(self) -> None:
+        if self._pending:
+            self._commit()
+
+    def _on_training_end(self) -> None:
+        if self._pending:
+            self._commit()
+        if self._bar is not None:
+            self._bar.close()
+
+    # ---------------------------------------------------------------- work
+    def _evaluate(self, step: int) -> None:
+        model = self.model
+        video = None
+        if self.cfg.save_video and self.cfg.obs == "rgb":
+            video = self.run_dir / "videos" / f"eval_{step}.mp4"
+        result = evaluate_policy(
+            lambda obs, t: model.predict(obs, deterministic=True)[0],
+            self.eval_env,
+            self.cfg.eval_episodes,
+            seed=eval_seed(self.cfg),
+            video_path=video,
+        )
+        result["step"] = step
+        self.state["curve"].append(result)
+        self.state["step"] = step
+        for key, value in scalar_metrics(result, "eval").items():
+            self.logger.record(key, value)
+        if self.reward_wrapper is not None:
+            learner = self.reward_wrapper.learner
+            self.logger.record("reward/updates", learner.num_updates)
+            for key, value in learner.last_stats.items():
+                self.logger.record(f"reward/{key}", value)
+        self.logger.record("time/total_timesteps", step, exclude="tensorboard")
+        self.logger.dump(step)
+        if self._bar is not None:
+            self._bar.set_postfix(success=result["success_rate"], stage=result["max_stage"])
+        self._pending = True
+
+    def hours_per_100k(self) -> float:
+        """Wall-clock hours per 100k env steps of this process (evaluations included)."""
+        steps_run = max(self.state["step"] - self.first_step, 1)
+        return (time.perf_counter() - self.started) / 3600 / steps_run * 100_000
+
+    def _commit(self) -> None:
+        self._pending = False
+        self.state["step"] = self.model.num_timesteps
+        self.state["hours_per_100k"] = self.hours_per_100k()
+        if self.cfg.checkpoint:
+            self._save_checkpoint()
+        write_results(self.run_dir, build_results(self.cfg, self.state, self.model.device))
+        plot_success(
+            self.state["curve"],
+            self.run_dir / "success.png",
+            f"{self.spec.name} ({self.cfg.method}, seed {self.cfg.seed})",
+            self.spec.num_stages,
+            label=self.cfg.method,
+        )
+
+    def _save_checkpoint(self) -> None:
+        """Write a full checkpoint folder, then swap it in (a crash keeps the previous one)."""
+        tmp = self.run_dir / (CHECKPOINT_DIR + ".tmp")
+        final, old = self.run_dir / CHECKPOINT_DIR, self.run_dir / (CHECKPOINT_DIR + ".old")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        self.model.save(tmp / "model.zip")
+        if self.cfg.algo == "sac" and self.cfg.save_replay_buffer:
+            self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        if self.reward_wrapper is not None:
+            self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
+        _atomic_json(tmp / "state.json", self.state)
+        shutil.rmtree(old, ignore_errors=True)
+        if final.exists():
+            os.replace(final, old)
+        os.replace(tmp, final)
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def build_results(
+    cfg: BaselineConfig, state: dict[str, Any], device: torch.device
+) -> dict[str, Any]:
+    """The ``results.json`` content (``stagegym.evaluation``'s fields + ``config``)."""
+    return {
+        "task": cfg.task,
+        "method": cfg.method,
+        "algo": cfg.algo,
+        "learned_reward": cfg.learned_reward,
+        "seed": cfg.seed,
+        "steps": state["step"],
+        "budget": cfg.steps,
+        "complete": state["step"] >= cfg.steps,
+        "final": state["curve"][-1] if state["curve"] else None,
+        "curve": state["curve"],
+        "hours_per_100k": state.get("hours_per_100k"),
+        "device": _device_name(device),
+        "config": cfg.to_dict(),
+    }
+
+
+def _check_resumable(cfg: BaselineConfig, run_dir: Path) -> None:
+    path = run_dir / "config.json"
+    if not path.exists():
+        return
+    earlier = json.loads(path.read_text())
+    diff = {
+        k: (earlier.get(k), v)
+        for k, v in cfg.to_dict().items()
+        if k in _IDENTITY and earlier.get(k) != v
+    }
+    if diff:
+        raise ValueError(
+            f"--resume: {run_dir} holds a different run: "
+            + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
+        )
+
+
+def _training_env(
+    cfg: BaselineConfig, progress: bool
+) -> tuple[DummyVecEnv, DiscriminatorRewardWrapper | None]:
+    env: gym.Env = make_env(cfg)
+    wrapper = None
+    if cfg.learned_reward:
+        wrapper = DiscriminatorRewardWrapper(
+            env,
+            demos=load_demos(cfg, env, progress=progress),
+            beta=cfg.beta,
+            device=cfg.device,
+            seed=cfg.seed,
+            num_threads=cfg.threads or None,
+        )
+        env = wrapper
+    monitored = Monitor(env)
+    return DummyVecEnv([lambda: monitored]), wrapper
+
+
+def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Train to ``cfg.steps`` env steps; returns the results (also in ``results.json``).
+
+    ``resume=True`` continues the run in ``run_dir/name`` from its last checkpoint (a
+    complete run is returned as it is); without it a folder holding a run is an error.
+    """
+    run_dir = Path(cfg.run_dir) / cfg.name
+    checkpoint = _latest_checkpoint(run_dir)
+    if not resume and (checkpoint is not None or (run_dir / RESULTS_FILE).exists()):
+        raise FileExistsError(
+            f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
+        )
+    if resume:
+        _check_resumable(cfg, run_dir)
+    if resume and checkpoint is None and (run_dir / RESULTS_FILE).exists():
+        raise FileNotFoundError(
+            f"--resume: {run_dir} has {RESULTS_FILE} but no checkpoint (checkpoint=false?)"
+        )
+    state: dict[str, Any] = {"step": 0, "curve": [], "hours_per_100k": None}
+    if checkpoint is not None:
+        state = json.loads((checkpoint / "state.json").read_text())
+        if state["step"] >= cfg.steps:
+            return read_results(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _atomic_json(run_dir / "config.json", cfg.to_dict())
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+
+    vec_env, wrapper = _training_env(cfg, progress)
+    eval_env = make_env(cfg)
+    eval_env.action_space.seed(eval_seed(cfg))
+    if checkpoint is None:
+        model = build_model(cfg, vec_env)
+    else:
+        algo = SAC if cfg.algo == "sac" else PPO
+        model = algo.load(checkpoint / "model.zip", env=vec_env, device=resolve_device(cfg.device))
+        if cfg.algo == "sac" and (checkpoint / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(checkpoint / "replay_buffer.pkl")
+            _grow_replay_buffer(model, min(cfg.buffer_size, cfg.steps))
+        if wrapper is not None and (checkpoint / "reward.pt").exists():
+            wrapper.load(checkpoint / "reward.pt")
+        # fresh env episodes and RNG streams for the continued part, still fixed by the seed
+        model.set_random_seed(cfg.seed + model.num_timesteps)
+    model.set_logger(_make_logger(run_dir))
+    callback = EvalCheckpointCallback(
+        cfg, run_dir, eval_env, state, reward_wrapper=wrapper, progress=progress
+    )
+    model.learn(
+        total_timesteps=cfg.steps - model.num_timesteps,
+        callback=callback,
+        reset_num_timesteps=checkpoint is None,
+    )
+    write_results(run_dir, build_results(cfg, state, model.device))
+    model.logger.close()
+    vec_env.close()
+    eval_env.close()
+    return read_results(run_dir)  # what results.json holds, as for a finished run
+
+
+# --------------------------------------------------------------------------- CLI
+def _converter(field: dataclasses.Field) -> Callable[[str], Any]:
+    kind = str(field.type)
+    optional = "None" in kind
+
+    def convert(text: str) -> Any:
+        if optional and text.lower() in ("none", "null", ""):
+            return None
+        if kind.startswith("bool"):
+            if text.lower() in ("1", "true", "yes", "on"):
+                return True
+            if text.lower() in ("0", "false", "no", "off"):
+                return False
+            raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+        try:
+            if kind.startswith("tuple"):
+                return tuple(int(part) for part in text.split(",") if part.strip())
+            if kind.startswith("int"):
+                value = float(text)  # accepts 1e5
+                if value != int(value):
+                    raise ValueError
+                return int(value)
+            if kind.startswith("float"):
+                return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
+        return text
+
+    convert.__name__ = kind  # argparse names the type in its error messages
+    return convert
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """One ``--flag`` per :class:`BaselineConfig` field (its docstring is the help)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m stagegym.baselines.train",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    docs = field_docs(BaselineConfig)
+    for field in dataclasses.fields(BaselineConfig):
+        default = field.default
+        parser.add_argument(
+            "--" + field.name.replace("_", "-"),
+            dest=field.name,
+            type=_converter(field),
+            default=default,
+            metavar=field.name.upper(),
+            help=docs.get(field.name, "").replace("%", "%%"),
+        )
+    parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line; prints a one-line summary of the run."""
+    args = build_parser().parse_args(argv)
+    names = {f.name for f in dataclasses.fields(BaselineConfig)}
+    cfg = BaselineConfig(**{k: v for k, v in vars(args).items() if k in names})
+    results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    final = results["final"] or {}
+    hours = results.get("hours_per_100k")
+    print(
+        f"{results['task']} {results['method']} seed {cfg.seed}: {results['steps']} steps, "
+        f"final success rate {final.get('success_rate', float('nan')):.2f}, max stage "
+        f"{final.get('max_stage', float('nan')):.2f}; "
+        f"{float('nan') if hours is None else hours:.1f} h per 100k steps on {results['device']}"
+    )
+    run_dir = Path(cfg.run_dir) / cfg.name
+    print(f"results in {run_dir}: results.json, success.png, progress.csv, tb/, checkpoint/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

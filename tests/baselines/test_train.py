@@ -1,0 +1,176 @@
+"""SB3 baselines on the built-in toy task: results, resume, determinism, learned reward, CLI.
+
+Real SAC/PPO runs of a few hundred steps (state observations, one CPU thread), so that
+every path (evaluation, checkpoint, resume, the reward wrapper) runs end to end.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3.common.save_util import load_from_pkl
+
+from stagegym.baselines.config import BaselineConfig, field_docs
+from stagegym.baselines.train import build_parser, main, train
+from stagegym.evaluation import read_results
+from stagegym.specs import UnknownTaskError
+
+TOY = "ToyPickPlace"
+
+
+def _cfg(tmp: Path, **overrides) -> BaselineConfig:
+    base = dict(
+        task=TOY,
+        obs="state",
+        steps=400,
+        eval_every=200,
+        eval_episodes=2,
+        learning_starts=100,
+        n_steps=200,
+        batch_size=50,
+        device="cpu",
+        threads=1,
+        run_dir=str(tmp),
+        run_name="run",
+    )
+    base.update(overrides)
+    return BaselineConfig(**base)
+
+
+def _rows(run: Path) -> list[dict[str, str]]:
+    with open(run / "progress.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[BaselineConfig, dict]:
+    cfg = _cfg(tmp_path_factory.mktemp("sac"))
+    return cfg, train(cfg, progress=False)
+
+
+def test_sac_writes_results_and_checkpoint(sac_run):
+    cfg, results = sac_run
+    run = Path(cfg.run_dir) / cfg.name
+    stored = read_results(run)
+    assert stored["method"] == "sac" and stored["task"] == "StageGym/ToyPickPlace-v0"
+    assert [p["step"] for p in stored["curve"]] == [200, 400]
+    assert stored["complete"] and stored["steps"] == stored["budget"] == 400
+    assert len(stored["final"]["successes"]) == 2
+    assert stored["device"] == "cpu (1 threads)" and stored["hours_per_100k"] > 0
+    assert stored["config"]["algo"] == "sac"
+    assert stored == results
+    for name in ("model.zip", "replay_buffer.pkl", "state.json"):
+        assert (run / "checkpoint" / name).exists()
+    assert (run / "success.png").exists() and any((run / "tb").iterdir())
+    columns = _rows(run)[0].keys()
+    for key in ("eval/success_rate", "eval/max_stage", "eval/return", "train/episode_success"):
+        assert key in columns
+    # the checkpoint is taken after SAC stored the evaluated step's transition
+    assert load_from_pkl(run / "checkpoint" / "replay_buffer.pkl").size() == 400
+
+
+def test_resume_after_budget_increase(sac_run):
+    cfg, first = sac_run
+    run = Path(cfg.run_dir) / cfg.name
+    with pytest.raises(FileExistsError, match=re.escape(str(run))):
+        train(cfg, progress=False)
+    assert train(cfg, resume=True, progress=False) == first  # complete: returned as is
+    longer = dataclasses.replace(cfg, steps=700)
+    results = train(longer, resume=True, progress=False)
+    assert [p["step"] for p in results["curve"]] == [200, 400, 600, 700]
+    assert results["curve"][:2] == first["curve"]
+    assert results["complete"] and results["steps"] == results["budget"] == 700
+    # the replay buffer grew to the new budget and kept the first 400 transitions
+    buffer = load_from_pkl(run / "checkpoint" / "replay_buffer.pkl")
+    assert buffer.buffer_size == 700 and buffer.size() == 700
+    logged = [int(float(r["time/total_timesteps"])) for r in _rows(run) if r["eval/return"]]
+    assert logged == [200, 400, 600, 700]  # the earlier CSV rows survive the resume
+    with pytest.raises(ValueError, match="algo was 'sac', now 'ppo'"):
+        train(dataclasses.replace(longer, algo="ppo", steps=800), resume=True, progress=False)
+
+
+def test_ppo_stops_at_budget(tmp_path):
+    results = train(_cfg(tmp_path, algo="ppo", steps=300, eval_every=150), progress=False)
+    assert results["method"] == "ppo"
+    assert [p["step"] for p in results["curve"]] == [150, 300]
+    assert results["complete"] and results["steps"] == 300  # not the next rollout's end
+    assert (tmp_path / "run" / "checkpoint" / "model.zip").exists()
+
+
+def test_same_seed_same_run(tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        cfg = _cfg(tmp_path, steps=300, eval_every=150, run_name=name, seed=7)
+        results = train(cfg, progress=False)
+        losses = [
+            (r["train/actor_loss"], r["train/critic_loss"], r["train/ent_coef"])
+            for r in _rows(tmp_path / name)
+        ]
+        runs.append((results["curve"], losses))
+    assert runs[0] == runs[1]
+    assert any(loss[0] for loss in runs[0][1])  # SAC did update: the losses are compared
+
+
+def test_sac_on_learned_reward(tmp_path):
+    cfg = _cfg(tmp_path, learned_reward=True, steps=300, eval_every=150, num_demos=3)
+    results = train(cfg, progress=False)
+    assert results["method"] == "sac+reward" and results["complete"]
+    rows = [r for r in _rows(tmp_path / "run") if r.get("reward/updates")]
+    assert int(float(rows[-1]["reward/updates"])) > 0
+    assert "reward/loss" in rows[-1] and rows[-1]["reward/learned_term"]
+    assert (tmp_path / "run" / "checkpoint" / "reward.pt").exists()
+
+
+def test_bad_config_errors():
+    with pytest.raises(ValueError, match="algo must be one of"):
+        BaselineConfig(algo="dqn")
+    with pytest.raises(ValueError, match="obs must be"):
+        BaselineConfig(obs="pixels")
+    with pytest.raises(UnknownTaskError, match="NoSuchTask"):
+        BaselineConfig(task="NoSuchTask")
+    with pytest.raises(ValueError, match="NatureCNN needs images of at least 36"):
+        BaselineConfig(task=TOY, image_size=32)
+    with pytest.raises(SystemExit):
+        main(["--learned-reward", "maybe"])
+    with pytest.raises(SystemExit):
+        main(["--steps", "many"])
+
+
+def test_help_comes_from_field_docstrings():
+    text = " ".join(build_parser().format_help().split())
+    docs = field_docs(BaselineConfig)
+    assert {f.name for f in dataclasses.fields(BaselineConfig)} == set(docs)
+    assert docs["steps"] in text and "--learned-reward" in text and "--resume" in text
+
+
+def test_cli_contract_of_the_harness(tmp_path):
+    """The harness's exact command line (image observations, the defaults otherwise)."""
+    command = [sys.executable, "-m", "stagegym.baselines.train", "--algo", "sac",
+               "--learned-reward", "false", "--task", TOY, "--seed", "2", "--steps", "200",
+               "--run-dir", str(tmp_path), "--run-name", "cli", "--eval-every", "100",
+               "--eval-episodes", "1", "--no-progress"]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "final success rate" in done.stdout and "h per 100k steps on" in done.stdout
+    results = read_results(tmp_path / "cli")
+    assert results["complete"] and [p["step"] for p in results["curve"]] == [100, 200]
+    assert results["config"]["obs"] == "rgb"
+    assert (tmp_path / "cli" / "videos" / "eval_200.mp4").exists()
+
+
+def test_import_stays_light():
+    code = (
+        "import sys, stagegym, stagegym.baselines; "
+        "heavy = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]; "
+        "assert not heavy, heavy"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
