@@ -22,13 +22,109 @@ from torch.nn import functional as F
 
 __all__ = [
     "Ensemble",
+    "Mish",
     "NormedLinear",
     "PixelPreprocess",
     "ShiftAug",
     "SimNorm",
+    "SparseDropout",
     "conv_encoder",
+    "mish",
     "mlp",
 ]
+
+
+#: beyond this, tanh(softplus(x)) is 1 in every float format (and exp would overflow fp16)
+_MISH_SATURATION = 20.0
+
+
+class _MishFunction(torch.autograd.Function):
+    """Mish with its derivative written out: one ``exp`` forward, a few products backward."""
+
+    @staticmethod
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor) -> torch.Tensor:
+        exp = torch.exp(x.clamp(max=_MISH_SATURATION))
+        n = exp * (exp + 2)
+        tanh_softplus = n / (n + 2)  # tanh(log(1 + e^x)) = ((1+e^x)^2 - 1) / ((1+e^x)^2 + 1)
+        ctx.save_for_backward(x, exp, tanh_softplus)
+        return x * tanh_softplus
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> torch.Tensor:
+        x, exp, tanh_softplus = ctx.saved_tensors  # type: ignore[attr-defined]
+        sigmoid = exp / (exp + 1)
+        return grad * (tanh_softplus + x * (1 - tanh_softplus * tanh_softplus) * sigmoid)
+
+
+def mish(x: torch.Tensor) -> torch.Tensor:
+    """``x * tanh(softplus(x))``, the same function as ``F.mish`` (to float rounding).
+
+    Why not ``F.mish``: on x86 CPUs PyTorch's Mish kernel is ~10x slower than SiLU's and was
+    over half of a planning step (1M model); this form is 2.4x faster forward and 1.4x faster
+    forward + backward there.
+
+    Example:
+        >>> x = torch.linspace(-30, 30, 1001, dtype=torch.float64)
+        >>> bool(torch.allclose(mish(x), F.mish(x), atol=1e-12))
+        True
+    """
+    if torch.is_grad_enabled() and x.requires_grad:
+        return _MishFunction.apply(x)
+    exp = torch.exp(x.clamp(max=_MISH_SATURATION))
+    n = exp * (exp + 2)
+    return x * (n / (n + 2))
+
+
+class Mish(nn.Module):
+    """:func:`mish` as a module."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return mish(x)
+
+
+class SparseDropout(nn.Module):
+    """Dropout for small ``p``, drawing random numbers only for the dropped elements.
+
+    The same distribution as ``nn.Dropout(p)`` (each element zeroed independently with
+    probability ``p``, the rest scaled by ``1 / (1 - p)``), drawn differently: the gaps
+    between dropped elements of a Bernoulli(p) sequence are i.i.d. Geometric(p), so ~``n p``
+    geometric draws place them all. ``nn.Dropout`` draws one number per element, which on a
+    CPU cost more than the Q ensemble's matmuls (TD-MPC2's ``p = 0.01``: 100x fewer draws).
+
+    Example:
+        >>> _ = torch.manual_seed(0)
+        >>> drop = SparseDropout(0.01)
+        >>> y = drop(torch.ones(1000, 1000))
+        >>> round(float((y == 0).float().mean()), 3), float(y.max())  # dropped share, scale
+        (0.01, 1.0101009607315063)
+        >>> bool((drop.eval()(torch.ones(3)) == 1).all())
+        True
+    """
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
+        self.p = p
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        n = x.numel()
+        mean = n * self.p
+        draws = int(mean + 6 * math.sqrt(mean * (1 - self.p)) + 16)
+        gaps = torch.empty(draws, device=x.device, dtype=torch.float64).geometric_(self.p)
+        positions = gaps.cumsum(0).sub_(1)
+        while positions[-1] < n - 1:  # not past the end yet (~1e-9 chance): draw more
+            more = torch.empty(draws, device=x.device, dtype=torch.float64).geometric_(self.p)
+            positions = torch.cat([positions, positions[-1] + more.cumsum(0)])
+        positions = positions[positions < n].long()
+        scale = torch.full((n,), 1.0 / (1.0 - self.p), device=x.device, dtype=x.dtype)
+        scale[positions] = 0
+        return x * scale.view_as(x)
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
 
 
 class SimNorm(nn.Module):
@@ -59,8 +155,8 @@ class NormedLinear(nn.Linear):
     ) -> None:
         super().__init__(in_features, out_features)
         self.ln = nn.LayerNorm(out_features)
-        self.act = act if act is not None else nn.Mish()
-        self.dropout = nn.Dropout(dropout) if dropout else None
+        self.act = act if act is not None else Mish()
+        self.dropout = SparseDropout(dropout) if dropout else None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = super().forward(x)
@@ -120,7 +216,7 @@ class Ensemble(nn.Module):
             _EnsembleLinear(members, dims[i], dims[i + 1]) for i in range(len(dims) - 1)
         )
         self.norms = nn.ModuleList(nn.LayerNorm(d) for d in hidden)
-        self.dropout = nn.Dropout(dropout) if dropout else None
+        self.dropout = SparseDropout(dropout) if dropout else None
 
     def forward(self, x: torch.Tensor, members: Sequence[int] | None = None) -> torch.Tensor:
         lead = x.shape[:-1]
@@ -135,7 +231,7 @@ class Ensemble(nn.Module):
             if i < len(self.norms):
                 if i == 0 and self.dropout is not None:
                     h = self.dropout(h)
-                h = F.mish(self.norms[i](h))
+                h = mish(self.norms[i](h))
         return h.reshape(count, *lead, -1)
 
 

@@ -1,0 +1,53 @@
+"""The agent's faster Mish and dropout: the same function / distribution as PyTorch's."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch.nn import functional as F
+
+from demo3_agent.layers import SparseDropout, mish
+
+
+def test_mish_matches_pytorch_forward_and_backward() -> None:
+    x = torch.linspace(-40, 40, 4001, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(mish, (x[::97].detach().requires_grad_(True),))
+    mish(x).sum().backward()
+    ours = x.grad.clone()
+    x.grad = None
+    F.mish(x).sum().backward()
+    assert torch.allclose(ours, x.grad, atol=1e-10)
+    for dtype in (torch.float32, torch.bfloat16):
+        y = torch.randn(256, 64).to(dtype) * 5
+        tol = 1e-5 if dtype == torch.float32 else 3e-2
+        assert torch.allclose(mish(y).float(), F.mish(y.float()), atol=tol, rtol=tol)
+
+
+@pytest.mark.parametrize("p", [0.01, 0.2])
+def test_sparse_dropout_drops_each_element_with_probability_p(p: float) -> None:
+    torch.manual_seed(0)
+    drop = SparseDropout(p)
+    x = torch.ones(400, 500, requires_grad=True)
+    y = drop(x)
+    dropped = y == 0
+    share = dropped.float().mean().item()
+    sd = (p * (1 - p) / x.numel()) ** 0.5
+    assert abs(share - p) < 5 * sd
+    assert torch.allclose(y[~dropped], torch.tensor(1 / (1 - p)))
+    # the drops are spread evenly over the tensor, not clustered at its start
+    halves = dropped.view(2, -1).float().mean(1)
+    assert (halves - p).abs().max() < 6 * sd * 2**0.5
+    y.sum().backward()
+    assert torch.equal(x.grad == 0, dropped)
+
+
+def test_sparse_dropout_is_seeded_and_off_in_eval_mode() -> None:
+    drop = SparseDropout(0.05)
+    x = torch.randn(64, 64)
+    torch.manual_seed(3)
+    a = drop(x)
+    torch.manual_seed(3)
+    assert torch.equal(a, drop(x))
+    assert torch.equal(drop.eval()(x), x)
+    with pytest.raises(ValueError, match="probability"):
+        SparseDropout(1.0)
