@@ -22,15 +22,11 @@ Example:
 
 from __future__ import annotations
 
-import ast
 import dataclasses
-import inspect
-import itertools
-import textwrap
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ALGOS", "MIN_IMAGE_SIZE", "BaselineConfig", "field_docs"]
+__all__ = ["ALGOS", "MIN_IMAGE_SIZE", "BaselineConfig"]
 
 ALGOS = ("sac", "ppo")
 
@@ -144,6 +140,13 @@ class BaselineConfig:
         for name in ("num_demos", "batch_size"):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1 or None, got {getattr(self, name)}")
+        if isinstance(self.net_arch, str):  # from the command line: "256,256"
+            try:
+                self.net_arch = tuple(int(w) for w in self.net_arch.split(",") if w.strip())
+            except ValueError:
+                raise ValueError(
+                    f"net_arch must be layer widths like '256,256', got {self.net_arch!r}"
+                ) from None
         if self.net_arch is not None:
             self.net_arch = tuple(int(width) for width in self.net_arch)
         if self.algo == "ppo" and self.ent_coef != "auto":
@@ -188,25 +191,3 @@ class BaselineConfig:
         if unknown:
             raise ValueError(f"unknown BaselineConfig keys: {unknown}")
         return cls(**data)
-
-
-def field_docs(cls: type) -> dict[str, str]:
-    """The attribute docstrings of a dataclass (the string under each field), one line each.
-
-    Example:
-        >>> field_docs(BaselineConfig)["algo"]
-        '``sac`` or ``ppo`` (stable-baselines3).'
-    """
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs: dict[str, str] = {}
-    for node, after in itertools.pairwise(body):
-        if (
-            isinstance(node, ast.AnnAssign)
-            and isinstance(node.target, ast.Name)
-            and isinstance(after, ast.Expr)
-            and isinstance(after.value, ast.Constant)
-            and isinstance(after.value.value, str)
-        ):
-            docs[node.target.id] = " ".join(after.value.value.split())
-    return docs

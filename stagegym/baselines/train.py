@@ -30,12 +30,10 @@ Example (a few seconds on one CPU thread):
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import shutil
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +57,8 @@ except ImportError as exc:  # pragma: no cover - depends on the install
 from tqdm.auto import tqdm
 
 import stagegym
-from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig, field_docs
+from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
+from stagegym.dataclass_cli import add_dataclass_arguments, parse_dataclass_args
 from stagegym.evaluation import (
     RESULTS_FILE,
     evaluate_policy,
@@ -483,55 +482,12 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
 
 
 # --------------------------------------------------------------------------- CLI
-def _converter(field: dataclasses.Field) -> Callable[[str], Any]:
-    kind = str(field.type)
-    optional = "None" in kind
-
-    def convert(text: str) -> Any:
-        if optional and text.lower() in ("none", "null", ""):
-            return None
-        if kind.startswith("bool"):
-            if text.lower() in ("1", "true", "yes", "on"):
-                return True
-            if text.lower() in ("0", "false", "no", "off"):
-                return False
-            raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-        try:
-            if kind.startswith("tuple"):
-                return tuple(int(part) for part in text.split(",") if part.strip())
-            if kind.startswith("int"):
-                value = float(text)  # accepts 1e5
-                if value != int(value):
-                    raise ValueError
-                return int(value)
-            if kind.startswith("float"):
-                return float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
-        return text
-
-    convert.__name__ = kind  # argparse names the type in its error messages
-    return convert
-
-
 def build_parser() -> argparse.ArgumentParser:
     """One ``--flag`` per :class:`BaselineConfig` field (its docstring is the help)."""
     parser = argparse.ArgumentParser(
-        prog="python -m stagegym.baselines.train",
-        description=__doc__.splitlines()[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        prog="python -m stagegym.baselines.train", description=__doc__.splitlines()[0]
     )
-    docs = field_docs(BaselineConfig)
-    for field in dataclasses.fields(BaselineConfig):
-        default = field.default
-        parser.add_argument(
-            "--" + field.name.replace("_", "-"),
-            dest=field.name,
-            type=_converter(field),
-            default=default,
-            metavar=field.name.upper(),
-            help=docs.get(field.name, "").replace("%", "%%"),
-        )
+    add_dataclass_arguments(parser, BaselineConfig)
     parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser
@@ -539,9 +495,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; prints a one-line summary of the run."""
-    args = build_parser().parse_args(argv)
-    names = {f.name for f in dataclasses.fields(BaselineConfig)}
-    cfg = BaselineConfig(**{k: v for k, v in vars(args).items() if k in names})
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg = BaselineConfig(**parse_dataclass_args(args, BaselineConfig))
+    except (argparse.ArgumentTypeError, ValueError) as exc:
+        parser.error(str(exc))
     results = train(cfg, resume=args.resume, progress=not args.no_progress)
     final = results["final"] or {}
     hours = results.get("hours_per_100k")

@@ -19,8 +19,9 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.save_util import load_from_pkl
 
-from stagegym.baselines.config import BaselineConfig, field_docs
+from stagegym.baselines.config import BaselineConfig
 from stagegym.baselines.train import build_parser, main, train
+from stagegym.dataclass_cli import field_docs
 from stagegym.evaluation import read_results
 from stagegym.specs import UnknownTaskError
 
@@ -143,6 +144,9 @@ def test_bad_config_errors():
         main(["--learned-reward", "maybe"])
     with pytest.raises(SystemExit):
         main(["--steps", "many"])
+    with pytest.raises(SystemExit):
+        main(["--algo", "dqn"])
+    assert BaselineConfig(task=TOY, net_arch="32,32").algo_net_arch == [32, 32]
 
 
 def test_help_comes_from_field_docstrings():
