@@ -1,7 +1,7 @@
 """The ``stagegym`` command line.
 
 ``stagegym list`` prints the task table, ``stagegym info <id>`` one task's spaces, stages and
-docstring. Other commands (``demos``, ``reward``, ``bench``) live beside the code they drive
+docstring. Other commands (``demos``, ``reward``, ``harness``) live beside the code they drive
 and are attached here.
 """
 
@@ -21,7 +21,12 @@ from stagegym.specs import TASKS, get_spec
 __all__ = ["main"]
 
 #: modules that add a subcommand: each defines ``add_parser(subparsers)``
-_SUBCOMMAND_MODULES = ("stagegym.rollout", "stagegym.demos.cli", "stagegym.reward_cli")
+_SUBCOMMAND_MODULES = (
+    "stagegym.rollout",
+    "stagegym.demos.cli",
+    "stagegym.reward_cli",
+    "stagegym.harness.cli",
+)
 
 
 def _cmd_list(args: argparse.Namespace) -> int:

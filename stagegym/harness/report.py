@@ -1,0 +1,347 @@
+"""Aggregate a sweep's ``results.json`` files into tables and curves.
+
+For each (method, task) and each evaluation step: the success rate as a mean over seeds with
+a 95 % confidence interval (:func:`stagegym.harness.stats.success_ci`: a percentile bootstrap
+over seeds with >= 2 seeds, a Wilson interval over the one seed's episodes otherwise; the
+``ci_method`` column says which), the mean highest stage and return, the mean hours per 100k
+interactions and how many seeds are complete.
+
+Seeds of one (method, task) can hold different evaluation steps (a run still going, a
+changed ``eval_every``): the curve is drawn only at the steps every seed with at least one
+evaluation shares, and the ``final`` row is the last of them, so each point averages the
+same seeds.
+
+Writes ``summary.csv`` (every step), ``summary.md`` (the final rows) and
+``success_<Task>.png`` (success vs interactions, one line per method, shaded CI) into the
+sweep folder.
+
+Example:
+    >>> import tempfile
+    >>> from stagegym.evaluation import write_results
+    >>> sweep = tempfile.mkdtemp()
+    >>> for seed, rate in [(1, 0.2), (2, 0.6)]:
+    ...     _ = write_results(f"{sweep}/runs/s{seed}", {"task": "StageGym/ToyPickPlace-v0",
+    ...         "method": "sac", "seed": seed, "steps": 100, "budget": 100, "complete": True,
+    ...         "hours_per_100k": 1.0, "curve": [{"step": 100, "success_rate": rate,
+    ...         "max_stage": 1.0, "return": 50.0, "successes": [1, 0, 0, 0, 0]}]})
+    >>> row = summarize(sweep).final_rows[0]
+    >>> row.method, row.seeds, round(row.success_mean, 2), row.ci_method
+    ('sac', 2, 0.4, 'bootstrap over seeds')
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
+from stagegym.harness.methods import METHODS
+from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
+from stagegym.harness.stats import success_ci
+from stagegym.specs import TASKS, UnknownTaskError, get_spec
+
+__all__ = ["Summary", "SummaryRow", "collect_results", "print_table", "summarize", "write_report"]
+
+
+@dataclass
+class SummaryRow:
+    """One (method, task, evaluation step) of a sweep."""
+
+    method: str
+    """Method name."""
+    task: str
+    """Task name (``ToyPickPlace``)."""
+    step: int | None
+    """Interactions at this evaluation (None: no evaluation shared by the seeds yet)."""
+    final: bool
+    """The last step every seed shares: the row the tables show."""
+    seeds: int
+    """Seeds averaged at this step."""
+    seeds_complete: int
+    """Seeds whose run reached its budget."""
+    seeds_total: int
+    """Seeds planned (from ``sweep.json``; else the seeds found)."""
+    success_mean: float
+    """Mean success rate over seeds."""
+    ci_low: float
+    """Lower end of the 95 % interval."""
+    ci_high: float
+    """Upper end of the 95 % interval."""
+    ci_method: str
+    """``bootstrap over seeds``, ``Wilson over episodes`` or ``none``."""
+    max_stage_mean: float
+    """Mean over seeds of the mean highest stage reached."""
+    return_mean: float
+    """Mean over seeds of the mean episode return."""
+    hours_per_100k: float
+    """Mean over seeds of wall-clock hours per 100k interactions."""
+
+
+@dataclass
+class Summary:
+    """Every row of a sweep's report, plus what the aggregation had to note."""
+
+    rows: list[SummaryRow] = field(default_factory=list)
+    """One row per (method, task, shared step); rows without a step have ``step=None``."""
+    notes: list[str] = field(default_factory=list)
+    """Duplicates, unreadable files, seeds without a shared step."""
+
+    @property
+    def final_rows(self) -> list[SummaryRow]:
+        return [row for row in self.rows if row.final]
+
+
+def _task_name(task: str) -> str:
+    try:
+        return get_spec(task).name
+    except UnknownTaskError:
+        return task.split("/")[-1].removesuffix("-v0")
+
+
+def _method_of(path: Path, results: dict[str, Any]) -> str:
+    # the harness's name wins: learners may record a coarser one (DEMO3 writes its mode)
+    try:
+        return str(json.loads((path.parent / RUN_FILE).read_text())["method"])
+    except (OSError, ValueError, KeyError):
+        return str(results["method"])
+
+
+def collect_results(
+    sweep_dir: str | Path,
+) -> tuple[dict[tuple[str, str], dict[int, dict[str, Any]]], list[str]]:
+    """``{(method, task name): {seed: results}}`` for every results.json under ``sweep_dir``,
+    and notes on the files it skipped."""
+    groups: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
+    where: dict[tuple[str, str, int], Path] = {}
+    notes = []
+    for path in sorted(Path(sweep_dir).rglob(RESULTS_FILE)):
+        try:
+            results = read_results(path)
+        except ResultsError as exc:
+            notes.append(f"skipped {exc}")
+            continue
+        key = (_method_of(path, results), _task_name(str(results["task"])))
+        seed = int(results["seed"])
+        if seed in groups.get(key, {}):
+            notes.append(f"{path}: seed {seed} of {key[0]} on {key[1]} is also in "
+                         f"{where[(*key, seed)]}; kept the first")  # fmt: skip
+            continue
+        groups.setdefault(key, {})[seed] = results
+        where[(*key, seed)] = path
+    return groups, notes
+
+
+def _planned(sweep_dir: Path) -> dict[tuple[str, str], int]:
+    """(method, task name) -> planned seed count, from ``sweep.json`` when it is readable."""
+    from stagegym.harness.spec import SpecError, parse_seeds, resolve_tasks
+
+    try:
+        sweep = json.loads((sweep_dir / SWEEP_FILE).read_text())
+        tasks = resolve_tasks(sweep["tasks"])
+        seeds = len(parse_seeds(sweep["seeds"]))
+        return {(m, t.name): seeds for m in sweep["methods"] for t in tasks}
+    except (OSError, ValueError, KeyError, TypeError, SpecError):
+        return {}
+
+
+def _mean(values: Iterable[Any]) -> float:
+    finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.mean(finite)) if finite else float("nan")
+
+
+def _order(key: tuple[str, str]) -> tuple[int, str, int, str]:
+    method, task = key
+    methods, tasks = list(METHODS), [s.name for s in TASKS.values()]
+    return (methods.index(method) if method in methods else len(methods), method,
+            tasks.index(task) if task in tasks else len(tasks), task)  # fmt: skip
+
+
+def summarize(sweep_dir: str | Path, *, n_resamples: int = 10_000, seed: int = 0) -> Summary:
+    """The report's rows for ``sweep_dir`` (nothing written)."""
+    sweep_dir = Path(sweep_dir)
+    groups, notes = collect_results(sweep_dir)
+    planned = _planned(sweep_dir)
+    summary = Summary(notes=notes)
+    for key in sorted(set(groups) | set(planned), key=_order):
+        method, task = key
+        by_seed = groups.get(key, {})
+        complete = sum(bool(r["complete"]) for r in by_seed.values())
+        total = max(planned.get(key, 0), len(by_seed))
+        hours = _mean(r.get("hours_per_100k") for r in by_seed.values())
+        curves = {s: {int(p["step"]): p for p in r["curve"]} for s, r in by_seed.items()}
+        curves = {s: c for s, c in curves.items() if c}
+        shared = sorted(set.intersection(*(set(c) for c in curves.values()))) if curves else []
+        if curves and not shared:
+            notes.append(f"{method} on {task}: seeds {sorted(curves)} share no evaluation step")
+        common = {"method": method, "task": task, "seeds_complete": complete,
+                  "seeds_total": total, "hours_per_100k": hours}  # fmt: skip
+        if not shared:
+            summary.rows.append(SummaryRow(step=None, final=True, seeds=0, success_mean=math.nan,
+                                           ci_low=math.nan, ci_high=math.nan, ci_method="none",
+                                           max_stage_mean=math.nan, return_mean=math.nan,
+                                           **common))  # fmt: skip
+            continue
+        for step in shared:
+            points = [curves[s][step] for s in sorted(curves)]
+            mean, low, high, how = success_ci(
+                [float(p["success_rate"]) for p in points],
+                [p.get("successes") or [] for p in points],
+                n_resamples=n_resamples,
+                seed=seed,
+            )
+            summary.rows.append(
+                SummaryRow(
+                    step=step,
+                    final=step == shared[-1],
+                    seeds=len(points),
+                    success_mean=mean,
+                    ci_low=low,
+                    ci_high=high,
+                    ci_method=how,
+                    max_stage_mean=_mean(p["max_stage"] for p in points),
+                    return_mean=_mean(p["return"] for p in points),
+                    **common,
+                )
+            )
+    return summary
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else f"{value:.{digits}f}"
+    return str(value)
+
+
+def _csv(summary: Summary) -> str:
+    buffer = io.StringIO()
+    names = [f.name for f in fields(SummaryRow)]
+    writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
+    writer.writeheader()
+    for row in summary.rows:
+        writer.writerow({k: ("" if v is None else _fmt(v, 4) if isinstance(v, float) else v)
+                         for k, v in asdict(row).items()})  # fmt: skip
+    return buffer.getvalue()
+
+
+_COLUMNS = ("method", "task", "seeds done", "step", "success", "95 % CI", "CI", "max stage",
+            "h / 100k")  # fmt: skip
+
+
+def _cells(row: SummaryRow) -> list[str]:
+    interval = "-" if math.isnan(row.ci_low) else f"[{row.ci_low:.2f}, {row.ci_high:.2f}]"
+    return [row.method, row.task, f"{row.seeds_complete}/{row.seeds_total}", _fmt(row.step),
+            _fmt(row.success_mean, 2), interval, row.ci_method, _fmt(row.max_stage_mean, 2),
+            _fmt(row.hours_per_100k, 2)]  # fmt: skip
+
+
+def _markdown(summary: Summary, sweep_dir: Path) -> str:
+    lines = [
+        f"# Sweep summary: {sweep_dir}",
+        "",
+        "Success rate at the last evaluation step all seeds of a (method, task) share: mean "
+        "over seeds with a 95 % confidence interval (percentile bootstrap over seeds, 10,000 "
+        "resamples, with >= 2 seeds; Wilson interval over the evaluation episodes with one "
+        "seed). Max stage: mean highest stage reached; h / 100k: wall-clock hours per 100k "
+        "interactions (mean over seeds). Every step is in summary.csv.",
+        "",
+        "| " + " | ".join(_COLUMNS) + " |",
+        "|" + "---|" * len(_COLUMNS),
+    ]
+    lines += ["| " + " | ".join(_cells(row)) + " |" for row in summary.final_rows]
+    if summary.notes:
+        lines += ["", "Notes:", "", *[f"- {note}" for note in summary.notes]]
+    return "\n".join(lines) + "\n"
+
+
+def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    how = set()
+    for i, method in enumerate(dict.fromkeys(r.method for r in rows)):
+        mine = [r for r in rows if r.method == method and r.step is not None]
+        if not mine:
+            continue
+        steps = np.array([r.step for r in mine])
+        low, high = np.array([r.ci_low for r in mine]), np.array([r.ci_high for r in mine])
+        label = f"{method} ({mine[-1].seeds} seed{'s' * (mine[-1].seeds != 1)})"
+        ax.plot(steps, [r.success_mean for r in mine], marker="o", color=f"C{i}", label=label)
+        ok = np.isfinite(low) & np.isfinite(high)
+        if ok.any():
+            ax.fill_between(steps[ok], low[ok], high[ok], color=f"C{i}", alpha=0.2, lw=0)
+        how.update(r.ci_method for r in mine)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("interactions")
+    ax.set_ylabel("success rate")
+    ax.set_title(f"{task} (shaded: 95 % CI, {'; '.join(sorted(how - {'none'})) or 'none'})",
+                 fontsize=9)  # fmt: skip
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def print_table(summary: Summary, *, title: str = "sweep summary", width: int | None = None):
+    """Print the final rows as a rich table."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    for column in _COLUMNS:
+        table.add_column(column)
+    for row in summary.final_rows:
+        table.add_row(*_cells(row))
+    console = Console(width=width)
+    console.print(table)
+    for note in summary.notes:
+        console.print(f"note: {note}", markup=False, highlight=False)
+
+
+def write_report(
+    sweep_dir: str | Path,
+    *,
+    plots: bool = True,
+    n_resamples: int = 10_000,
+    show: bool = True,
+    width: int | None = None,
+) -> Summary:
+    """Write summary.csv, summary.md and success_<Task>.png into ``sweep_dir``; print the
+    table when ``show``."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise FileNotFoundError(f"no sweep folder at {sweep_dir}")
+    summary = summarize(sweep_dir, n_resamples=n_resamples)
+    if not summary.rows:
+        raise ResultsError(f"no {RESULTS_FILE} and no {SWEEP_FILE} under {sweep_dir}")
+    _atomic_write(sweep_dir / "summary.csv", _csv(summary))
+    _atomic_write(sweep_dir / "summary.md", _markdown(summary, sweep_dir))
+    if plots:
+        for task in dict.fromkeys(r.task for r in summary.rows):
+            rows = [r for r in summary.rows if r.task == task]
+            if any(r.step is not None for r in rows):
+                _plot_task(task, rows, sweep_dir / f"success_{task}.png")
+    if show:
+        print_table(summary, title=f"sweep summary: {sweep_dir}", width=width)
+    return summary

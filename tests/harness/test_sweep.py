@@ -1,0 +1,72 @@
+"""Real sweeps: TD-MPC2 (DEMO3's cheapest mode, no demos) on the toy task, 2 seeds, locally
+(run, rerun = skip, raised budget = resume, report) and through a local Ray."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from stagegym.cli import main
+from stagegym.evaluation import read_results
+from stagegym.harness.report import summarize
+from stagegym.harness.runner import run_sweep
+from stagegym.harness.spec import SweepSpec
+
+# a world model small enough for ~3 CPU-seconds per 100 steps beside the ~3 s of imports
+TINY = ("--obs state --model-size 1M --latent-dim 32 --mlp-dim 64 --enc-dim 32 --num-q 2 "
+        "--batch-size 32 --num-samples 32 --num-elites 8 --num-pi-trajs 4 --iterations 1 "
+        "--horizon 3 --seed-steps 50 --device cpu --save-video false")  # fmt: skip
+
+
+def _run(sweep, steps: int, *extra: str) -> int:
+    return main(["harness", "run", "--methods", "tdmpc2", "--tasks", "ToyPickPlace",
+                 "--seeds", "1,2", "--steps", str(steps), "--eval-every", "100",
+                 "--eval-episodes", "1", "--jobs", "2", "--sweep-dir", str(sweep),
+                 "--extra", f"tdmpc2={TINY}", "--no-progress", *extra])  # fmt: skip
+
+
+def test_local_sweep_skips_resumes_and_reports(tmp_path, capsys) -> None:
+    runs = [tmp_path / "runs" / f"ToyPickPlace-tdmpc2-s{seed}" for seed in (1, 2)]
+    assert _run(tmp_path, 100) == 0
+    assert "2 trained, 0 skipped" in capsys.readouterr().out
+    for seed, run in enumerate(runs, 1):
+        results = read_results(run)
+        assert (results["seed"], results["steps"], results["complete"]) == (seed, 100, True)
+        assert json.loads((run / "harness.json").read_text())["method"] == "tdmpc2"
+    assert _run(tmp_path, 100) == 0  # nothing left to do
+    assert "0 trained, 2 skipped" in capsys.readouterr().out
+    assert (runs[0] / "log.txt").read_text().count("=== ") == 1
+
+    assert _run(tmp_path, 200, "--report") == 0  # a raised budget resumes both
+    out = capsys.readouterr().out
+    assert "2 trained, 0 skipped" in out and "sweep summary" in out
+    for run in runs:
+        results = read_results(run)
+        assert results["steps"] == 200 and [p["step"] for p in results["curve"]] == [100, 200]
+        log = (run / "log.txt").read_text()
+        assert log.count("=== ") == 2 and log.splitlines()[-1].startswith("results in")
+        assert "--resume" in log.split("=== ")[-1].splitlines()[0]
+    rows = summarize(tmp_path).rows
+    assert [(r.method, r.step, r.seeds, r.seeds_complete, r.seeds_total) for r in rows] == [
+        ("tdmpc2", 100, 2, 2, 2), ("tdmpc2", 200, 2, 2, 2)]  # fmt: skip
+    assert rows[-1].ci_method == "bootstrap over seeds" and rows[-1].hours_per_100k > 0
+    assert (tmp_path / "summary.csv").exists() and (tmp_path / "success_ToyPickPlace.png").exists()
+
+
+@pytest.mark.slow
+def test_ray_sweep(tmp_path) -> None:
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        spec = SweepSpec(methods=["tdmpc2"], tasks=["ToyPickPlace"], seeds=[1, 2], steps=100,
+                         eval_every=100, eval_episodes=1, extra_args={"tdmpc2": TINY},
+                         sweep_dir=str(tmp_path))  # fmt: skip
+        outcomes = run_sweep(spec, backend="ray", progress=False)
+        assert [o.status for o in outcomes] == ["done", "done"], [o.log_tail for o in outcomes]
+        assert [o.status for o in run_sweep(spec, backend="ray", progress=False)] == [
+            "skipped", "skipped"]  # fmt: skip
+    finally:
+        ray.shutdown()
+    assert [read_results(o.run.path)["steps"] for o in outcomes] == [100, 100]
+    assert summarize(tmp_path).final_rows[0].seeds == 2
