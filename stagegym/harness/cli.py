@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import sys
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ["add_parser", "spec_from_args"]
@@ -106,6 +108,23 @@ def _cmd_methods(args: argparse.Namespace) -> int:
     return 0
 
 
+def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """Errors that name a bad spec, a missing folder or Ray print one line, exit code 2."""
+
+    def run(args: argparse.Namespace) -> int:
+        from stagegym.evaluation import ResultsError
+        from stagegym.harness.runner import HarnessError
+        from stagegym.harness.spec import SpecError
+
+        try:
+            return func(args)
+        except (SpecError, HarnessError, ResultsError, FileNotFoundError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+
+    return run
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     harness = subparsers.add_parser("harness", help="benchmark sweeps: run, report, methods")
     sub = harness.add_subparsers(dest="harness_command", required=True)
@@ -123,19 +142,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", type=int, default=None, help="runs at once (local backend)")
     p.add_argument("--sweep-dir", default=None, help="where runs and the report go")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
+    p.add_argument(
+        "--address", default=None, help="Ray cluster: auto, HOST:PORT (default: a new local Ray)"
+    )
     p.add_argument("--cpus-per-run", type=float, default=1.0, help="Ray CPUs per run")
     p.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--report", action="store_true", help="write the report afterwards")
-    p.set_defaults(func=_cmd_run)
+    p.set_defaults(func=_guard(_cmd_run))
 
     p = sub.add_parser("report", help="summary.csv, summary.md and success curves of a sweep")
     p.add_argument("sweep_dir", help="the sweep folder (holds runs/)")
     p.add_argument("--resamples", type=int, default=10_000, help="bootstrap resamples")
     p.add_argument("--no-plots", action="store_true", help="skip the png curves")
     p.add_argument("--width", type=int, default=None, help="console width")
-    p.set_defaults(func=_cmd_report)
+    p.set_defaults(func=_guard(_cmd_report))
 
     p = sub.add_parser("methods", help="list the methods and the command each runs")
     p.add_argument("--width", type=int, default=None, help="console width")

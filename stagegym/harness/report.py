@@ -4,7 +4,8 @@ For each (method, task) and each evaluation step: the success rate as a mean ove
 a 95 % confidence interval (:func:`stagegym.harness.stats.success_ci`: a percentile bootstrap
 over seeds with >= 2 seeds, a Wilson interval over the one seed's episodes otherwise; the
 ``ci_method`` column says which), the mean highest stage and return, the mean hours per 100k
-interactions and how many seeds are complete.
+interactions (each learner's own figure; DEMO3's covers the last process of a resumed run)
+and how many seeds are complete.
 
 Seeds of one (method, task) can hold different evaluation steps (a run still going, a
 changed ``eval_every``): the curve is drawn only at the steps every seed with at least one

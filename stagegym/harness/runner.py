@@ -3,10 +3,13 @@
 Each run's stdout and stderr go to ``<run dir>/log.txt`` (appended, one header line per
 launch). A run whose ``results.json`` is complete at the same budget is skipped; a run whose
 folder exists is launched with ``--resume``, so rerunning an interrupted sweep continues
-every run where it stopped and a raised budget extends the finished ones. A failed run is
-reported with its exit code and the tail of its log while the others go on.
+every run where it stopped and a raised budget extends the finished ones (a run already past
+a lowered budget is left as is). Only the budget decides what is complete: a sweep with other
+learner flags belongs in another ``sweep_dir``. A failed run is reported with its exit code
+and the tail of its log while the others go on.
 
-The ``ray`` backend sends the same commands to Ray remote tasks (one CPU each by default);
+The ``ray`` backend sends the same commands to Ray remote tasks (one CPU each by default;
+Ray, not ``jobs``, decides how many run at once);
 the sweep folder must then be on a file system every node sees, and every node needs
 StageGym and the learners installed in the Python that runs Ray.
 

@@ -44,8 +44,9 @@ def sweep(tmp_path):
     _run(tmp_path, "ToyPickPlace-tdmpc2-s1", "tdmpc2", 1,
          [_point(100, [0] * 10), _point(300, [1] * 5 + [0] * 5)],
          harness_method="tdmpc2")  # fmt: skip
-    (tmp_path / "sweep.json").write_text(json.dumps(
-        {"methods": ["tdmpc2", "sac"], "tasks": ["ToyPickPlace"], "seeds": [1, 2, 3, 4]}))
+    (tmp_path / "sweep.json").write_text(
+        json.dumps({"methods": ["tdmpc2", "sac"], "tasks": ["ToyPickPlace"], "seeds": [1, 2, 3, 4]})
+    )
     return tmp_path
 
 

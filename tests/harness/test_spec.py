@@ -45,7 +45,7 @@ def test_bad_specs_name_the_problem(tmp_path) -> None:
     (tmp_path / "bad.yaml").write_text("methods: [sac]\nseed: 3\n")
     with pytest.raises(SpecError, match=r"bad.yaml: unknown fields \['seed'\]"):
         SweepSpec.from_file(tmp_path / "bad.yaml")
-    with pytest.raises(SpecError, match="unknown method 'sacc'.*'sac'"):
+    with pytest.raises(SpecError, match=r"unknown method 'sacc'.*'sac'"):
         SweepSpec(methods=["sacc"])
     with pytest.raises(SpecError, match="PickPlac"):
         SweepSpec(tasks=["PickPlac"])
@@ -71,8 +71,8 @@ def test_paper_budgets_per_backend() -> None:
 
 def test_task_selectors() -> None:
     assert len(resolve_tasks(["all"])) == 16
-    assert [s.name for s in resolve_tasks(["metaworld"])][:2] == ["MetaWorldAssembly",
-                                                                  "MetaWorldPegInsertSide"]  # fmt: skip
+    metaworld = [s.name for s in resolve_tasks(["metaworld"])]
+    assert metaworld[:2] == ["MetaWorldAssembly", "MetaWorldPegInsertSide"]
     assert len(resolve_tasks(["maniskill", "PickPlace"])) == 7
     assert [s.name for s in resolve_tasks(["builtin"])] == ["ToyPickPlace"]
 
@@ -119,9 +119,13 @@ def test_dry_run_resumes_existing_and_skips_complete(tmp_path, capsys) -> None:
     assert commands[0][-1] == "--resume" and "800" in commands[0]
 
 
-def test_run_needs_a_spec_or_methods_and_tasks(tmp_path) -> None:
-    with pytest.raises(SpecError, match="--spec FILE"):
-        main(["harness", "run", "--methods", "sac", "--sweep-dir", str(tmp_path)])
+def test_cli_errors_are_one_line(tmp_path, capsys) -> None:
+    assert main(["harness", "run", "--methods", "sac", "--sweep-dir", str(tmp_path)]) == 2
+    assert "needs --spec FILE, or at least --methods and --tasks" in capsys.readouterr().err
+    assert main(["harness", "run", "--methods", "sac", "--tasks", "Nope", "--dry-run"]) == 2
+    assert "Unknown StageGym task 'Nope'" in capsys.readouterr().err
+    assert main(["harness", "report", str(tmp_path / "missing")]) == 2
+    assert "no sweep folder" in capsys.readouterr().err
 
 
 def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path, capsys) -> None:

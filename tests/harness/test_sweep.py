@@ -70,3 +70,17 @@ def test_ray_sweep(tmp_path) -> None:
         ray.shutdown()
     assert [read_results(o.run.path)["steps"] for o in outcomes] == [100, 100]
     assert summarize(tmp_path).final_rows[0].seeds == 2
+
+
+def test_local_sweep_runs_an_sb3_baseline(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    flags = "--obs state --learning-starts 100 --save-video false"
+    spec = SweepSpec(methods=["sac+reward"], tasks=["ToyPickPlace"], seeds=[1], steps=200,
+                     eval_every=100, eval_episodes=2, extra_args={"sac+reward": flags},
+                     sweep_dir=str(tmp_path))  # fmt: skip
+    (outcome,) = run_sweep(spec, progress=False)
+    assert outcome.status == "done", outcome.log_tail
+    assert read_results(outcome.run.path)["complete"]
+    (row,) = summarize(tmp_path).final_rows
+    assert (row.method, row.step, row.seeds, row.ci_method) == (
+        "sac+reward", 200, 1, "Wilson over episodes")  # fmt: skip
