@@ -242,6 +242,8 @@ class SweepSpec:
             raise SpecError(
                 f"eval_episodes and jobs must be >= 1, got {self.eval_episodes}, {self.jobs}"
             )
+        if self.extra_args is None:  # an empty ``extra_args:`` in YAML
+            self.extra_args = {}
         if not isinstance(self.extra_args, Mapping):
             raise SpecError("extra_args: expected a mapping method -> flags")
         extra = {}

@@ -39,6 +39,9 @@ def test_yaml_and_json_specs_load_the_same(tmp_path) -> None:
     (tmp_path / "toy.json").write_text(json.dumps(spec.to_dict()))
     assert SweepSpec.from_file(tmp_path / "toy.json") == spec
     assert SweepSpec.from_file(tmp_path / "toy.yaml", seeds="4", jobs=None).seeds == [4]
+    (tmp_path / "bare.yml").write_text("methods: [ppo]\ntasks: builtin\nextra_args:\n")
+    bare = SweepSpec.from_file(tmp_path / "bare.yml")
+    assert (bare.tasks, bare.extra_args, bare.steps) == (["builtin"], {}, "paper")
 
 
 def test_bad_specs_name_the_problem(tmp_path) -> None:
