@@ -452,7 +452,6 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
 
     vec_env, wrapper = _training_env(cfg, progress)
     eval_env = make_env(cfg)
-    eval_env.action_space.seed(eval_seed(cfg))
     if checkpoint is None:
         model = build_model(cfg, vec_env)
     else:

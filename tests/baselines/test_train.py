@@ -105,6 +105,8 @@ def test_ppo_stops_at_budget(tmp_path):
     assert [p["step"] for p in results["curve"]] == [150, 300]
     assert results["complete"] and results["steps"] == 300  # not the next rollout's end
     assert (tmp_path / "run" / "checkpoint" / "model.zip").exists()
+    more = train(_cfg(tmp_path, algo="ppo", steps=450, eval_every=150), resume=True, progress=False)
+    assert [p["step"] for p in more["curve"]] == [150, 300, 450] and more["steps"] == 450
 
 
 def test_same_seed_same_run(tmp_path):
@@ -129,6 +131,11 @@ def test_sac_on_learned_reward(tmp_path):
     assert int(float(rows[-1]["reward/updates"])) > 0
     assert "reward/loss" in rows[-1] and rows[-1]["reward/learned_term"]
     assert (tmp_path / "run" / "checkpoint" / "reward.pt").exists()
+    # resumed, the reward learner goes on from its checkpoint instead of starting over
+    train(dataclasses.replace(cfg, steps=450), resume=True, progress=False)
+    logged = _rows(tmp_path / "run")
+    updates = [int(float(r["reward/updates"])) for r in logged if r.get("reward/updates")]
+    assert updates == sorted(updates) and updates[-1] > updates[len(rows) - 1]
 
 
 def test_bad_config_errors():
