@@ -20,7 +20,7 @@ $(BIN)/python:
 # CPU torch first: a bare `torch` requirement would pull a multi-GB CUDA build.
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q "torch==2.13.0"
-	$(BIN)/pip install -q "torch==2.13.0" -e ".[all,dev]"
+	$(BIN)/pip install -q "torch==2.13.0" -e ".[all,dev,cluster]"
 	touch $@
 
 system-deps:

@@ -77,7 +77,10 @@ def parse_field_value(field: dataclasses.Field, text: str) -> Any:
         raise argparse.ArgumentTypeError(f"--{field.name}: expected a boolean, got {text!r}")
     try:
         if kind.startswith("int"):
-            return int(float(text))  # "5e3" is a natural way to write 5000 steps
+            number = float(text)  # "5e3" is a natural way to write 5000 steps
+            if not number.is_integer():
+                raise ValueError(text)
+            return int(number)
         if kind.startswith("float"):
             return float(text)
     except ValueError as exc:
@@ -101,7 +104,7 @@ def add_dataclass_arguments(
             "--" + field.name.replace("_", "-"),
             dest=field.name,
             default=None,
-            metavar=_kind(field).split(" ")[0].upper() or "VALUE",
+            metavar=_kind(field).split("[")[0].split(" ")[0].upper() or "VALUE",
             help=f"{text} (default: {default!r})".replace("%", "%%").strip(),
         )
 

@@ -47,6 +47,8 @@ def test_flags_parse_to_typed_values_and_absent_ones_are_left_out() -> None:
 def test_bad_values_name_the_flag() -> None:
     with pytest.raises(argparse.ArgumentTypeError, match="--steps"):
         _parse("--steps", "many")
+    with pytest.raises(argparse.ArgumentTypeError, match="expected int"):
+        _parse("--steps", "1.5")
     with pytest.raises(argparse.ArgumentTypeError, match="boolean"):
         _parse("--flag", "maybe")
     with pytest.raises(SystemExit):  # skipped fields are not flags
