@@ -210,7 +210,7 @@ class SweepSpec:
     """Method name -> extra flags for its command (a shell-quoted string or a list)."""
     jobs: int = 1
     """Runs at once on the local backend (each sets ``OMP_NUM_THREADS=1`` unless set)."""
-    sweep_dir: str = "sweeps/sweep"
+    sweep_dir: str = "runs/sweep"
     """Where the runs (``runs/<name>/``), ``sweep.json`` and the report go."""
 
     def __post_init__(self) -> None:
