@@ -37,6 +37,7 @@ import io
 import json
 import math
 import os
+import sys
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -277,7 +278,9 @@ def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    # success (with its interval) beside the mean highest stage: early in training, or on
+    # a hard task, the stage is where progress shows before any episode succeeds
+    fig, (ax, ax_stage) = plt.subplots(1, 2, figsize=(10, 3.6))
     how = set()
     for i, method in enumerate(dict.fromkeys(r.method for r in rows)):
         mine = [r for r in rows if r.method == method and r.step is not None]
@@ -290,13 +293,21 @@ def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
         ok = np.isfinite(low) & np.isfinite(high)
         if ok.any():
             ax.fill_between(steps[ok], low[ok], high[ok], color=f"C{i}", alpha=0.2, lw=0)
+        ax_stage.plot(steps, [r.max_stage_mean for r in mine], marker="o", color=f"C{i}",
+                      label=label)  # fmt: skip
         how.update(r.ci_method for r in mine)
     ax.set_ylim(-0.05, 1.05)
-    ax.set_xlabel("interactions")
     ax.set_ylabel("success rate")
     ax.set_title(f"{task} (shaded: 95 % CI, {'; '.join(sorted(how - {'none'})) or 'none'})",
                  fontsize=9)  # fmt: skip
-    ax.legend(fontsize=7)
+    ax_stage.set_ylabel("highest stage reached (mean over seeds)")
+    try:
+        ax_stage.set_ylim(-0.05, get_spec(task).num_stages + 0.05)
+    except UnknownTaskError:  # a task registered by the user outside the table
+        ax_stage.set_ylim(bottom=-0.05)
+    for a in (ax, ax_stage):
+        a.set_xlabel("interactions")
+        a.legend(fontsize=7)
     fig.tight_layout()
     tmp = path.with_name(path.name + ".tmp")
     fig.savefig(tmp, dpi=110, format="png")
@@ -314,7 +325,8 @@ def print_table(summary: Summary, *, title: str = "sweep summary", width: int | 
         table.add_column(column)
     for row in summary.final_rows:
         table.add_row(*_cells(row))
-    console = Console(width=width)
+    # a pipe or a log file gets a wide table rather than rich's 80 columns
+    console = Console(width=width or (None if sys.stdout.isatty() else 140))
     console.print(table)
     for note in summary.notes:
         console.print(f"note: {note}", markup=False, highlight=False)
