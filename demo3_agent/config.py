@@ -19,6 +19,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from stagegym.dataclass_cli import dataclass_from_dict
+
 __all__ = ["MODEL_SIZES", "Demo3Config"]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
@@ -209,8 +211,4 @@ class Demo3Config:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Demo3Config:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown config keys: {unknown}")
-        return cls(**data)
+        return dataclass_from_dict(cls, data)

@@ -33,7 +33,7 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
-from stagegym.dataclass_cli import add_dataclass_arguments, parse_dataclass_args
+from stagegym.dataclass_cli import add_dataclass_arguments, parse_config
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 
 __all__ = ["evaluate", "main", "make_env", "train"]
@@ -351,12 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        cfg = Demo3Config(**parse_dataclass_args(args, Demo3Config))
-    except (argparse.ArgumentTypeError, ValueError) as exc:
-        parser.error(str(exc))
+    cfg, args = parse_config(build_parser(), Demo3Config, argv)
     results = train(cfg, resume=args.resume, progress=not args.no_progress)
     final = results["final"] or {}
     run_dir = Path(cfg.run_dir) / cfg.name

@@ -33,9 +33,18 @@ import inspect
 import itertools
 import textwrap
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, TypeVar
 
-__all__ = ["add_dataclass_arguments", "field_docs", "parse_dataclass_args", "parse_field_value"]
+T = TypeVar("T")
+
+__all__ = [
+    "add_dataclass_arguments",
+    "dataclass_from_dict",
+    "field_docs",
+    "parse_config",
+    "parse_dataclass_args",
+    "parse_field_value",
+]
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
@@ -117,3 +126,25 @@ def parse_dataclass_args(args: argparse.Namespace, cls: type) -> dict[str, Any]:
         for name, raw in vars(args).items()
         if name in fields and raw is not None
     }
+
+
+def parse_config(
+    parser: argparse.ArgumentParser, cls: type[T], argv: list[str] | None = None
+) -> tuple[T, argparse.Namespace]:
+    """Parse ``argv`` and build ``cls`` from the flags given; a bad value (or one the config
+    rejects in its ``__post_init__``) is a usage error naming it, not a traceback."""
+    args = parser.parse_args(argv)
+    try:
+        return cls(**parse_dataclass_args(args, cls)), args
+    except (argparse.ArgumentTypeError, ValueError) as exc:
+        parser.error(str(exc))
+
+
+def dataclass_from_dict(cls: type[T], data: dict[str, Any]) -> T:
+    """``cls(**data)``, naming the keys ``cls`` has no field for (a config saved by another
+    version, a typo in a hand-written file)."""
+    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} keys: {unknown}")
+    return cls(**data)

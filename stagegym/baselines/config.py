@@ -26,6 +26,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from stagegym.dataclass_cli import dataclass_from_dict
+
 __all__ = ["ALGOS", "MIN_IMAGE_SIZE", "BaselineConfig"]
 
 ALGOS = ("sac", "ppo")
@@ -186,8 +188,4 @@ class BaselineConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> BaselineConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown BaselineConfig keys: {unknown}")
-        return cls(**data)
+        return dataclass_from_dict(cls, data)

@@ -58,7 +58,7 @@ from tqdm.auto import tqdm
 
 import stagegym
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
-from stagegym.dataclass_cli import add_dataclass_arguments, parse_dataclass_args
+from stagegym.dataclass_cli import add_dataclass_arguments, parse_config
 from stagegym.evaluation import (
     RESULTS_FILE,
     evaluate_policy,
@@ -494,12 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; prints a one-line summary of the run."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        cfg = BaselineConfig(**parse_dataclass_args(args, BaselineConfig))
-    except (argparse.ArgumentTypeError, ValueError) as exc:
-        parser.error(str(exc))
+    cfg, args = parse_config(build_parser(), BaselineConfig, argv)
     results = train(cfg, resume=args.resume, progress=not args.no_progress)
     final = results["final"] or {}
     hours = results.get("hours_per_100k")
