@@ -1,6 +1,9 @@
-# A CPU-sized sweep on the built-in task, to see the whole harness work in ~30 minutes on 2
-# cores: DEMO3, plain TD-MPC2 and SAC with and without the learned reward, 3 seeds each,
-# state observations. Run: stagegym harness run --spec benchmarks/sweeps/toy.yaml --report
+# A CPU-sized sweep on the built-in task, to see the whole harness work: DEMO3, plain TD-MPC2
+# and SAC with and without the learned reward, 3 seeds each, state observations. Measured on
+# 2 cores: 15 min wall; every method at 0 % success after 3,000 steps (mean highest stage
+# 0.00-0.17). `--steps 10000 --eval-every 2000` resumes the same runs (~45 min more; DEMO3
+# then at 3 % [0, 10 %], the others at 0 %). Nothing here is a paper-scale result.
+# Run: stagegym harness run --spec benchmarks/sweeps/toy.yaml --report
 methods: [demo3, tdmpc2, sac, sac+reward]
 tasks: [ToyPickPlace]
 seeds: 1-3
