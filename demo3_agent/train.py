@@ -283,6 +283,9 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             result["step"] = state["step"]
             state["curve"].append(result)
             logger.log(state["step"], scalar_metrics(result, "eval"))
+            # the curve so far, for a report on a sweep still running (not complete yet)
+            hours = (time.time() - started) / 3600 / max(state["step"] - first_step, 1) * 1e5
+            write_results(run_dir, _results(cfg, spec.id, state, hours))
             if cfg.learned_reward and demo_episodes:
                 plot_eps = [dict(demo_episodes[0], label="demo (success)"),
                             dict(finished_episode, label="latest rollout")]  # fmt: skip
@@ -296,21 +299,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
     # wall clock of this process's phase-2 steps, evaluations included
     steps_run = state["step"] - first_step
     hours_per_100k = (time.time() - started) / 3600 / max(steps_run, 1) * 100_000
-    results = {
-        "task": spec.id,
-        "method": cfg.mode,
-        "mode": cfg.mode,
-        "seed": cfg.seed,
-        "steps": state["step"],
-        "budget": cfg.steps,
-        "complete": state["step"] >= cfg.steps,
-        "final": state["curve"][-1] if state["curve"] else None,
-        "curve": state["curve"],
-        "bc_best": state["bc_best"],
-        "bc_eval": state.get("bc_eval"),
-        "hours_per_100k": hours_per_100k,
-        "device": Demo3Agent.describe_device(cfg),
-    }
+    results = _results(cfg, spec.id, state, hours_per_100k)
     write_results(run_dir, results)
     if state["curve"]:
         plot_success(
@@ -325,6 +314,27 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
     env.close()
     eval_env.close()
     return results
+
+
+def _results(
+    cfg: Demo3Config, task_id: str, state: Mapping[str, Any], hours_per_100k: float
+) -> dict[str, Any]:
+    """The ``results.json`` content (:mod:`stagegym.evaluation`'s fields + DEMO3's own)."""
+    return {
+        "task": task_id,
+        "method": cfg.mode,
+        "mode": cfg.mode,
+        "seed": cfg.seed,
+        "steps": state["step"],
+        "budget": cfg.steps,
+        "complete": state["step"] >= cfg.steps,
+        "final": state["curve"][-1] if state["curve"] else None,
+        "curve": state["curve"],
+        "bc_best": state["bc_best"],
+        "bc_eval": state.get("bc_eval"),
+        "hours_per_100k": hours_per_100k,
+        "device": Demo3Agent.describe_device(cfg),
+    }
 
 
 def _sample_batch(
