@@ -28,15 +28,9 @@ from demo3_agent.config import Demo3Config
 from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
 from stagegym.reward import dense_reward
+from stagegym.wrappers import describe_device, resolve_device
 
 __all__ = ["Demo3Agent", "RunningScale", "resolve_device"]
-
-
-def resolve_device(name: str) -> torch.device:
-    """``auto`` -> CUDA when available, else CPU; anything else as given."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 def _bf16_supported(device: torch.device) -> bool:
@@ -108,10 +102,7 @@ class Demo3Agent:
     @staticmethod
     def describe_device(cfg: Demo3Config) -> str:
         """``cuda (NVIDIA H100 ...)`` or ``cpu (N threads)``, for logs."""
-        device = resolve_device(cfg.device)
-        if device.type == "cuda":
-            return f"cuda ({torch.cuda.get_device_name(device)})"
-        return f"cpu ({torch.get_num_threads()} threads)"
+        return describe_device(resolve_device(cfg.device))
 
     # ------------------------------------------------------------------ helpers
     def _autocast(self) -> contextlib.AbstractContextManager:

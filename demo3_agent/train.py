@@ -15,7 +15,6 @@ TensorBoard logs, ``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``,
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import time
@@ -33,7 +32,8 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
-from stagegym.dataclass_cli import add_dataclass_arguments, parse_config
+from stagegym.atomic import write_json
+from stagegym.dataclass_cli import parse_config, training_parser
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 
 __all__ = ["evaluate", "main", "make_env", "train"]
@@ -154,7 +154,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
         )
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    write_json(run_dir / "config.json", cfg.to_dict())
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     _seed_everything(cfg.seed)
@@ -284,7 +284,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             state["curve"].append(result)
             logger.log(state["step"], scalar_metrics(result, "eval"))
             # the curve so far, for a report on a sweep still running (not complete yet)
-            hours = (time.time() - started) / 3600 / max(state["step"] - first_step, 1) * 1e5
+            hours = _hours_per_100k(started, state["step"] - first_step)
             write_results(run_dir, _results(cfg, spec.id, state, hours))
             if cfg.learned_reward and demo_episodes:
                 plot_eps = [dict(demo_episodes[0], label="demo (success)"),
@@ -296,10 +296,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
             last_ckpt = state["step"]
     bar.close()
-    # wall clock of this process's phase-2 steps, evaluations included
-    steps_run = state["step"] - first_step
-    hours_per_100k = (time.time() - started) / 3600 / max(steps_run, 1) * 100_000
-    results = _results(cfg, spec.id, state, hours_per_100k)
+    results = _results(cfg, spec.id, state, _hours_per_100k(started, state["step"] - first_step))
     write_results(run_dir, results)
     if state["curve"]:
         plot_success(
@@ -314,6 +311,11 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
     env.close()
     eval_env.close()
     return results
+
+
+def _hours_per_100k(started: float, steps_run: int) -> float:
+    """Wall clock of this process's phase-2 steps (evaluations included) per 100k steps."""
+    return (time.time() - started) / 3600 / max(steps_run, 1) * 100_000
 
 
 def _results(
@@ -351,13 +353,9 @@ def _sample_batch(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m demo3_agent.train", description=__doc__.splitlines()[0]
+    return training_parser(
+        "python -m demo3_agent.train", __doc__.splitlines()[0], Demo3Config, skip=("extra",)
     )
-    add_dataclass_arguments(parser, Demo3Config, skip=("extra",))
-    parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,6 +44,7 @@ __all__ = [
     "parse_config",
     "parse_dataclass_args",
     "parse_field_value",
+    "training_parser",
 ]
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
@@ -116,6 +117,18 @@ def add_dataclass_arguments(
             metavar=_kind(field).split("[")[0].split(" ")[0].upper() or "VALUE",
             help=f"{text} (default: {default!r})".replace("%", "%%").strip(),
         )
+
+
+def training_parser(
+    prog: str, description: str, cls: type, skip: Iterable[str] = ()
+) -> argparse.ArgumentParser:
+    """The command line every training entry point shares (the flag contract the benchmark
+    harness launches): one flag per config field, ``--resume`` and ``--no-progress``."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_dataclass_arguments(parser, cls, skip=skip)
+    parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    return parser
 
 
 def parse_dataclass_args(args: argparse.Namespace, cls: type) -> dict[str, Any]:

@@ -20,13 +20,14 @@ it reached its ``budget`` of environment interactions.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+from stagegym.atomic import write_json
 
 __all__ = [
     "RESULTS_FILE",
@@ -125,12 +126,7 @@ def write_results(run_dir: str | Path, results: Mapping[str, Any]) -> Path:
     missing = [key for key in _REQUIRED if key not in results]
     if missing:
         raise ResultsError(f"results for {run_dir} lack {missing}")
-    path = Path(run_dir) / RESULTS_FILE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"version": RESULTS_VERSION, **results}, indent=2))
-    os.replace(tmp, path)
-    return path
+    return write_json(Path(run_dir) / RESULTS_FILE, {"version": RESULTS_VERSION, **results})
 
 
 def read_results(path: str | Path) -> dict[str, Any]:

@@ -57,8 +57,9 @@ except ImportError as exc:  # pragma: no cover - depends on the install
 from tqdm.auto import tqdm
 
 import stagegym
+from stagegym.atomic import write_json
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
-from stagegym.dataclass_cli import add_dataclass_arguments, parse_config
+from stagegym.dataclass_cli import parse_config, training_parser
 from stagegym.evaluation import (
     RESULTS_FILE,
     evaluate_policy,
@@ -67,7 +68,7 @@ from stagegym.evaluation import (
     scalar_metrics,
     write_results,
 )
-from stagegym.wrappers import DiscriminatorRewardWrapper, resolve_device
+from stagegym.wrappers import DiscriminatorRewardWrapper, describe_device, resolve_device
 
 __all__ = [
     "EvalCheckpointCallback",
@@ -128,12 +129,6 @@ def load_demos(cfg: BaselineConfig, env: gym.Env, progress: bool = False) -> lis
     if not episodes:
         raise ValueError(f"{ds.path}: no demonstrations for the learned reward")
     return episodes
-
-
-def _device_name(device: torch.device) -> str:
-    if device.type == "cuda":
-        return f"cuda ({torch.cuda.get_device_name(device)})"
-    return f"cpu ({torch.get_num_threads()} threads)"
 
 
 def build_model(cfg: BaselineConfig, vec_env: DummyVecEnv) -> BaseAlgorithm:
@@ -210,12 +205,6 @@ def _make_logger(run_dir: Path) -> Logger:
     csv_format = _ResumableCSV(run_dir / "progress.csv")
     tensorboard = make_output_format("tensorboard", str(run_dir / "tb"))
     return Logger(str(run_dir), [csv_format, tensorboard])
-
-
-def _atomic_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
 
 
 def _latest_checkpoint(run_dir: Path) -> Path | None:
@@ -357,7 +346,7 @@ class EvalCheckpointCallback(BaseCallback):
             self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
         if self.reward_wrapper is not None:
             self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
-        _atomic_json(tmp / "state.json", self.state)
+        write_json(tmp / "state.json", self.state)
         shutil.rmtree(old, ignore_errors=True)
         if final.exists():
             os.replace(final, old)
@@ -381,7 +370,7 @@ def build_results(
         "final": state["curve"][-1] if state["curve"] else None,
         "curve": state["curve"],
         "hours_per_100k": state.get("hours_per_100k"),
-        "device": _device_name(device),
+        "device": describe_device(device),
         "config": cfg.to_dict(),
     }
 
@@ -446,7 +435,7 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
         if state["step"] >= cfg.steps:
             return read_results(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    _atomic_json(run_dir / "config.json", cfg.to_dict())
+    write_json(run_dir / "config.json", cfg.to_dict())
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
 
@@ -483,13 +472,9 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
 # --------------------------------------------------------------------------- CLI
 def build_parser() -> argparse.ArgumentParser:
     """One ``--flag`` per :class:`BaselineConfig` field (its docstring is the help)."""
-    parser = argparse.ArgumentParser(
-        prog="python -m stagegym.baselines.train", description=__doc__.splitlines()[0]
+    return training_parser(
+        "python -m stagegym.baselines.train", __doc__.splitlines()[0], BaselineConfig
     )
-    add_dataclass_arguments(parser, BaselineConfig)
-    parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from stagegym.atomic import write_text
 from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
 from stagegym.harness.methods import METHODS
 from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
@@ -217,12 +218,6 @@ def summarize(sweep_dir: str | Path, *, n_resamples: int = 10_000, seed: int = 0
     return summary
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _fmt(value: Any, digits: int = 3) -> str:
     if value is None:
         return "-"
@@ -348,8 +343,8 @@ def write_report(
     summary = summarize(sweep_dir, n_resamples=n_resamples)
     if not summary.rows:
         raise ResultsError(f"no {RESULTS_FILE} and no {SWEEP_FILE} under {sweep_dir}")
-    _atomic_write(sweep_dir / "summary.csv", _csv(summary))
-    _atomic_write(sweep_dir / "summary.md", _markdown(summary, sweep_dir))
+    write_text(sweep_dir / "summary.csv", _csv(summary))
+    write_text(sweep_dir / "summary.md", _markdown(summary, sweep_dir))
     if plots:
         for task in dict.fromkeys(r.task for r in summary.rows):
             rows = [r for r in summary.rows if r.task == task]

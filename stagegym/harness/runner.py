@@ -23,7 +23,6 @@ Example:
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import subprocess
@@ -34,6 +33,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+from stagegym.atomic import write_json
 from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
 from stagegym.harness.spec import PlannedRun, SweepSpec
 
@@ -138,16 +138,9 @@ def _execute_remote(command: list[str], run_path: str, driver_python: str, cwd: 
     return execute(command, run_path, cwd=cwd if os.path.isdir(cwd) else None)
 
 
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
-
-
 def _prepare(run: PlannedRun, resume: bool) -> list[str]:
     command = run.command(resume=resume)
-    _write_json(
+    write_json(
         run.path / RUN_FILE,
         {"method": run.method, "task": run.task, "seed": run.seed, "budget": run.budget,
          "eval_every": run.eval_every, "eval_episodes": run.eval_episodes,
@@ -216,7 +209,7 @@ def run_sweep(
                 echo(shlex.join(run.command(resume=resumes[i])))
         return [outcomes[i] for i in range(len(runs))]
 
-    _write_json(Path(spec.sweep_dir) / SWEEP_FILE, spec.to_dict())
+    write_json(Path(spec.sweep_dir) / SWEEP_FILE, spec.to_dict())
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="runs", unit="run",
                disable=not progress)  # fmt: skip
     failed = 0

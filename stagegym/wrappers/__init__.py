@@ -8,6 +8,7 @@ from stagegym.wrappers.discriminator import (
     DiscriminatorRewardVectorWrapper,
     DiscriminatorRewardWrapper,
     StageRewardLearner,
+    describe_device,
     resolve_device,
 )
 from stagegym.wrappers.encoders import StageEncoder, default_encoder_keys
@@ -18,5 +19,6 @@ __all__ = [
     "StageEncoder",
     "StageRewardLearner",
     "default_encoder_keys",
+    "describe_device",
     "resolve_device",
 ]

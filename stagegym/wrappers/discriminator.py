@@ -54,6 +54,7 @@ __all__ = [
     "DiscriminatorRewardVectorWrapper",
     "DiscriminatorRewardWrapper",
     "StageRewardLearner",
+    "describe_device",
     "resolve_device",
 ]
 
@@ -72,6 +73,18 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
     if isinstance(device, str) and device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(device)
+
+
+def describe_device(device: torch.device) -> str:
+    """``cuda (<GPU name>)`` or ``cpu (<N> threads)``, for logs and results.
+
+    Example:
+        >>> describe_device(torch.device("cpu")).startswith("cpu (")
+        True
+    """
+    if device.type == "cuda":
+        return f"cuda ({torch.cuda.get_device_name(device)})"
+    return f"cpu ({torch.get_num_threads()} threads)"
 
 
 # --------------------------------------------------------------------------- data
