@@ -22,7 +22,7 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` atomically (parent folders made as needed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(path.name + ".partial")  # *.partial is git-ignored
     tmp.write_text(text)
     os.replace(tmp, path)
     return path

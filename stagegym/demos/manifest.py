@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from stagegym.atomic import write_text
 from stagegym.demos.format import DemoFormatError, DemoNotFoundError
 from stagegym.specs import get_spec
 
@@ -85,9 +86,7 @@ def write_manifest_entry(task: str, entry: dict[str, Any], folder: Path | None =
             lambda m: "[" + " ".join(m.group(1).split()) + "]",
             json.dumps(data, indent=2),
         )
-        tmp = path.with_suffix(".json.partial")
-        tmp.write_text(text + "\n")
-        os.replace(tmp, path)
+        write_text(path, text + "\n")
     return path
 
 

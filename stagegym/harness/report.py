@@ -304,7 +304,7 @@ def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
         a.set_xlabel("interactions")
         a.legend(fontsize=7)
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(path.name + ".partial")
     fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     os.replace(tmp, path)

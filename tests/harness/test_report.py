@@ -84,7 +84,7 @@ def test_report_files(sweep, capsys) -> None:
     assert "| sac | ToyPickPlace | 2/4 | 200 | 0.58 |" in md and "bootstrap" in md
     png = sweep / "success_ToyPickPlace.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(sweep.glob("*.tmp"))
+    assert not list(sweep.glob("*.tmp")) and not list(sweep.glob("*.partial"))
 
 
 def test_planned_runs_without_results_and_bad_files(tmp_path) -> None:
