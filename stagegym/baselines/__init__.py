@@ -1,9 +1,12 @@
 """Stable-baselines3 baselines (SAC, PPO) on any StageGym task (the ``sb3`` extra).
 
 Optionally on the learned dense stage reward of
-:class:`~stagegym.wrappers.DiscriminatorRewardWrapper`. Runs write the suite's shared
-``results.json`` (:mod:`stagegym.evaluation`), so the benchmark harness compares them with
-DEMO3. Command line: ``python -m stagegym.baselines.train --algo sac --task PickPlace ...``.
+:class:`~stagegym.wrappers.DiscriminatorRewardWrapper`, and (SAC) with the task's demos in
+the replay buffer at a fixed share of each batch, RLPD-style
+(:class:`~stagegym.baselines.buffers.DemoMixReplayBuffer`, ``--demos-in-buffer true``).
+Runs write the suite's shared ``results.json`` (:mod:`stagegym.evaluation`), so the
+benchmark harness compares them with DEMO3. Command line:
+``python -m stagegym.baselines.train --algo sac --task PickPlace ...``.
 
 Importing this package stays light: :func:`train` imports torch and SB3 when first used.
 

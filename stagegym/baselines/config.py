@@ -6,7 +6,9 @@ is all it can ever hold), 1,000 random steps (10 episodes) before learning, lr 3
 256, ``[256, 256]`` networks; PPO with 2048-step rollouts, 10 epochs of 64-sample
 minibatches, GAE 0.95 and clip 0.2. ``method`` names the run in ``results.json``:
 ``sac``, ``ppo``, ``sac+reward``, ``ppo+reward`` (the ``+reward`` variants learn on the
-dense reward of :class:`stagegym.wrappers.DiscriminatorRewardWrapper`).
+dense reward of :class:`stagegym.wrappers.DiscriminatorRewardWrapper`), ``sac+demos`` (the
+demos in SAC's replay buffer at a fixed share of each batch, RLPD-style:
+:class:`stagegym.baselines.buffers.DemoMixReplayBuffer`) and ``sac+demos+reward`` (both).
 
 Example:
     >>> cfg = BaselineConfig(algo="sac", learned_reward=True, task="ToyPickPlace")
@@ -18,6 +20,8 @@ Example:
     Traceback (most recent call last):
     ...
     ValueError: algo must be one of ['sac', 'ppo'], got 'dqn'
+    >>> BaselineConfig(demos_in_buffer=True, task="ToyPickPlace").name
+    'ToyPickPlace-sac+demos-s1'
 """
 
 from __future__ import annotations
@@ -51,6 +55,11 @@ class BaselineConfig:
     learned_reward: bool = False
     """Learn on the dense reward of ``DiscriminatorRewardWrapper`` (demos + own episodes)
     instead of the sparse stage reward."""
+    demos_in_buffer: bool = False
+    """SAC: keep the task's demos in a second replay buffer and draw ``demo_ratio`` of every
+    SAC batch from it (RLPD's symmetric sampling)."""
+    demo_ratio: float = 0.5
+    """SAC with ``demos_in_buffer``: fraction of each batch drawn from the demos, in (0, 1)."""
     task: str = "StageGym/PickPlace-v0"
     """Task id or bare name (``MetaWorldAssembly`` or ``StageGym/MetaWorldAssembly-v0``)."""
     seed: int = 1
@@ -63,8 +72,8 @@ class BaselineConfig:
     image_size: int | None = None
     """Image size override in pixels (``None``: the task's; at least 36 for SB3's NatureCNN)."""
     demos: str | None = None
-    """Demo source for the learned reward: a file or a task id (``None``: the task's
-    shipped demos)."""
+    """Demo source for the learned reward and ``demos_in_buffer``: a file or a task id
+    (``None``: the task's shipped demos)."""
     num_demos: int | None = None
     """Use the first ``num_demos`` demos (``None``: the paper's count, else all)."""
     beta: float = 1 / 3
@@ -132,6 +141,13 @@ class BaselineConfig:
                 f"image_size={self.image_size}: SB3's NatureCNN needs images of at least "
                 f"{MIN_IMAGE_SIZE} px"
             )
+        if self.demos_in_buffer and self.algo != "sac":
+            raise ValueError(
+                f"demos_in_buffer needs algo='sac' (an off-policy replay buffer), got "
+                f"algo={self.algo!r}"
+            )
+        if not 0.0 < self.demo_ratio < 1.0:
+            raise ValueError(f"demo_ratio must be in (0, 1), got {self.demo_ratio}")
         if not 0.0 <= self.beta <= 1 / 3 + 1e-9:
             raise ValueError(
                 f"beta must be in [0, 1/3] so that stages never overlap, got {self.beta}"
@@ -161,8 +177,13 @@ class BaselineConfig:
 
     @property
     def method(self) -> str:
-        """The method name in ``results.json``: ``sac``, ``ppo``, ``sac+reward``, ..."""
-        return f"{self.algo}+reward" if self.learned_reward else self.algo
+        """The method name in ``results.json``: ``sac``, ``ppo``, ``sac+reward``,
+        ``sac+demos``, ``sac+demos+reward``, ..."""
+        return (
+            self.algo
+            + ("+demos" if self.demos_in_buffer else "")
+            + ("+reward" if self.learned_reward else "")
+        )
 
     @property
     def name(self) -> str:

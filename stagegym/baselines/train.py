@@ -6,12 +6,18 @@ keys, or only the vector keys with ``--obs state`` (the env made with ``obs_mode
 cameras=()``). ``--learned-reward true`` wraps the training env in
 :class:`~stagegym.wrappers.DiscriminatorRewardWrapper` with the task's demos; evaluation
 always runs on the plain env, so ``eval/return`` is the stage-reward return either way.
+``--demos-in-buffer true`` (SAC) gives SAC a
+:class:`~stagegym.baselines.buffers.DemoMixReplayBuffer` holding the same demos, from which
+``--demo-ratio`` of every batch is drawn (RLPD's symmetric sampling); with the learned reward
+too, the demo transitions are relabelled with the learner's current dense reward after each of
+its updates.
 
 Every ``eval_every`` env steps (and at the end of the budget) :class:`EvalCheckpointCallback`
 evaluates the deterministic policy with :func:`stagegym.evaluation.evaluate_policy` on fixed
 seeds, logs ``eval/*``, and commits a checkpoint (model, SAC's replay buffer, the reward
 learner, the curve) together with ``results.json`` and ``success.png``. ``--resume``
-continues from the last checkpoint to the (possibly raised) ``--steps`` budget.
+continues from the last checkpoint to the (possibly raised) ``--steps`` budget (the demos of
+``--demos-in-buffer`` come back with the replay buffer, or are loaded again without it).
 
 Outputs in ``<run-dir>/<run-name>/``: ``config.json``, ``progress.csv`` and ``tb/``
 (SB3's logger: ``train/*``, ``eval/*``, ``reward/*``, ``rollout/*``), ``checkpoint/``,
@@ -58,6 +64,7 @@ from tqdm.auto import tqdm
 
 import stagegym
 from stagegym.atomic import write_json
+from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
 from stagegym.dataclass_cli import parse_config, training_parser
 from stagegym.evaluation import (
@@ -83,7 +90,16 @@ __all__ = [
 
 CHECKPOINT_DIR = "checkpoint"
 # config fields a resumed run must share with the run it continues
-_IDENTITY = ("algo", "learned_reward", "task", "seed", "obs", "image_size", "net_arch")
+_IDENTITY = (
+    "algo",
+    "learned_reward",
+    "demos_in_buffer",
+    "task",
+    "seed",
+    "obs",
+    "image_size",
+    "net_arch",
+)
 
 
 def eval_seed(cfg: BaselineConfig) -> int:
@@ -110,7 +126,8 @@ def make_env(cfg: BaselineConfig, **overrides: Any) -> gym.Env:
 
 
 def load_demos(cfg: BaselineConfig, env: gym.Env, progress: bool = False) -> list[Any]:
-    """The demos for the learned reward, rendered with the env's cameras and image size."""
+    """The demos for the learned reward and ``demos_in_buffer``, rendered with the env's
+    cameras and image size."""
     from stagegym.demos import load
 
     spec = stagegym.get_spec(cfg.task)
@@ -127,7 +144,7 @@ def load_demos(cfg: BaselineConfig, env: gym.Env, progress: bool = False) -> lis
     count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
     episodes = [ds[i] for i in range(min(count, len(ds)))]
     if not episodes:
-        raise ValueError(f"{ds.path}: no demonstrations for the learned reward")
+        raise ValueError(f"{ds.path}: no demonstrations (for {cfg.method})")
     return episodes
 
 
@@ -145,6 +162,13 @@ def build_model(cfg: BaselineConfig, vec_env: DummyVecEnv) -> BaseAlgorithm:
         verbose=0,
     )
     if cfg.algo == "sac":
+        buffer: dict[str, Any] = {}
+        if cfg.demos_in_buffer:
+            # the demos themselves are added afterwards (add_demos): kwargs go into model.zip
+            buffer = dict(
+                replay_buffer_class=DemoMixReplayBuffer,
+                replay_buffer_kwargs={"demo_ratio": cfg.demo_ratio},
+            )
         return SAC(
             **common,
             # a buffer larger than the budget is never filled, but it is pickled whole
@@ -154,6 +178,7 @@ def build_model(cfg: BaselineConfig, vec_env: DummyVecEnv) -> BaseAlgorithm:
             train_freq=cfg.train_freq,
             gradient_steps=cfg.gradient_steps,
             ent_coef=cfg.ent_coef,
+            **buffer,
         )
     return PPO(
         **common,
@@ -166,18 +191,24 @@ def build_model(cfg: BaselineConfig, vec_env: DummyVecEnv) -> BaseAlgorithm:
 
 
 def _grow_replay_buffer(model: SAC, capacity: int) -> None:
-    """Give a resumed SAC run whose budget was raised a replay buffer sized for it."""
+    """Give a resumed SAC run whose budget was raised a replay buffer sized for it (a
+    :class:`DemoMixReplayBuffer` keeps its demos and ratio; only the online part grows)."""
     old = model.replay_buffer
     if old is None or old.buffer_size >= capacity or not isinstance(old, DictReplayBuffer):
         return
-    new = DictReplayBuffer(
+    demo_mix = isinstance(old, DemoMixReplayBuffer)
+    extra = {"demo_ratio": old.demo_ratio} if demo_mix else {}
+    new = (DemoMixReplayBuffer if demo_mix else DictReplayBuffer)(
         capacity,
         old.observation_space,
         old.action_space,
         device=old.device,
         n_envs=old.n_envs,
         handle_timeout_termination=old.handle_timeout_termination,
+        **extra,
     )
+    if demo_mix:
+        new.copy_demos_from(old)
     # oldest first, so that the ring buffer keeps overwriting in arrival order
     order = np.roll(np.arange(old.buffer_size), -old.pos) if old.full else np.arange(old.pos)
     for key in old.observations:
@@ -363,6 +394,7 @@ def build_results(
         "method": cfg.method,
         "algo": cfg.algo,
         "learned_reward": cfg.learned_reward,
+        "demos_in_buffer": cfg.demos_in_buffer,
         "seed": cfg.seed,
         "steps": state["step"],
         "budget": cfg.steps,
@@ -380,6 +412,9 @@ def _check_resumable(cfg: BaselineConfig, run_dir: Path) -> None:
     if not path.exists():
         return
     earlier = json.loads(path.read_text())
+    # a field newer than the run's config.json had its default there
+    defaults = BaselineConfig.__dataclass_fields__
+    earlier = {k: earlier.get(k, defaults[k].default) for k in _IDENTITY}
     diff = {
         k: (earlier.get(k), v)
         for k, v in cfg.to_dict().items()
@@ -394,13 +429,17 @@ def _check_resumable(cfg: BaselineConfig, run_dir: Path) -> None:
 
 def _training_env(
     cfg: BaselineConfig, progress: bool
-) -> tuple[DummyVecEnv, DiscriminatorRewardWrapper | None]:
+) -> tuple[DummyVecEnv, DiscriminatorRewardWrapper | None, list[Any] | None]:
+    """The training vec env, its reward wrapper (learned reward) and the demos (if used)."""
     env: gym.Env = make_env(cfg)
     wrapper = None
+    demos = None
+    if cfg.learned_reward or cfg.demos_in_buffer:
+        demos = load_demos(cfg, env, progress=progress)
     if cfg.learned_reward:
         wrapper = DiscriminatorRewardWrapper(
             env,
-            demos=load_demos(cfg, env, progress=progress),
+            demos=demos,
             beta=cfg.beta,
             device=cfg.device,
             seed=cfg.seed,
@@ -408,7 +447,45 @@ def _training_env(
         )
         env = wrapper
     monitored = Monitor(env)
-    return DummyVecEnv([lambda: monitored]), wrapper
+    return DummyVecEnv([lambda: monitored]), wrapper, demos
+
+
+def _learned_demo_reward(learner: Any, chunk: int = 1024) -> Any:
+    """The learner's dense reward for demo transitions, as the wrapper gives it online."""
+
+    def reward(next_obs: dict[str, np.ndarray], stages: np.ndarray) -> np.ndarray:
+        stage = np.rint(stages).astype(np.int64)
+        out = [
+            learner.reward(
+                {k: next_obs[k][i : i + chunk] for k in learner.keys}, stage[i : i + chunk]
+            )[0]
+            for i in range(0, len(stage), chunk)
+        ]
+        return np.concatenate(out) if out else np.zeros(0)
+
+    return reward
+
+
+def _attach_demos(
+    model: SAC,
+    cfg: BaselineConfig,
+    demos: list[Any] | None,
+    wrapper: DiscriminatorRewardWrapper | None,
+) -> None:
+    """Fill the demo part of a ``demos_in_buffer`` run's replay buffer (unless a resumed
+    buffer brought it back) and, with the learned reward, relabel it after each update."""
+    buffer = model.replay_buffer
+    if not isinstance(buffer, DemoMixReplayBuffer):
+        raise TypeError(
+            f"demos_in_buffer: the model's replay buffer is a {type(buffer).__name__}, not a "
+            "DemoMixReplayBuffer (a checkpoint of a run without demos_in_buffer?)"
+        )
+    buffer.demo_ratio = cfg.demo_ratio
+    if buffer.demo_size == 0:
+        buffer.add_demos(demos or [])
+    if wrapper is not None:
+        learner = wrapper.learner
+        buffer.set_demo_reward(_learned_demo_reward(learner), version=lambda: learner.num_updates)
 
 
 def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> dict[str, Any]:
@@ -439,7 +516,7 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
 
-    vec_env, wrapper = _training_env(cfg, progress)
+    vec_env, wrapper, demos = _training_env(cfg, progress)
     eval_env = make_env(cfg)
     if checkpoint is None:
         model = build_model(cfg, vec_env)
@@ -453,6 +530,8 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
             wrapper.load(checkpoint / "reward.pt")
         # fresh env episodes and RNG streams for the continued part, still fixed by the seed
         model.set_random_seed(cfg.seed + model.num_timesteps)
+    if cfg.demos_in_buffer:
+        _attach_demos(model, cfg, demos, wrapper)
     model.set_logger(_make_logger(run_dir))
     callback = EvalCheckpointCallback(
         cfg, run_dir, eval_env, state, reward_wrapper=wrapper, progress=progress

@@ -14,6 +14,8 @@ Example:
     ['-m', 'stagegym.baselines.train', '--algo', 'sac', '--learned-reward', 'true']
     >>> run_name("ToyPickPlace", "sac+reward", 3)
     'ToyPickPlace-sac_reward-s3'
+    >>> get_method("sac+demos").fixed_args[-2:]
+    ('--demos-in-buffer', 'true')
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ class Method:
     """
 
     name: str
-    """The name sweeps use (``demo3``, ``sac+reward``, ...)."""
+    """The name sweeps use (``demo3``, ``sac+reward``, ``sac+demos``, ...)."""
     family: str
     """Which code trains it: ``demo3`` (``demo3_agent``) or ``sb3`` (``stagegym.baselines``)."""
     module: str
@@ -82,10 +84,12 @@ def _demo3(mode: str, description: str) -> Method:
     return Method(mode, "demo3", "demo3_agent.train", ("--mode", mode), description)
 
 
-def _sb3(algo: str, learned_reward: bool, description: str) -> Method:
-    name = f"{algo}+reward" if learned_reward else algo
-    flag = "true" if learned_reward else "false"
-    fixed = ("--algo", algo, "--learned-reward", flag)
+def _sb3(algo: str, learned_reward: bool, description: str, *, demos: bool = False) -> Method:
+    # the name is BaselineConfig.method of the run, as its results.json says
+    name = algo + ("+demos" if demos else "") + ("+reward" if learned_reward else "")
+    fixed = ("--algo", algo, "--learned-reward", "true" if learned_reward else "false")
+    if demos:
+        fixed += ("--demos-in-buffer", "true")
     return Method(name, "sb3", "stagegym.baselines.train", fixed, description)
 
 
@@ -100,6 +104,13 @@ METHODS: dict[str, Method] = {
         _sb3("ppo", False, "SB3 PPO on the sparse stage reward"),
         _sb3("sac", True, "SB3 SAC on the learned dense stage reward"),
         _sb3("ppo", True, "SB3 PPO on the learned dense stage reward"),
+        _sb3(
+            "sac",
+            False,
+            "SB3 SAC with the demos in its replay buffer at a fixed share of each batch "
+            "(RLPD-style)",
+            demos=True,
+        ),
     )
 }
 

@@ -4,7 +4,7 @@ A spec file holds the fields of :class:`SweepSpec`; anything left out takes its 
 
 .. code-block:: yaml
 
-    methods: [demo3, tdmpc2, sac+reward]
+    methods: [demo3, tdmpc2, sac+reward, sac+demos]
     tasks: [maniskill, MetaWorldAssembly]   # names, ids, "all", a backend or a tag
     seeds: 1-5                               # a list, "1,2,3" or an inclusive range "1-5"
     steps: paper                             # or an int for every task

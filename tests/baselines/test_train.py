@@ -8,17 +8,20 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.save_util import load_from_pkl
 
+from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import BaselineConfig
 from stagegym.baselines.train import build_parser, main, train
 from stagegym.dataclass_cli import field_docs
@@ -85,6 +88,10 @@ def test_resume_after_budget_increase(sac_run):
     with pytest.raises(FileExistsError, match=re.escape(str(run))):
         train(cfg, progress=False)
     assert train(cfg, resume=True, progress=False) == first  # complete: returned as is
+    # a run from before demos_in_buffer existed: the field missing is its default
+    config = json.loads((run / "config.json").read_text())
+    del config["demos_in_buffer"], config["demo_ratio"]
+    (run / "config.json").write_text(json.dumps(config))
     longer = dataclasses.replace(cfg, steps=700)
     results = train(longer, resume=True, progress=False)
     assert [p["step"] for p in results["curve"]] == [200, 400, 600, 700]
@@ -138,6 +145,61 @@ def test_sac_on_learned_reward(tmp_path):
     assert updates == sorted(updates) and updates[-1] > updates[len(rows) - 1]
 
 
+def test_sac_with_demos_in_buffer_and_resume(tmp_path):
+    cfg = _cfg(tmp_path, demos_in_buffer=True, steps=200, eval_every=100, num_demos=3)
+    assert cfg.name == "run" and dataclasses.replace(cfg, run_name="").name == (
+        "ToyPickPlace-sac+demos-s1"
+    )
+    results = train(cfg, progress=False)
+    assert results["method"] == "sac+demos" and results["demos_in_buffer"]
+    assert results["complete"] and [p["step"] for p in results["curve"]] == [100, 200]
+    assert read_results(tmp_path / "run")["config"]["demo_ratio"] == 0.5
+    run = tmp_path / "run"
+    buffer = load_from_pkl(run / "checkpoint" / "replay_buffer.pkl")
+    assert isinstance(buffer, DemoMixReplayBuffer) and buffer.size() == 200
+    assert buffer.demo_size == 300  # 3 demos of 100 steps, saved with the checkpoint
+    # resumed with a raised budget: the online part grows, the demos come back with it
+    more = train(dataclasses.replace(cfg, steps=300), resume=True, progress=False)
+    assert [p["step"] for p in more["curve"]] == [100, 200, 300] and more["complete"]
+    buffer = load_from_pkl(run / "checkpoint" / "replay_buffer.pkl")
+    assert buffer.buffer_size == buffer.size() == 300 and buffer.demo_size == 300
+    with pytest.raises(ValueError, match="demos_in_buffer was True, now False"):
+        train(dataclasses.replace(cfg, demos_in_buffer=False, steps=600), resume=True,
+              progress=False)  # fmt: skip
+
+
+def test_demos_reloaded_when_the_buffer_is_not_saved(tmp_path, monkeypatch):
+    import stagegym.baselines.train as train_module
+
+    attached = []
+
+    def spy(model, *args):
+        original(model, *args)
+        attached.append(model.replay_buffer.demo_size)
+
+    original = train_module._attach_demos
+    monkeypatch.setattr(train_module, "_attach_demos", spy)
+    cfg = _cfg(tmp_path, demos_in_buffer=True, save_replay_buffer=False, steps=150,
+               eval_every=150, eval_episodes=1, num_demos=1)  # fmt: skip
+    train(cfg, progress=False)
+    assert not (tmp_path / "run" / "checkpoint" / "replay_buffer.pkl").exists()
+    results = train(dataclasses.replace(cfg, steps=200), resume=True, progress=False)
+    assert results["method"] == "sac+demos" and results["steps"] == 200
+    assert attached == [100, 100]  # the resumed run's fresh buffer got the demo again
+
+
+def test_sac_with_demos_on_learned_reward(tmp_path):
+    cfg = _cfg(tmp_path, demos_in_buffer=True, learned_reward=True, steps=300,
+               eval_every=300, num_demos=2)  # fmt: skip
+    results = train(cfg, progress=False)
+    assert results["method"] == "sac+demos+reward" and results["complete"]
+    buffer = load_from_pkl(tmp_path / "run" / "checkpoint" / "replay_buffer.pkl")
+    rewards, stages = buffer.demo_buffer.rewards[:, 0], buffer.demo_stage_rewards
+    # relabelled with the learner's dense reward: r + beta * tanh(...), within beta of r
+    assert not np.array_equal(rewards, stages)
+    assert np.all(np.abs(rewards - stages) <= cfg.beta + 1e-6)
+
+
 def test_bad_config_errors():
     with pytest.raises(ValueError, match="algo must be one of"):
         BaselineConfig(algo="dqn")
@@ -153,6 +215,12 @@ def test_bad_config_errors():
         main(["--steps", "many"])
     with pytest.raises(SystemExit):
         main(["--algo", "dqn"])
+    with pytest.raises(ValueError, match="demos_in_buffer needs algo='sac'"):
+        BaselineConfig(task=TOY, algo="ppo", demos_in_buffer=True)
+    with pytest.raises(ValueError, match="demo_ratio must be in \\(0, 1\\)"):
+        BaselineConfig(task=TOY, demos_in_buffer=True, demo_ratio=1.0)
+    with pytest.raises(SystemExit):
+        main(["--algo", "ppo", "--demos-in-buffer", "true"])
     assert BaselineConfig(task=TOY, net_arch="32,32").algo_net_arch == [32, 32]
 
 
@@ -161,6 +229,7 @@ def test_help_comes_from_field_docstrings():
     docs = field_docs(BaselineConfig)
     assert {f.name for f in dataclasses.fields(BaselineConfig)} == set(docs)
     assert docs["steps"] in text and "--learned-reward" in text and "--resume" in text
+    assert "--demos-in-buffer" in text and "--demo-ratio" in text
 
 
 def test_cli_contract_of_the_harness(tmp_path):

@@ -154,6 +154,22 @@ def test_methods_command_lists_every_method(capsys) -> None:
     assert get_method("modem").fixed_args == ("--mode", "modem")
 
 
+def test_sb3_methods_are_named_as_their_runs_name_themselves() -> None:
+    """Each SB3 method's fixed flags make a BaselineConfig whose ``method`` is its name."""
+    from stagegym.baselines.config import BaselineConfig
+    from stagegym.dataclass_cli import parse_config, training_parser
+
+    parser = training_parser("train", "", BaselineConfig)
+    names = [m.name for m in METHODS.values() if m.family == "sb3"]
+    assert "sac+demos" in names
+    for name in names:
+        cfg, _ = parse_config(parser, BaselineConfig, [*get_method(name).fixed_args])
+        assert cfg.method == name
+    assert get_method("sac+demos").fixed_args == (
+        "--algo", "sac", "--learned-reward", "false", "--demos-in-buffer", "true")  # fmt: skip
+    assert "RLPD" in get_method("sac+demos").description
+
+
 def test_import_stays_light() -> None:
     code = ("import sys, stagegym.harness, stagegym.harness.cli; "
             "print(sorted(m for m in ('ray', 'scipy', 'matplotlib', 'torch', 'yaml', "
