@@ -95,6 +95,7 @@ class Demo3Agent:
         )
         self.scale = RunningScale(cfg.tau, self.device)
         self.bc_model: WorldModel | None = None  # the frozen phase-1 policy
+        self.disc_updates = 0  # discriminator updates so far (gates the learned term)
         self._prev_mean: torch.Tensor | None = None
         # temporal weights rho^t for the H model steps and the H + 1 latents of the policy loss
         self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon + 1)], device=self.device)
@@ -135,6 +136,9 @@ class Demo3Agent:
         """One action for one observation: MPPI (``plan``), the policy prior, or the frozen
         BC policy (``use_bc``). ``t0`` marks an episode's first step (no warm start)."""
         model = self.bc_model if use_bc and self.bc_model is not None else self.model
+        if t0 or use_bc or not plan:
+            # the warm start shifts the last plan by one step: only valid right after one
+            self._prev_mean = None
         model.eval()
         with self._autocast():
             z = model.encode(self._to_torch(obs, 0))
@@ -169,7 +173,7 @@ class Demo3Agent:
         z = z.repeat(cfg.num_samples, 1)
         mean = torch.zeros(horizon, adim, device=self.device)
         std = torch.full((horizon, adim), cfg.max_std, device=self.device)
-        if not t0 and self._prev_mean is not None:
+        if self._prev_mean is not None:
             mean[:-1] = self._prev_mean[1:]
         actions = torch.empty(horizon, cfg.num_samples, adim, device=self.device)
         if n_pi > 0:
@@ -207,9 +211,12 @@ class Demo3Agent:
         obs0 = {k: data[k][0] for k in self.obs_keys}
         with self._autocast():
             z = self.model.encode(obs0)
-        loss = -self.model.log_prob_of(
-            z.float(), data["action"][0].float(), self.cfg.bc_min_log_std
-        ).mean()
+        demo_action = data["action"][0].float()
+        if self.cfg.bc_loss == "mse":
+            mean = self.model.policy(z.float(), deterministic=True)[0]
+            loss = F.mse_loss(mean, demo_action)
+        else:
+            loss = -self.model.log_prob_of(z.float(), demo_action, self.cfg.bc_min_log_std).mean()
         self.bc_optim.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(
@@ -219,31 +226,56 @@ class Demo3Agent:
         self.bc_optim.step()
         return {"bc/loss": float(loss.detach())}
 
-    def update(self, batch: Mapping[str, np.ndarray]) -> dict[str, float]:
-        """One world-model + policy step on a batch of ``horizon``-step slices."""
+    def update(
+        self,
+        batch: Mapping[str, np.ndarray],
+        *,
+        num_demo: int = 0,
+        disc_batch: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, float]:
+        """One world-model + policy step on a batch of ``horizon``-step slices.
+
+        ``num_demo``: the batch's first rows that are demo slices (the policy prior's BC
+        term, ``pi_bc_coef``). ``disc_batch``: class-balanced discriminator examples
+        (:func:`demo3_agent.buffer.sample_stage_states`); without it the discriminators
+        train on the reached states of ``batch``."""
         cfg, m = self.cfg, self.model
         data = self._batch(batch)
         horizon = data["action"].shape[0]
         rho = self.rho[:horizon]
         obs = {k: data[k] for k in self.obs_keys}
         action, stage = data["action"].float(), data["reward"].float()
+        on_batch_disc = cfg.learned_reward and not disc_batch
         with self._autocast():
-            if cfg.learned_reward:
+            if on_batch_disc:
                 # the discriminators' loss trains the encoder on the reached states too
                 z_all = m.encode(obs)
                 z0, next_z = z_all[0], z_all[1:].detach()
-                disc_z = z_all[1:]
+                disc_z = z_all[1:].float()
             else:
                 z0 = m.encode({k: v[0] for k, v in obs.items()})
                 with torch.no_grad():
                     next_z = m.encode({k: v[1:] for k, v in obs.items()})
         metrics: dict[str, float] = {}
         if cfg.learned_reward:
-            disc_z = disc_z.float()
-            disc_loss = m.discriminators.loss(disc_z, stage.long(), data["stage_label"].long())
-            with torch.no_grad():
-                logits = m.discriminators.logits(disc_z.detach(), stage.long())
-                target_reward = dense_reward(stage, logits, self.num_stages, cfg.beta)
+            if on_batch_disc:
+                disc_stage, disc_label = stage.long(), data["stage_label"].long()
+            else:
+                assert disc_batch is not None
+                disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
+                            for k in self.obs_keys}  # fmt: skip
+                with self._autocast():
+                    disc_z = m.encode(disc_obs).float()  # trains the encoder too
+                disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
+                disc_label = torch.as_tensor(disc_batch["label"], device=self.device)
+            disc_loss = m.discriminators.loss(disc_z, disc_stage, disc_label)
+            if self.disc_updates >= cfg.disc_gate:
+                with torch.no_grad():
+                    logits = m.discriminators.logits(next_z.float(), stage.long())
+                    target_reward = dense_reward(stage, logits, self.num_stages, cfg.beta)
+            else:  # random discriminators would only add noise to the targets
+                target_reward = stage
+            self.disc_updates += 1
             metrics["train/disc_loss"] = float(disc_loss.detach())
             metrics["train/learned_reward"] = float((target_reward - stage).abs().mean())
         else:
@@ -287,7 +319,8 @@ class Demo3Agent:
             [p for g in self.optim.param_groups for p in g["params"]], cfg.grad_clip_norm
         )
         self.optim.step()
-        metrics.update(self._update_pi(torch.stack(zs).detach()))
+        demo_action = action[:, :num_demo] if num_demo and cfg.pi_bc_coef > 0 else None
+        metrics.update(self._update_pi(torch.stack(zs).detach(), demo_action))
         m.soft_update_target()
         metrics.update({
             "train/consistency_loss": float(consistency.detach() / horizon),
@@ -298,7 +331,12 @@ class Demo3Agent:
         })  # fmt: skip
         return metrics
 
-    def _update_pi(self, zs: torch.Tensor) -> dict[str, float]:
+    def _update_pi(
+        self, zs: torch.Tensor, demo_action: torch.Tensor | None = None
+    ) -> dict[str, float]:
+        """Maximise scaled Q (+ entropy) along the model rollout ``zs`` ``(H + 1, B, L)``;
+        with ``demo_action`` ``(H, D, A)`` also pull the prior's mean towards the demo
+        actions of the batch's first ``D`` rows (``pi_bc_coef``)."""
         m, cfg = self.model, self.cfg
         m.Qs.requires_grad_(False)
         with self._autocast():
@@ -308,12 +346,22 @@ class Demo3Agent:
         q = self.scale(q)
         rho = self.rho[: zs.shape[0]]
         loss = ((cfg.entropy_coef * info["log_prob"].float() - q).mean((1, 2)) * rho).mean()
+        out = {}
+        if demo_action is not None:
+            horizon, num_demo = demo_action.shape[:2]
+            error = (info["mean"][:horizon, :num_demo].float() - demo_action).pow(2).mean((1, 2))
+            bc = (error * rho[:horizon]).sum() / rho[:horizon].sum()
+            loss = loss + cfg.pi_bc_coef * bc
+            out["train/pi_bc_loss"] = float(bc.detach())
         self.pi_optim.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(m.pi.parameters(), cfg.grad_clip_norm)
         self.pi_optim.step()
         m.Qs.requires_grad_(True)
-        return {"train/pi_loss": float(loss.detach()), "train/pi_scale": float(self.scale.value)}
+        out.update(
+            {"train/pi_loss": float(loss.detach()), "train/pi_scale": float(self.scale.value)}
+        )
+        return out
 
     @torch.no_grad()
     def learned_reward(self, obs: Mapping[str, np.ndarray], stage: np.ndarray) -> np.ndarray:
@@ -336,6 +384,7 @@ class Demo3Agent:
             "pi_optim": self.pi_optim.state_dict(),
             "bc_optim": self.bc_optim.state_dict(),
             "scale": self.scale.value.cpu(),
+            "disc_updates": self.disc_updates,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -348,3 +397,4 @@ class Demo3Agent:
         self.pi_optim.load_state_dict(state["pi_optim"])
         self.bc_optim.load_state_dict(state["bc_optim"])
         self.scale.value = state["scale"].to(self.device)
+        self.disc_updates = int(state.get("disc_updates", 0))

@@ -27,7 +27,7 @@ import numpy as np
 
 from stagegym.reward import max_stage_labels
 
-__all__ = ["EpisodeBuffer"]
+__all__ = ["EpisodeBuffer", "sample_stage_states"]
 
 
 class EpisodeBuffer:
@@ -39,6 +39,7 @@ class EpisodeBuffer:
         self._episodes: list[dict[str, Any]] = []
         self._steps = 0
         self._rng = np.random.default_rng(seed)
+        self._stage_index: dict[tuple[int, bool], np.ndarray] | None = None
 
     def __len__(self) -> int:
         return len(self._episodes)
@@ -66,6 +67,7 @@ class EpisodeBuffer:
                 "stage_label": max_stage_labels(reward).astype(np.float32)}  # fmt: skip
         self._episodes.append(item)
         self._steps += steps
+        self._stage_index = None
         while self._steps > self.capacity and len(self._episodes) > 1:
             self._steps -= len(self._episodes.pop(0)["action"])
 
@@ -102,6 +104,21 @@ class EpisodeBuffer:
             )
         return out
 
+    def _stage_examples(self) -> dict[tuple[int, bool], np.ndarray]:
+        """``(stage, positive) -> (n, 2)`` rows of (episode, t) for the state ``obs[t + 1]``
+        reached with stage reward ``stage``, positive when the episode later passed it."""
+        if self._stage_index is None:
+            rows: dict[tuple[int, bool], list[np.ndarray]] = {}
+            for e, episode in enumerate(self._episodes):
+                stage = episode["reward"].astype(np.int64)
+                positive = episode["stage_label"] > episode["reward"]
+                t = np.arange(len(stage))
+                for key in {(int(k), bool(p)) for k, p in zip(stage, positive, strict=True)}:
+                    mask = (stage == key[0]) & (positive == key[1])
+                    rows.setdefault(key, []).append(np.stack([np.full(mask.sum(), e), t[mask]], 1))
+            self._stage_index = {k: np.concatenate(v) for k, v in rows.items()}
+        return self._stage_index
+
     # ------------------------------------------------------------------ persistence
     @staticmethod
     def save_episode(folder: str | Path, index: int, episode: Mapping[str, Any]) -> Path:
@@ -124,3 +141,50 @@ class EpisodeBuffer:
                 obs = {k[4:]: data[k] for k in data.files if k.startswith("obs/")}
                 episodes.append({"obs": obs, "action": data["action"], "reward": data["reward"]})
         return episodes
+
+
+def sample_stage_states(
+    buffers: Sequence[EpisodeBuffer], per_class: int, num_stages: int, rng: np.random.Generator
+) -> dict[str, np.ndarray]:
+    """Class-balanced discriminator examples pooled over ``buffers`` (demos and replay).
+
+    For each stage ``k < num_stages``: ``per_class`` states reached at stage ``k`` in
+    episodes that later passed it (positives) and ``per_class`` in episodes that did not
+    (negatives), drawn with replacement; a class with no example is left out. Returns the
+    obs keys ``(B, ...)``, ``stage`` ``(B,)`` and ``label`` (``True`` for positives).
+
+    Example:
+        >>> import numpy as np
+        >>> ok, stuck = EpisodeBuffer(100), EpisodeBuffer(100)
+        >>> ok.add({"obs": {"x": np.arange(5.0)[:, None]}, "action": np.zeros((4, 1)),
+        ...         "reward": [0, 0, 1, 2]})
+        >>> stuck.add({"obs": {"x": -np.arange(5.0)[:, None]}, "action": np.zeros((4, 1)),
+        ...            "reward": [0, 0, 0, 0]})
+        >>> out = sample_stage_states([ok, stuck], 3, 2, np.random.default_rng(0))
+        >>> out["stage"].tolist(), out["label"].tolist()
+        ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0], [True, True, True, False, False, False, True, True, True])
+    """  # noqa: E501
+    picks, stages, labels = [], [], []
+    indexes = [b._stage_examples() for b in buffers]
+    for k in range(num_stages):
+        for positive in (True, False):
+            pools = [(b, ix[(k, positive)]) for b, ix in zip(buffers, indexes, strict=True)
+                     if len(ix.get((k, positive), ()))]  # fmt: skip
+            if not pools:
+                continue
+            sizes = np.array([len(rows) for _, rows in pools])
+            flat = rng.integers(0, sizes.sum(), size=per_class)
+            which = np.searchsorted(np.cumsum(sizes), flat, side="right")
+            offsets = flat - (np.cumsum(sizes) - sizes)[which]
+            picks.extend(
+                (pools[w][0], *pools[w][1][o]) for w, o in zip(which, offsets, strict=True)
+            )
+            stages.append(np.full(per_class, k, np.float32))
+            labels.append(np.full(per_class, positive))
+    if not picks:
+        return {}
+    keys = list(buffers[0]._episodes[0]["obs"]) if len(buffers[0]) else []
+    out = {key: np.stack([b._episodes[e]["obs"][key][t + 1] for b, e, t in picks]) for key in keys}
+    out["stage"] = np.concatenate(stages)
+    out["label"] = np.concatenate(labels)
+    return out

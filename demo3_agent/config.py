@@ -11,6 +11,11 @@ Example:
     (False, False, False)
     >>> Demo3Config(task="x", model_size="1M").latent_dim
     128
+    >>> cfg = Demo3Config(task="x", mode="modem")
+    >>> cfg.seed_policy, cfg.seed_steps, cfg.seed_burst, cfg.learned_reward
+    ('bc', 1000, True, False)
+    >>> Demo3Config(task="x", mode="tdmpc2", schedule="paper").seed_policy
+    'random'
 """
 
 from __future__ import annotations
@@ -21,13 +26,27 @@ from typing import Any
 
 from stagegym.dataclass_cli import dataclass_from_dict
 
-__all__ = ["MODEL_SIZES", "Demo3Config"]
+__all__ = ["MODEL_SIZES", "SCHEDULES", "Demo3Config"]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
 MODEL_SIZES: dict[str, dict[str, int]] = {
     "1M": {"latent_dim": 128, "mlp_dim": 384, "enc_dim": 256, "num_channels": 32},
     "5M": {"latent_dim": 512, "mlp_dim": 512, "enc_dim": 256, "num_channels": 32},
 }
+
+#: phase-2 schedule presets (``Demo3Config.schedule``): values of the switches left at None.
+#: ``seed_steps`` applies to BC-policy seeding; random seeding (no pretraining) always uses
+#: TD-MPC2's max(1000, 5 episodes) = 1000 steps with a burst, as the paper's TD-MPC2 does.
+SCHEDULES: dict[str, dict[str, Any]] = {
+    "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 1.0,
+                 "disc_gate": 500, "disc_balanced": True, "bc_loss": "nll"},
+    "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "pi_bc_coef": 0.0,
+              "disc_gate": 0, "disc_balanced": False, "bc_loss": "nll"},
+    "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 0.0,
+               "disc_gate": 0, "disc_balanced": True, "bc_loss": "mse"},
+}  # fmt: skip
+#: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
+RANDOM_SEED_STEPS = 1000
 
 _MODES = {
     "demo3": (True, True, True),
@@ -130,8 +149,25 @@ class Demo3Config:
     """Discount (0: TD-MPC2's heuristic from the episode length, 0.95 for 100 steps)."""
     utd: float = 1.0
     """Updates per environment step."""
-    seed_steps: int = 0
-    """Random-action steps before learning (0: 5 episodes' worth without pretraining, else 0)."""
+    schedule: str = "stagegym"
+    """Phase-2 schedule preset that fills the schedule switches left at ``None`` below:
+    ``stagegym`` (the default, chosen by measurement on ToyPickPlace: BC-policy seeding
+    and a world-model burst, the policy prior's BC term, the learned term gated, balanced
+    discriminator batches), ``paper`` (Algorithm 1 as written: no seeding, alpha0 = 5e-5,
+    live learned term, the world-model batch for the discriminators) or ``public`` (the
+    public DEMO3 code: 16k BC-policy seeding steps + a burst, linear annealing, balanced
+    discriminator batches, MSE BC; its UTD 0.25 and 100k BC iterations are the ``utd`` and
+    ``bc_steps`` flags). See ``SCHEDULES``."""
+    seed_steps: int | None = None
+    """Seeding interactions before the first update (``None``: from ``schedule``; with
+    ``tdmpc2``'s random seeding TD-MPC2's max(1000, 5 episodes))."""
+    seed_policy: str | None = None
+    """Who acts while seeding: ``bc`` (the frozen BC policy, MoDem and the public DEMO3
+    code) or ``random`` (uniform actions, TD-MPC2); ``None``: ``bc`` with ``pretrain``."""
+    seed_burst: bool | None = None
+    """Run ``seed_steps * utd`` updates in one burst when seeding ends, so that the world
+    model has trained on the seed data before the planner acts (TD-MPC2, MoDem, public
+    DEMO3); ``None``: from ``schedule``."""
     demo_ratio: float = 0.5
     """Fraction of each batch from the demos (with ``demo_oversampling``)."""
     beta: float = 1 / 3
@@ -140,10 +176,30 @@ class Demo3Config:
     """Hidden width of each stage discriminator."""
     disc_lr: float = 3e-4
     """Discriminator learning rate."""
-    alpha0: float = 5e-5
-    """Annealing: P(plan) = min(1, alpha0 * t); else the frozen BC policy acts."""
+    alpha0: float | None = None
+    """Annealing: P(plan) = min(1, alpha0 * t) at interaction t, else the frozen BC policy
+    acts (the paper: 5e-5). The public code's linear horizon P(BC) = (T - t) / T is the
+    same rule with alpha0 = 1 / T (T = 30k ManiSkill, 20k Meta-World, 5k robosuite).
+    ``None``: from ``schedule``."""
+    anneal_steps: int = 0
+    """Annealing horizon T (> 0 overrides ``alpha0`` with 1 / T)."""
+    pi_bc_coef: float | None = None
+    """Weight of a behaviour-cloning term (squared error of the prior's mean action) on the
+    demo part of every policy-prior update. Without it the prior forgets BC within a few
+    hundred updates while Q cannot yet rank actions (measured: prior success 0.5 -> 0.0),
+    and the planner's 24 prior trajectories are then no help. ``None``: from ``schedule``."""
+    disc_gate: int | None = None
+    """Discriminator updates before the learned term enters the reward targets (0: live
+    from the first update, with random discriminators); ``None``: from ``schedule``."""
+    disc_balanced: bool | None = None
+    """Train the discriminators on class-balanced batches (up to ``batch_size / 2``
+    positives and as many negatives per stage, drawn from demos and replay, as the public
+    code does) instead of the world-model batch; ``None``: from ``schedule``."""
     bc_steps: int = 20_000
     """Phase 1: maximum BC gradient steps."""
+    bc_loss: str | None = None
+    """Phase 1 loss: ``nll`` (``-log pi(a|z)`` with the ``bc_min_log_std`` floor) or
+    ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``."""
     bc_lr: float = 3e-4
     """Phase 1 learning rate (policy and encoder)."""
     bc_min_log_std: float = 0.0
@@ -186,6 +242,29 @@ class Demo3Config:
             self.pretrain = defaults[1]
         if self.demo_oversampling is None:
             self.demo_oversampling = defaults[2]
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {list(SCHEDULES)}, got {self.schedule!r}")
+        preset = SCHEDULES[self.schedule]
+        if self.seed_policy is None:
+            self.seed_policy = "bc" if self.pretrain else "random"
+        if self.seed_policy not in ("bc", "random"):
+            raise ValueError(f"seed_policy must be 'bc' or 'random', got {self.seed_policy!r}")
+        if self.seed_policy == "bc" and not self.pretrain:
+            raise ValueError("seed_policy='bc' needs pretrain (there is no BC policy to seed with)")
+        if self.seed_steps is None:
+            random_seeding = self.seed_policy == "random"
+            self.seed_steps = RANDOM_SEED_STEPS if random_seeding else preset["seed_steps"]
+        if self.seed_burst is None:
+            self.seed_burst = True if self.seed_policy == "random" else preset["seed_burst"]
+        for key in ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "bc_loss"):
+            if getattr(self, key) is None:
+                setattr(self, key, preset[key])
+        if self.anneal_steps > 0:
+            self.alpha0 = 1.0 / self.anneal_steps
+        if self.bc_loss not in ("nll", "mse"):
+            raise ValueError(f"bc_loss must be 'nll' or 'mse', got {self.bc_loss!r}")
+        if self.seed_steps < 0:
+            raise ValueError(f"seed_steps must be >= 0, got {self.seed_steps}")
         if self.model_size not in MODEL_SIZES:
             raise ValueError(
                 f"model_size must be one of {list(MODEL_SIZES)}, got {self.model_size!r}"

@@ -29,7 +29,7 @@ from tqdm.auto import tqdm
 
 import stagegym
 from demo3_agent.agent import Demo3Agent
-from demo3_agent.buffer import EpisodeBuffer
+from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym.atomic import write_json
@@ -102,11 +102,13 @@ def evaluate(
     seed: int,
     *,
     use_bc: bool = False,
+    plan: bool = True,
     video_path: Path | None = None,
 ) -> dict[str, Any]:
-    """Success rate, max stage and return over ``episodes`` seeded evaluation episodes."""
+    """Success rate, max stage and return over ``episodes`` seeded evaluation episodes of
+    the planner, the policy prior (``plan=False``) or the frozen BC policy (``use_bc``)."""
     return evaluate_policy(
-        lambda obs, t: agent.act(obs, t0=t == 0, eval_mode=True, use_bc=use_bc),
+        lambda obs, t: agent.act(obs, t0=t == 0, eval_mode=True, use_bc=use_bc, plan=plan),
         env,
         episodes,
         seed,
@@ -224,8 +226,22 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
         _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
 
     # ---------------------------------------------------------------- phase 2
-    seed_steps = cfg.seed_steps or (0 if cfg.pretrain else 5 * spec.horizon)
+    seed_steps = int(cfg.seed_steps or 0)
     rng = np.random.default_rng(cfg.seed + 3)
+    disc_rng = np.random.default_rng(cfg.seed + 4)
+
+    def update() -> dict[str, float]:
+        batch, num_demo = _sample_batch(cfg, replay, demo_buffer)
+        disc_batch = None
+        if cfg.learned_reward and cfg.disc_balanced:
+            disc_batch = sample_stage_states(
+                [b for b in (demo_buffer, replay) if len(b)],
+                cfg.batch_size // 2,
+                spec.num_stages,
+                disc_rng,
+            )
+        return agent.update(batch, num_demo=num_demo, disc_batch=disc_batch)
+
     last_ckpt, next_eval = state["step"], (state["step"] // cfg.eval_every + 1) * cfg.eval_every
     bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                disable=not progress)  # fmt: skip
@@ -238,10 +254,10 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
         done, t = False, 0
         while not done:
             step = state["step"]
-            alpha = min(1.0, cfg.alpha0 * step)
-            if step < seed_steps:
+            alpha = min(1.0, float(cfg.alpha0) * step)
+            if step < seed_steps and cfg.seed_policy == "random":
                 action = env.action_space.sample()
-            elif agent.bc_model is not None and rng.random() >= alpha:
+            elif agent.bc_model is not None and (step < seed_steps or rng.random() >= alpha):
                 action = agent.act(obs, use_bc=True)
             else:
                 action = agent.act(obs, t0=t == 0)
@@ -257,9 +273,14 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             can_sample = len(replay) > 0 or (cfg.demo_oversampling and len(demo_buffer) > 0)
             if state["step"] >= seed_steps and can_sample:
                 updates_owed += cfg.utd
+                if state["step"] == seed_steps and cfg.seed_burst and seed_steps:
+                    # the world model learns the seed data before the planner ever acts
+                    updates_owed += seed_steps * cfg.utd
+                    bar.set_description(f"phase 2: {cfg.mode} (seed-data burst)")
                 while updates_owed >= 1:
                     updates_owed -= 1
-                    metrics = agent.update(_sample_batch(cfg, replay, demo_buffer))
+                    metrics = update()
+                bar.set_description(f"phase 2: {cfg.mode}")
                 if state["step"] % 100 == 0 and metrics:
                     logger.log(state["step"], {**metrics, "train/alpha": alpha})
         finished_episode = {
@@ -280,6 +301,8 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             next_eval += cfg.eval_every
             video = run_dir / "videos" / f"eval_{state['step']}.mp4" if cfg.save_video else None
             result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, video_path=video)
+            prior = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, plan=False)
+            result.update({f"pi_{k}": v for k, v in prior.items()})
             result["step"] = state["step"]
             state["curve"].append(result)
             logger.log(state["step"], scalar_metrics(result, "eval"))
@@ -341,15 +364,17 @@ def _results(
 
 def _sample_batch(
     cfg: Demo3Config, replay: EpisodeBuffer, demos: EpisodeBuffer
-) -> dict[str, np.ndarray]:
+) -> tuple[dict[str, np.ndarray], int]:
+    """A training batch and how many of its first rows are demo slices."""
     if not cfg.demo_oversampling or len(demos) == 0:
-        return replay.sample(cfg.batch_size, cfg.horizon)
+        return replay.sample(cfg.batch_size, cfg.horizon), 0
     if len(replay) == 0:
-        return demos.sample(cfg.batch_size, cfg.horizon)
+        return demos.sample(cfg.batch_size, cfg.horizon), cfg.batch_size
     n_demo = round(cfg.batch_size * cfg.demo_ratio)
-    return _mix(
+    batch = _mix(
         demos.sample(n_demo, cfg.horizon), replay.sample(cfg.batch_size - n_demo, cfg.horizon)
     )
+    return batch, n_demo
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -364,12 +389,12 @@ def main(argv: list[str] | None = None) -> int:
     final = results["final"] or {}
     run_dir = Path(cfg.run_dir) / cfg.name
     bc = results.get("bc_eval") or {}
+    nan = float("nan")
     print(
         f"{results['task']} {cfg.mode} seed {cfg.seed}: {results['steps']} steps, final success "
-        f"rate {final.get('success_rate', float('nan')):.2f}, max stage "
-        f"{final.get('max_stage', float('nan')):.2f} (phase-1 BC policy: success "
-        f"{bc.get('success_rate', float('nan')):.2f}, max stage "
-        f"{bc.get('max_stage', float('nan')):.2f}); "
+        f"rate {final.get('success_rate', nan):.2f}, max stage {final.get('max_stage', nan):.2f} "
+        f"(policy prior: success {final.get('pi_success_rate', nan):.2f}; phase-1 BC policy: "
+        f"success {bc.get('success_rate', nan):.2f}, max stage {bc.get('max_stage', nan):.2f}); "
         f"{results['hours_per_100k']:.1f} h per 100k steps on {Demo3Agent.describe_device(cfg)}"
     )
     print(f"results in {run_dir}: success.png, results.json, videos/, train.csv, eval.csv, tb/")

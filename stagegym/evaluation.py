@@ -164,7 +164,8 @@ def plot_success(
 ) -> None:
     """Success rate and mean highest stage vs interactions, side by side, as a png.
 
-    ``start`` is an evaluation drawn at 0 interactions (DEMO3's phase-1 BC policy).
+    ``start`` is an evaluation drawn at 0 interactions (DEMO3's phase-1 BC policy); points
+    with ``pi_success_rate`` (DEMO3's policy prior) get a second, dashed line.
     """
     import matplotlib
 
@@ -175,6 +176,12 @@ def plot_success(
     steps = [c["step"] for c in curve]
     ax.plot(steps, [c["success_rate"] for c in curve], marker="o", label=label)
     ax_stage.plot(steps, [c["max_stage"] for c in curve], marker="o", label=label)
+    if curve and "pi_success_rate" in curve[0]:  # DEMO3's policy prior beside its planner
+        prior = [c.get("pi_success_rate", np.nan) for c in curve]
+        ax.plot(steps, prior, marker=".", linestyle="--", color="C2", label="policy prior")
+        prior_stage = [c.get("pi_max_stage", np.nan) for c in curve]
+        ax_stage.plot(steps, prior_stage, marker=".", linestyle="--", color="C2",
+                      label="policy prior")  # fmt: skip
     if start is not None:
         ax.plot([0], [start["success_rate"]], "s", color="C1", label=start_label)
         ax_stage.plot([0], [start["max_stage"]], "s", color="C1", label=start_label)

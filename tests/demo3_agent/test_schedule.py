@@ -1,0 +1,139 @@
+"""Phase 2's schedule: presets, seeding and the world-model burst, the policy prior's BC term,
+the gated learned term, the MPPI warm start, and the prior evaluated beside the planner."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from demo3_agent.agent import Demo3Agent
+from demo3_agent.buffer import EpisodeBuffer
+from demo3_agent.config import SCHEDULES, Demo3Config
+from demo3_agent.train import main
+
+TINY = dict(
+    task="StageGym/ToyPickPlace-v0",
+    model_size="1M",
+    latent_dim=32,
+    mlp_dim=64,
+    enc_dim=32,
+    num_q=2,
+    num_samples=16,
+    num_elites=4,
+    num_pi_trajs=4,
+    iterations=2,
+    batch_size=16,
+    device="cpu",
+)
+
+
+def _demo_like_episode(rng: np.random.Generator) -> dict:
+    """A deterministic 'expert': the action is a fixed function of the state."""
+    states = rng.normal(size=(21, 10)).astype(np.float32)
+    actions = np.tanh(2 * states[:-1, :3]).astype(np.float32)
+    rewards = np.r_[np.zeros(8), np.ones(8), 2 * np.ones(4)]
+    return {"obs": {"state": states}, "action": actions, "reward": rewards}
+
+
+def test_presets_fill_only_the_switches_left_unset() -> None:
+    cfg = Demo3Config(task="x")
+    preset = SCHEDULES["stagegym"]
+    assert (cfg.seed_policy, cfg.seed_steps, cfg.seed_burst) == ("bc", preset["seed_steps"], True)
+    assert cfg.pi_bc_coef == preset["pi_bc_coef"] > 0 and cfg.disc_gate == preset["disc_gate"]
+    paper = Demo3Config(task="x", schedule="paper")
+    assert (paper.seed_steps, paper.pi_bc_coef, paper.disc_gate, paper.alpha0) == (0, 0, 0, 5e-5)
+    assert Demo3Config(task="x", schedule="public").seed_steps == 16_000
+    assert Demo3Config(task="x", schedule="paper", pi_bc_coef=2.0).pi_bc_coef == 2.0
+    # random seeding (no BC policy) is TD-MPC2's 1000 steps and a burst under every preset
+    for schedule in SCHEDULES:
+        tdmpc2 = Demo3Config(task="x", mode="tdmpc2", schedule=schedule)
+        assert (tdmpc2.seed_policy, tdmpc2.seed_steps, tdmpc2.seed_burst) == ("random", 1000, True)
+    assert Demo3Config(task="x", anneal_steps=20_000).alpha0 == pytest.approx(5e-5)
+    with pytest.raises(ValueError, match="schedule"):
+        Demo3Config(task="x", schedule="fast")
+    with pytest.raises(ValueError, match="needs pretrain"):
+        Demo3Config(task="x", mode="tdmpc2", seed_policy="bc")
+    with pytest.raises(ValueError, match="bc_loss"):
+        Demo3Config(task="x", bc_loss="l1")
+
+
+def test_the_prior_bc_term_keeps_the_prior_on_the_demo_actions() -> None:
+    """Without the term the prior drifts from the demo actions under Q-maximisation (the
+    cause of a planner at 0 % beside a 50 % BC policy); with it, it stays close."""
+    rng = np.random.default_rng(0)
+    demos = EpisodeBuffer(10**4, seed=0)
+    demos.extend(_demo_like_episode(rng) for _ in range(5))
+    errors = {}
+    for coef in (0.0, 5.0):
+        torch.manual_seed(0)
+        cfg = Demo3Config(**{**TINY, "batch_size": 32, "pi_bc_coef": coef, "bc_lr": 3e-3})
+        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        for _ in range(150):  # phase 1 on the demos
+            agent.bc_update(demos.sample(32, 1))
+        for _ in range(150):  # phase 2 on demo-only batches
+            agent.update(demos.sample(32, 3), num_demo=32)
+        batch = demos.sample(256, 1)
+        with torch.no_grad():
+            z = agent.model.encode({"state": torch.as_tensor(batch["state"][:, 0])})
+            mean = agent.model.policy(z, deterministic=True)[0]
+        errors[coef] = float((mean - torch.as_tensor(batch["action"][:, 0])).pow(2).mean())
+    assert errors[5.0] < 0.5 * errors[0.0], errors
+
+
+def test_the_learned_term_is_gated_until_the_discriminators_trained() -> None:
+    torch.manual_seed(0)
+    agent = Demo3Agent(Demo3Config(**TINY, disc_gate=3), {"state": (10,)}, 3, num_stages=2)
+    buf = EpisodeBuffer(10**4, seed=0)
+    buf.extend(_demo_like_episode(np.random.default_rng(1)) for _ in range(3))
+    learned = [agent.update(buf.sample(16, 3))["train/learned_reward"] for _ in range(5)]
+    assert learned[:3] == [0.0, 0.0, 0.0] and min(learned[3:]) > 0
+    assert agent.state_dict()["disc_updates"] == 5
+
+
+def test_the_warm_start_is_only_used_right_after_a_plan() -> None:
+    torch.manual_seed(0)
+    agent = Demo3Agent(Demo3Config(**TINY), {"state": (10,)}, action_dim=3, num_stages=2)
+    agent.freeze_bc_policy()
+    obs = {"state": np.zeros(10, np.float32)}
+    agent.act(obs, t0=True)
+    assert agent._prev_mean is not None
+    agent.act(obs, use_bc=True)  # the BC policy acted: the old plan is no longer one step old
+    assert agent._prev_mean is None
+    agent.act(obs)
+    assert agent._prev_mean is not None
+    agent.act(obs, plan=False)
+    assert agent._prev_mean is None
+
+
+def test_seeding_runs_the_burst_before_the_planner_acts(tmp_path, monkeypatch) -> None:
+    calls = {"updates": 0, "updates_at_first_plan": None, "bc_acts": 0}
+    update, plan = Demo3Agent.update, Demo3Agent._plan
+
+    def counting_update(self, *args, **kwargs):
+        calls["updates"] += 1
+        return update(self, *args, **kwargs)
+
+    def counting_plan(self, *args, **kwargs):
+        if calls["updates_at_first_plan"] is None and not kwargs.get("eval_mode"):
+            calls["updates_at_first_plan"] = calls["updates"]
+        return plan(self, *args, **kwargs)
+
+    monkeypatch.setattr(Demo3Agent, "update", counting_update)
+    monkeypatch.setattr(Demo3Agent, "_plan", counting_plan)
+    args = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
+    assert main([*args, "--obs=state", "--bc-steps=20", "--bc-eval-every=20",
+                 "--eval-episodes=1", "--eval-every=200", "--seed-steps=100", "--alpha0=1",
+                 "--steps=200", f"--run-dir={tmp_path}", "--run-name=toy",
+                 "--no-progress"]) == 0  # fmt: skip
+    # 100 seeding steps by the BC policy, then a 100-update burst before the first plan;
+    # one update per step from step 100 on
+    assert calls["updates_at_first_plan"] >= 100
+    assert calls["updates"] == 100 + 101
+    results = json.loads((tmp_path / "toy" / "results.json").read_text())
+    point = results["final"]
+    assert {"success_rate", "pi_success_rate", "pi_max_stage"} <= set(point)
+    header = (tmp_path / "toy" / "eval.csv").read_text().splitlines()[0]
+    assert "eval/success_rate" in header and "eval/pi_success_rate" in header
