@@ -108,8 +108,8 @@ def test_learned_reward_is_non_zero_after_training() -> None:
 def test_tiny_run_end_to_end_and_resume(tmp_path) -> None:
     args = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
     common = [*args, "--obs=state", "--bc-steps=40", "--bc-eval-every=20", "--eval-episodes=1",
-              "--eval-every=100", "--checkpoint-every=100", "--seed-steps=50", f"--run-dir={tmp_path}",
-              "--run-name=toy", "--no-progress"]  # fmt: skip
+              "--eval-every=100", "--checkpoint-every=100", "--seed-steps=50",
+              f"--run-dir={tmp_path}", "--run-name=toy", "--no-progress"]  # fmt: skip
     assert main([*common, "--steps=100"]) == 0
     run = tmp_path / "toy"
     results = json.loads((run / "results.json").read_text())
