@@ -1,138 +1,540 @@
-"""Compute per environment step of our DEMO3 agent in ``tdmpc2`` mode, against TD-MPC2.
+"""Compute per environment step of our DEMO3 agent in each mode, optionally beside the public
+TD-MPC2 re-run in the same benchmark run.
 
-One env step at update-to-data 1 costs one world-model + policy update (batch 256, horizon
-3) and one MPPI planning step (512 samples, 6 iterations, 24 policy trajectories, 64
-elites): TD-MPC2's defaults, which DEMO3 keeps. This script times both for our agent on
-random data of the given shapes (no simulator: model compute only) and prints them beside
-the public TD-MPC2 implementation's figures **as recorded on this machine type**
-(``shared/PLATFORM.md``, Compute section: state observations, 2 threads, eager): the public
-code is not a dependency of this project, so it is not re-run here. Target: ours at most
-0.6x of those per env step.
+One env step at update-to-data 1 costs one update and one MPPI planning step. For each config
+(``--configs``) and mode (``--modes``: ``tdmpc2``, ``modem``, ``demo3``) this script builds
+the agent and its buffers the way ``demo3_agent.train`` does for that mode, on random data of
+the config's shapes (no simulator: model compute only), and times per env step:
 
-    python benchmarks/bench_agent.py [--configs state-1M,state-5M,pixel-5M] [--threads 2]
-                                     [--repeats 10] [--bf16]
+- **update**: ``train._sample_batch`` (replay only for ``tdmpc2``; half demos, half replay
+  for ``modem``/``demo3``, with ``num_demo`` so that the policy prior's BC term runs), for
+  ``demo3`` the class-balanced discriminator batch (``sample_stage_states``, batch/2 per
+  class), then ``agent.update(batch, num_demo=..., disc_batch=...)``. The learned reward is
+  live (the ``disc_gate`` already passed). An episode's end is included once per 100 steps
+  (``replay.add`` of a finished episode; for ``demo3`` also the rebuild of the replay's stage
+  index that the next balanced batch triggers). The replay holds ``--replay-episodes``
+  episodes of 100 steps (500: the middle of a 100k-step run).
+- **plan**: ``agent.act(obs)`` mid-episode (warm-started from the previous plan).
+
+The modes' timed steps are interleaved round-robin (the order rotates every repeat), so that
+load on the machine hits all of them alike. After 2 untimed warm-up steps per mode, each
+figure is the median of ``--repeats``.
+
+With ``--reference DIR`` (a TD-MPC2 timing kit such as ``shared/anchors/tdmpc2``: see its
+README), each config that the kit can reproduce (state-1M, state-5M, pixel-5M with one 3x64x64
+image and no proprio) also runs the kit's ``time_official.py`` as a subprocess with the same
+threads, batch size, horizon, MPPI samples and iterations, observation and action sizes and
+repeats, between the two halves of our repeats (ours, public, ours), and its update (buffer
+sampling included) and planning step (``act(t0=False)``) are printed beside ours. The kit
+must be set up once (``bash DIR/setup.sh``, with ``KIT_HOME=...`` or ``--kit-home`` for a
+writable place when DIR is read-only); ``--reference-setup`` runs it (with ``PYTHON`` = this
+interpreter unless set, so that the kit's torch is ours). The public code times float32 wall
+clock: ``--cpu`` is refused with ``--reference``, ``--bf16`` applies to ours only.
+Without ``--reference`` the public figures recorded in ``shared/PLATFORM.md`` (2 threads, an
+idle machine) are shown, labelled "recorded, not re-run" (ours/public against them only with
+``--threads 2``).
+
+Columns: ``update ms`` (sampling included), ``sample ms`` (the sampling part of it),
+``plan ms``, ``step ms`` = update + plan, ``vs tdmpc2`` = the mode's step over the ``tdmpc2``
+mode's step of the same repeat, minus 1 (median over repeats; the DEMO3 paper reports 7 % for
+DEMO3, target here < 5 %), ``ours/public`` = step over the public TD-MPC2's step (target for
+the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps.
+
+    OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_agent.py \\
+        [--configs state-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\
+        [--threads 2] [--repeats 10] [--bf16] [--cpu] [--replay-episodes 500] \\
+        [--reference shared/anchors/tdmpc2 [--kit-home DIR] [--reference-setup]]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shlex
 import statistics
+import subprocess
+import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from demo3_agent.agent import Demo3Agent
-from demo3_agent.buffer import EpisodeBuffer
+from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
+from demo3_agent.train import _sample_batch
 
-#: public TD-MPC2 on this CPU (PLATFORM.md), ms: (update, planning step); None = not recorded
-PUBLIC_MS = {
-    "state-1M": (125.0, 169.0),
-    "state-5M": (420.0, 412.0),
-    "pixel-5M": (910.0, None),
+EPISODE_LEN, NUM_STAGES, NUM_DEMOS, WARMUP = 100, 2, 25, 2
+TARGET_RATIO = 0.6  # ours (tdmpc2 mode) / public TD-MPC2 per env step (PLATFORM.md)
+TARGET_OVERHEAD = 5.0  # DEMO3 over tdmpc2 per env step, % (the DEMO3 paper: 7 %)
+MODES = ("tdmpc2", "modem", "demo3")
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """A model/problem size: Demo3Config overrides, observation shapes, action size, and the
+    kit's ``time_official.py`` flags that select the same model (``None``: not reproducible)."""
+
+    overrides: dict[str, Any]
+    shapes: dict[str, tuple[int, ...]]
+    action_dim: int
+    reference: tuple[str, ...] | None
+    note: str = ""
+
+
+CONFIGS: dict[str, BenchConfig] = {
+    # the CPU sweep's small model and planner
+    "state-toy": BenchConfig(
+        {
+            "model_size": "1M",
+            "latent_dim": 128,
+            "mlp_dim": 128,
+            "enc_dim": 256,
+            "num_samples": 128,
+            "iterations": 3,
+            "num_elites": 16,
+            "num_pi_trajs": 8,
+            "batch_size": 128,
+            "obs": "state",
+        },
+        {"state": (10,)},
+        3,
+        None,
+        "the kit cannot set mlp_dim, num_elites or num_pi_trajs",
+    ),
+    # Meta-World-sized problems at TD-MPC2's presets and defaults
+    "state-1M": BenchConfig(
+        {"model_size": "1M", "obs": "state"}, {"state": (39,)}, 4, ("--size", "1M")
+    ),
+    "state-5M": BenchConfig(
+        {"model_size": "5M", "obs": "state"}, {"state": (39,)}, 4, ("--size", "5M")
+    ),
+    "pixel-5M": BenchConfig(
+        {"model_size": "5M", "obs": "rgb"},
+        {"rgb_front": (64, 64, 3), "proprio": (4,)},
+        4,
+        ("--size", "5M", "--obs", "rgb", "--rgb-channels", "3"),
+        "public: one 3x64x64 image, no proprio",
+    ),
 }
-TARGET = 0.6
-STATE_DIM, ACTION_DIM, EPISODE_LEN = 39, 4, 100  # a Meta-World-sized problem
+
+#: public TD-MPC2 on this CPU (PLATFORM.md: 2 threads, idle machine), ms: (update, planning
+#: step); None = not recorded. Recorded, not re-run: shown only without ``--reference``.
+RECORDED_MS = {"state-1M": (125.0, 169.0), "state-5M": (420.0, 412.0), "pixel-5M": (910.0, None)}
 
 
-def _shapes(config: str) -> dict[str, tuple[int, ...]]:
-    if config.startswith("pixel"):
-        return {"rgb_front": (64, 64, 3), "proprio": (4,)}
-    return {"state": (STATE_DIM,)}
+#: wall clock by default (the public code is timed in wall time); ``--cpu`` switches to this
+#: process's CPU time, steadier on a shared machine
+_clock: Callable[[], float] = time.perf_counter
 
 
-def _random_episodes(shapes: dict[str, tuple[int, ...]], n: int, seed: int) -> list[dict]:
-    rng = np.random.default_rng(seed)
-    episodes = []
-    for _ in range(n):
-        obs = {
+# ---------------------------------------------------------------------- random data
+def _obs_pool(shapes: dict[str, tuple[int, ...]], rng: np.random.Generator) -> list[dict]:
+    """A few episodes' worth of random observations, shared by all episodes (saves memory)."""
+    return [
+        {
             k: rng.integers(0, 255, (EPISODE_LEN + 1, *s), dtype=np.uint8)
             if k.startswith("rgb_")
             else rng.normal(size=(EPISODE_LEN + 1, *s)).astype(np.float32)
             for k, s in shapes.items()
         }
-        action = rng.uniform(-1, 1, (EPISODE_LEN, ACTION_DIM)).astype(np.float32)
-        reward = rng.integers(0, 3, EPISODE_LEN).astype(np.float32)
-        episodes.append({"obs": obs, "action": action, "reward": reward})
-    return episodes
+        for _ in range(4)
+    ]
 
 
-#: wall clock by default (the public figures are wall time on an idle machine); ``--cpu``
-#: switches to this process's CPU time, steadier on a shared machine
-_clock = time.perf_counter
+def _episode(pool: list[dict], action_dim: int, reached: int, rng: np.random.Generator) -> dict:
+    """An episode whose stage reward rises to ``reached`` at random steps (never falls)."""
+    rises = np.sort(rng.choice(np.arange(1, EPISODE_LEN), reached, replace=False))
+    stage = np.searchsorted(rises, np.arange(EPISODE_LEN), side="right").astype(np.float32)
+    return {
+        "obs": pool[int(rng.integers(len(pool)))],
+        "action": rng.uniform(-1, 1, (EPISODE_LEN, action_dim)).astype(np.float32),
+        "reward": stage,
+    }
 
 
-def time_config(config: str, repeats: int, bf16: bool) -> tuple[float, float]:
-    """Median ms of one update and of one planning step for ``config``."""
-    size = config.split("-")[1]
-    cfg = Demo3Config(
-        task="StageGym/ToyPickPlace-v0",
-        mode="tdmpc2",
-        model_size=size,
-        obs="rgb" if config.startswith("pixel") else "state",
-        device="cpu",
-        bf16=bf16,
-    )
-    shapes = _shapes(config)
-    agent = Demo3Agent(cfg, shapes, ACTION_DIM, num_stages=2)
-    buffer = EpisodeBuffer(10**6, seed=0, keys=list(shapes))
-    buffer.extend(_random_episodes(shapes, 4, seed=0))
-    obs = {k: v[0] for k, v in _random_episodes(shapes, 1, seed=1)[0]["obs"].items()}
-    update_ms, plan_ms = [], []
-    for i in range(repeats + 2):  # the first two warm the allocator up
-        batch = buffer.sample(cfg.batch_size, cfg.horizon)
+class ModeBench:
+    """One mode's agent, demo buffer and replay, built as ``demo3_agent.train`` builds them."""
+
+    def __init__(
+        self, config: BenchConfig, mode: str, bf16: bool, replay_episodes: int, seed: int = 0
+    ):
+        cfg = Demo3Config(
+            task="StageGym/ToyPickPlace-v0",
+            mode=mode,
+            device="cpu",
+            bf16=bf16,
+            seed=seed + 1,
+            **config.overrides,
+        )
+        self.mode, self.cfg = mode, cfg
+        rng = np.random.default_rng(seed)
+        pool = _obs_pool(config.shapes, rng)
+        self.agent = Demo3Agent(cfg, config.shapes, config.action_dim, NUM_STAGES)
+        # steady state: the learned reward enters the targets (past the discriminator gate)
+        self.agent.disc_updates = int(cfg.disc_gate or 0)
+        keys = list(config.shapes)
+        self.demos = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=keys)
+        self.replay = EpisodeBuffer(10**9, seed=cfg.seed + 2, keys=keys)
+        if cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward:  # as train.py
+            demos = [_episode(pool, config.action_dim, NUM_STAGES, rng) for _ in range(NUM_DEMOS)]
+            self.demos.extend(demos)
+            if not cfg.demo_oversampling:
+                self.replay.extend(demos)
+        self._new_episode = lambda: _episode(
+            pool, config.action_dim, int(rng.integers(NUM_STAGES + 1)), rng
+        )
+        self.replay.extend(self._new_episode() for _ in range(replay_episodes))
+        self.replay.capacity = self.replay.num_steps  # FIFO from here: a steady size
+        self.balanced = bool(cfg.learned_reward and cfg.disc_balanced)
+        self.disc_rng = np.random.default_rng(cfg.seed + 4)
+        self.obs = {k: v[0] for k, v in pool[0].items()}
+        self.t0 = True
+        self.params = sum(p.numel() for p in self.agent.model.parameters() if p.requires_grad)
+
+    def step(self) -> tuple[float, float, float]:
+        """One env step's compute: ms of (update incl. sampling, sampling, planning)."""
+        cfg = self.cfg
         start = _clock()
-        agent.update(batch)
-        mid = _clock()
-        agent.act(obs, t0=i == 0)
-        end = _clock()
-        if i >= 2:
-            update_ms.append((mid - start) * 1e3)
-            plan_ms.append((end - mid) * 1e3)
-    return statistics.median(update_ms), statistics.median(plan_ms)
+        batch, num_demo = _sample_batch(cfg, self.replay, self.demos)  # train.py's update()
+        disc_batch = None
+        if self.balanced:
+            buffers = [b for b in (self.demos, self.replay) if len(b)]
+            disc_batch = sample_stage_states(
+                buffers, cfg.batch_size // 2, NUM_STAGES, self.disc_rng
+            )
+        sampled = _clock()
+        self.agent.update(batch, num_demo=num_demo, disc_batch=disc_batch)
+        updated = _clock()
+        self.agent.act(self.obs, t0=self.t0)
+        planned = _clock()
+        self.t0 = False
+        # an episode ends every EPISODE_LEN steps: its replay.add, and the stage index rebuild
+        # that it causes in the next balanced discriminator batch, amortised per step
+        self.replay.add(self._new_episode())
+        if self.balanced:
+            self.replay._stage_examples()
+        ended = _clock()
+        episode_end = (ended - planned) / EPISODE_LEN
+        return (
+            (updated - start + episode_end) * 1e3,
+            (sampled - start + episode_end) * 1e3,
+            (planned - updated) * 1e3,
+        )
+
+
+def run_round_robin(benches: list[ModeBench], repeats: int, first: int, out: dict) -> None:
+    """``repeats`` steps of every mode, interleaved; ``out[mode]`` gets one tuple a repeat."""
+    for i in range(first, first + repeats):
+        k = i % len(benches)
+        for bench in benches[k:] + benches[:k]:
+            out.setdefault(bench.mode, []).append(bench.step())
+
+
+# ---------------------------------------------------------------------- the public kit
+def kit_homes(kit: Path, kit_home: str | None) -> list[Path]:
+    """Where the kit's setup.sh puts ``.venv/`` and ``build/`` (as its README says)."""
+    if kit_home:
+        return [Path(kit_home)]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tdmpc2-kit"
+    return [kit, cache]
+
+
+def find_kit_python(kit: Path, kit_home: str | None) -> Path | None:
+    for home in kit_homes(kit, kit_home):
+        python = home / ".venv" / "bin" / "python"
+        if python.exists() and (home / "build" / "tdmpc2" / "tdmpc2.py").is_file():
+            return python
+    return None
+
+
+def kit_env(kit_home: str | None, threads: int) -> dict[str, str]:
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
+    if kit_home:
+        env["KIT_HOME"] = kit_home
+    return env
+
+
+def setup_command(kit: Path, kit_home: str | None) -> str:
+    """The setup.sh call that ``--reference-setup`` makes (torch matched to ours)."""
+    home = f"KIT_HOME={shlex.quote(kit_home)} " if kit_home else ""
+    python = os.environ.get("PYTHON", sys.executable)
+    return f"{home}PYTHON={shlex.quote(python)} bash {shlex.quote(str(kit / 'setup.sh'))}"
+
+
+def run_reference(
+    python: Path,
+    kit: Path,
+    kit_home: str | None,
+    config: BenchConfig,
+    cfg: Demo3Config,
+    threads: int,
+    repeats: int,
+) -> dict[str, Any]:
+    """The kit's ``time_official.py --json`` at our settings; raises RuntimeError on failure."""
+    assert config.reference is not None
+    cmd = [
+        str(python),
+        str(kit / "time_official.py"),
+        *config.reference,
+        "--threads",
+        str(threads),
+        "--batch-size",
+        str(cfg.batch_size),
+        "--horizon",
+        str(cfg.horizon),
+        "--num-samples",
+        str(cfg.num_samples),
+        "--iterations",
+        str(cfg.iterations),
+        "--action-dim",
+        str(config.action_dim),
+        "--repeats",
+        str(repeats),
+        "--warmup",
+        str(WARMUP),
+        "--json",
+    ]
+    if "state" in config.shapes:
+        cmd += ["--obs-dim", str(config.shapes["state"][0])]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=kit_env(kit_home, threads))
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise RuntimeError(f"time_official.py exited {proc.returncode}: {tail}")
+    report = json.loads(lines[-1])
+    for key, ours in (("num_elites", cfg.num_elites), ("num_pi_trajs", cfg.num_pi_trajs)):
+        if report.get(key, ours) != ours:
+            raise RuntimeError(f"the kit ran {key}={report[key]}, ours is {ours}")
+    return report
+
+
+# ---------------------------------------------------------------------- one config
+@dataclass
+class Row:
+    config: str
+    mode: str
+    update: float
+    sample: float | None
+    plan: float | None
+    overhead: float | None = None  # % over the tdmpc2 mode, paired per repeat
+    public_step: float | None = None  # for ours/public
+    failed: bool = False  # a public run that failed (the mode says why)
+
+
+def time_config(name: str, args: argparse.Namespace, python: Path | None) -> list[Row]:
+    config = CONFIGS[name]
+    benches = [ModeBench(config, mode, args.bf16, args.replay_episodes) for mode in args.modes]
+    if args.bf16 and not benches[0].agent.autocast:
+        print(f"{name}: bf16 autocast is off here (needs AMX or CUDA): float32", file=sys.stderr)
+    run_round_robin(benches, WARMUP, 0, {})
+    samples: dict[str, list[tuple[float, float, float]]] = {}
+    first_half = (args.repeats + 1) // 2
+    run_round_robin(benches, first_half, WARMUP, samples)
+    public: dict[str, Any] | str | None = None
+    failed = False
+    if python is not None and config.reference is not None:
+        try:
+            public = run_reference(
+                python,
+                args.reference,
+                args.kit_home,
+                config,
+                benches[0].cfg,
+                args.threads,
+                args.repeats,
+            )
+        except (RuntimeError, OSError, ValueError) as err:
+            public, failed = str(err), True
+            print(f"{name}: public TD-MPC2 failed: {err}", file=sys.stderr)
+    elif python is not None:
+        public = f"not run: {config.note}"
+    run_round_robin(benches, args.repeats - first_half, WARMUP + first_half, samples)
+
+    rows = []
+    base = samples.get("tdmpc2")
+    for bench in benches:
+        s = samples[bench.mode]
+        update, sample, plan = (statistics.median(x) for x in zip(*s, strict=True))
+        row = Row(name, bench.mode, update, sample, plan)
+        if base is not None and bench.mode != "tdmpc2":
+            row.overhead = 100 * statistics.median(
+                (u + p) / (bu + bp) - 1 for (u, _, p), (bu, _, bp) in zip(s, base, strict=True)
+            )
+        rows.append(row)
+    if isinstance(public, dict):
+        pub = Row(
+            name, "public TD-MPC2", public["update_ms"]["median"], None, public["act_ms"]["median"]
+        )
+        ours_params = benches[0].params
+        print(
+            f"{name}: public TD-MPC2 {public['params']:,} params (ours {ours_params:,}), "
+            f"num_q {public.get('num_q')} (ours {benches[0].cfg.num_q}), torch "
+            f"{public.get('torch')}, tensordict {public.get('tensordict')}, torchrl "
+            f"{public.get('torchrl')}; load {public.get('loadavg_start')} -> "
+            f"{public.get('loadavg_end')}" + (f"; {config.note}" if config.note else ""),
+            file=sys.stderr,
+        )
+    elif public is None and name in RECORDED_MS:  # no --reference: the recorded figures
+        rec_update, rec_plan = RECORDED_MS[name]
+        pub = Row(name, "recorded*", rec_update, None, rec_plan)
+    else:
+        pub = None
+        if isinstance(public, str):
+            rows.append(
+                Row(name, f"public TD-MPC2 {public}", float("nan"), None, None, failed=failed)
+            )
+    if pub is not None and pub.plan is not None and (pub.mode != "recorded*" or args.threads == 2):
+        for row in rows:
+            row.public_step = pub.update + pub.plan
+    if pub is not None:
+        rows.append(pub)
+    return rows
+
+
+def _fmt(x: float | None, spec: str, width: int) -> str:
+    return f"{'-':>{width}}" if x is None else f"{x:>{width}{spec}}"
+
+
+def format_row(row: Row) -> str:
+    if row.update != row.update:  # NaN: a failed or skipped public run
+        return f"{row.config:<10} {row.mode}"
+    step = None if row.plan is None else row.update + row.plan
+    overhead = None if row.overhead is None else f"{row.overhead:+.1f} %"
+    ratio = None if row.public_step is None or step is None else step / row.public_step
+    hours = None if step is None else step * 100_000 / 3_600_000
+    return (
+        f"{row.config:<10} {row.mode:<14} {row.update:>9.1f} {_fmt(row.sample, '.1f', 9)}"
+        f" {_fmt(row.plan, '.1f', 8)} {_fmt(step, '.1f', 8)} {overhead or '-':>9}"
+        f" {_fmt(ratio, '.2f', 11)} {_fmt(hours, '.2f', 7)}"
+    )
+
+
+HEADER = (
+    f"{'config':<10} {'mode':<14} {'update ms':>9} {'sample ms':>9} {'plan ms':>8}"
+    f" {'step ms':>8} {'vs tdmpc2':>9} {'ours/public':>11} {'h/100k':>7}"
+)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--configs", default="state-1M,state-5M,pixel-5M")
+    parser.add_argument(
+        "--configs",
+        default="state-1M,state-5M,pixel-5M",
+        help=f"comma-separated, of {', '.join(CONFIGS)}",
+    )
+    parser.add_argument("--modes", default=",".join(MODES), help="comma-separated agent modes")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (PLATFORM: 2)")
-    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=10, help="timed steps per mode")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast (ours only)")
     parser.add_argument("--cpu", action="store_true", help="time in CPU seconds, not wall")
+    parser.add_argument(
+        "--replay-episodes",
+        type=int,
+        default=500,
+        help="100-step episodes in each replay (500: mid-way through 100k steps)",
+    )
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        metavar="DIR",
+        help="a TD-MPC2 timing kit (time_official.py + setup.sh) to re-run",
+    )
+    parser.add_argument(
+        "--kit-home",
+        default=os.environ.get("KIT_HOME") or None,
+        help="the kit's KIT_HOME: where its setup put .venv/ and build/",
+    )
+    parser.add_argument(
+        "--reference-setup",
+        action="store_true",
+        help="run the kit's setup.sh first (idempotent; pip installs)",
+    )
     args = parser.parse_args(argv)
+    configs, args.modes = args.configs.split(","), args.modes.split(",")
+    if unknown := [c for c in configs if c not in CONFIGS]:
+        parser.error(f"unknown config(s) {unknown}: known {list(CONFIGS)}")
+    if unknown := [m for m in args.modes if m not in MODES]:
+        parser.error(f"unknown mode(s) {unknown}: known {list(MODES)}")
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    if args.reference is not None and args.cpu:
+        parser.error("--cpu cannot be used with --reference: the public kit times wall clock")
     global _clock
     if args.cpu:
         _clock = time.process_time
+
+    python = None
+    if args.reference is not None:
+        kit = args.reference = args.reference.resolve()
+        if not (kit / "time_official.py").is_file() or not (kit / "setup.sh").is_file():
+            parser.error(f"{kit} is not a TD-MPC2 timing kit (no time_official.py + setup.sh)")
+        command = setup_command(kit, args.kit_home)
+        if args.reference_setup:
+            print(f"running {command}", file=sys.stderr)
+            env = kit_env(args.kit_home, args.threads)
+            env.setdefault("PYTHON", sys.executable)  # the kit's torch = ours
+            rc = subprocess.run(
+                ["bash", str(kit / "setup.sh")], env=env, stdout=sys.stderr
+            ).returncode
+            if rc != 0:
+                print(f"error: {kit / 'setup.sh'} exited {rc}", file=sys.stderr)
+                return 2
+        python = find_kit_python(kit, args.kit_home)
+        if python is None:
+            where = " or ".join(str(h) for h in kit_homes(kit, args.kit_home))
+            print(
+                f"error: the TD-MPC2 kit {kit} is not set up (no .venv/ and build/ in {where}): "
+                f"run `{command}` (a few minutes, pip installs from PyPI), or pass "
+                "--reference-setup",
+                file=sys.stderr,
+            )
+            return 2
+
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    omp = " ".join(
+        f"{k}={os.environ[k]}" for k in ("OMP_NUM_THREADS", "OMP_WAIT_POLICY") if k in os.environ
+    )
     print(
-        f"DEMO3 agent, tdmpc2 mode, batch 256, horizon 3, MPPI 512 x 6, cpu, "
-        f"{args.threads} threads, {'bf16' if args.bf16 else 'float32'}, "
-        f"{'CPU' if args.cpu else 'wall'} time; medians of "
-        f"{args.repeats}; public TD-MPC2 as recorded in PLATFORM.md (not re-run)"
+        f"DEMO3 agent per env step (1 update + 1 MPPI step), modes {','.join(args.modes)}: cpu, "
+        f"torch {torch.__version__}, {args.threads} torch thread(s) {omp}, "
+        f"{'bf16 autocast' if args.bf16 else 'float32'} (ours), {'CPU' if args.cpu else 'wall'} "
+        f"time, medians of {args.repeats} interleaved repeats, replay {args.replay_episodes} "
+        f"episodes, load {os.getloadavg()[0]:.2f}"
     )
-    header = (
-        f"{'config':<10} {'update ms':>10} {'plan ms':>9} {'step ms':>9}"
-        f" | {'public step':>11} {'ratio':>6}  target <= {TARGET}"
-    )
-    print(header)
-    print("-" * len(header))
-    for config in args.configs.split(","):
-        update, plan = time_config(config, args.repeats, args.bf16)
-        public_update, public_plan = PUBLIC_MS[config]
-        ours = update + plan
-        if public_plan is None:  # only the update was recorded: compare updates
-            ratio, public, note = update / public_update, public_update, "(update only)"
-        else:
-            public = public_update + public_plan
-            ratio, note = ours / public, ""
-        met = "yes" if ratio <= TARGET else "NO"
-        print(
-            f"{config:<10} {update:>10.1f} {plan:>9.1f} {ours:>9.1f} | {public:>11.1f}"
-            f" {ratio:>6.2f}  {met} {note}"
-        )
-    return 0
+    if python is not None:
+        print(f"public TD-MPC2 re-run from {args.reference} between our two halves of repeats")
+    else:
+        print("* public TD-MPC2 as recorded in PLATFORM.md (2 threads, idle): recorded, not re-run")
+    print(HEADER)
+    print("-" * len(HEADER))
+    rows = []
+    for name in configs:
+        for row in time_config(name, args, python):
+            print(format_row(row), flush=True)
+            rows.append(row)
+    print(f"load at the end {os.getloadavg()[0]:.2f}")
+    for row in rows:
+        if row.mode == "demo3" and row.overhead is not None:
+            met = "yes" if row.overhead < TARGET_OVERHEAD else "NO"
+            print(
+                f"{row.config}: DEMO3 over tdmpc2 {row.overhead:+.1f} % per env step "
+                f"(the paper: 7 %; target < {TARGET_OVERHEAD:.0f} %: {met})"
+            )
+        if row.mode == "tdmpc2" and row.public_step is not None and row.plan is not None:
+            ratio = (row.update + row.plan) / row.public_step
+            met = "yes" if ratio <= TARGET_RATIO else "NO"
+            print(
+                f"{row.config}: ours (tdmpc2 mode) / public TD-MPC2 {ratio:.2f} per env step "
+                f"(target <= {TARGET_RATIO}: {met})"
+            )
+    return 1 if any(r.failed for r in rows) else 0
 
 
 if __name__ == "__main__":
