@@ -3,12 +3,16 @@
 PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
-# `make run`: the task, its freshly generated demos, and a CPU-sized DEMO3 run (RUN_STEPS=100000
-# and the agent's defaults for the paper's budget)
-TASK ?= MetaWorldAssembly
-DEMOS ?= 5
-RUN_STEPS ?= 1000
+# `make run`: the built-in task with freshly generated demos and a CPU-sized DEMO3 run (state
+# observations, a small world model and planner: about 20 minutes on 2 cores). TASK=, DEMOS=,
+# RUN_STEPS= and RUN_ARGS= change it (RUN_ARGS="" gives the agent's paper-sized defaults).
+TASK ?= ToyPickPlace
+DEMOS ?= 10
+RUN_STEPS ?= 6000
 RUN_DIR ?= runs/quickstart
+RUN_ARGS ?= --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256 \
+	--num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128 \
+	--bc-steps 4000 --bc-eval-every 1000 --eval-every 1000 --eval-episodes 10 --threads 2
 JOBS ?= 2
 
 .PHONY: setup system-deps test test-fast lint format bench run demos clean
@@ -58,11 +62,8 @@ $(RUN_DIR)/demos/$(TASK).hdf5: | $(VENV)/.installed
 	$(BIN)/stagegym demos generate $(TASK) -n $(DEMOS) --compact --out $@
 
 run: setup $(RUN_DIR)/demos/$(TASK).hdf5
-	OMP_NUM_THREADS=1 $(BIN)/python -m demo3_agent.train --task $(TASK) \
-		--demos $(RUN_DIR)/demos/$(TASK).hdf5 --steps $(RUN_STEPS) --run-dir $(RUN_DIR) \
-		--image-size 64 --model-size 1M --batch-size 128 --num-samples 256 --iterations 4 \
-		--num-elites 32 --num-pi-trajs 16 --bc-steps 1000 --bc-eval-every 500 \
-		--eval-every 500 --eval-episodes 5 --checkpoint-every 500 --resume
+	$(BIN)/python -m demo3_agent.train --task $(TASK) --demos $(RUN_DIR)/demos/$(TASK).hdf5 \
+		--steps $(RUN_STEPS) --run-dir $(RUN_DIR) --checkpoint-every 1000 --resume $(RUN_ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache runs

@@ -25,7 +25,7 @@ import torch
 from torch.nn import functional as F
 
 from demo3_agent.config import Demo3Config
-from demo3_agent.math import soft_ce
+from demo3_agent.math import soft_ce, two_hot_inv
 from demo3_agent.world_model import WorldModel
 from stagegym.reward import dense_reward
 from stagegym.wrappers import describe_device, resolve_device
@@ -146,7 +146,11 @@ class Demo3Agent:
                 action, _ = model.policy(z, deterministic=eval_mode or use_bc)
                 out = action[0]
             else:
-                out = self._plan(z, t0=t0, eval_mode=eval_mode)
+                anchor = None
+                if self.cfg.mppi_bc_anchor and self.bc_model is not None:
+                    bc_z = self.bc_model.encode(self._to_torch(obs, 0))
+                    anchor = self.bc_model.policy(bc_z, deterministic=True)[0][0].float()
+                out = self._plan(z, t0=t0, eval_mode=eval_mode, anchor=anchor)
         self.model.train()
         return out.float().clamp(-1, 1).cpu().numpy()
 
@@ -158,9 +162,27 @@ class Demo3Agent:
             z = self.model.next(z, actions[t])
             discount *= self.discount
         action, _ = self.model.policy(z)
-        return value + discount * self.model.Q_value(z, action).float()
+        if self.cfg.mppi_pessimism:
+            # the most pessimistic ensemble member: members disagree on actions unlike the
+            # data, so the planner does not chase values the model merely extrapolated
+            q = two_hot_inv(self.model.Q(z, action), self.cfg.vmin, self.cfg.vmax).min(0).values
+        else:
+            q = self.model.Q_value(z, action)
+        return value + discount * q.float()
 
-    def _plan(self, z: torch.Tensor, *, t0: bool, eval_mode: bool) -> torch.Tensor:
+    def _prior_trajectory(self, z: torch.Tensor) -> torch.Tensor:
+        """The prior's mean actions ``(H, A)`` along the model's rollout from ``z`` ``(1, L)``."""
+        actions = []
+        for _ in range(self.cfg.horizon):
+            action, _ = self.model.policy(z, deterministic=True)
+            actions.append(action[0].float())
+            z = self.model.next(z, action)
+        return torch.stack(actions)
+
+    def _plan(
+        self, z: torch.Tensor, *, t0: bool, eval_mode: bool, anchor: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """MPPI from latent ``z`` ``(1, L)``; ``anchor``: a first action to centre on."""
         cfg, horizon, adim = self.cfg, self.cfg.horizon, self.action_dim
         n_pi = cfg.num_pi_trajs
         if n_pi > 0:
@@ -173,7 +195,14 @@ class Demo3Agent:
         z = z.repeat(cfg.num_samples, 1)
         mean = torch.zeros(horizon, adim, device=self.device)
         std = torch.full((horizon, adim), cfg.max_std, device=self.device)
-        if self._prev_mean is not None:
+        if cfg.mppi_prior_init:
+            # search near the prior's trajectory (continuing the last plan where there is
+            # one), not around 0 with std 2: far-off samples are what the model overrates
+            mean = self._prior_trajectory(z[:1])
+            std.fill_(cfg.mppi_prior_std)
+        if anchor is not None:  # the frozen BC policy's action on the real observation
+            mean[0] = anchor
+        elif self._prev_mean is not None:
             mean[:-1] = self._prev_mean[1:]
         actions = torch.empty(horizon, cfg.num_samples, adim, device=self.device)
         if n_pi > 0:
@@ -189,6 +218,11 @@ class Demo3Agent:
             mean = (score.unsqueeze(0) * elite_actions).sum(1)
             var = (score.unsqueeze(0) * (elite_actions - mean.unsqueeze(1)) ** 2).sum(1)
             std = var.sqrt().clamp(cfg.min_std, cfg.max_std)
+        if eval_mode and cfg.mppi_eval_mean:
+            # the score-weighted mean: with a model that cannot rank the elites yet this is
+            # the search's centre (the prior), not one elite drawn at random
+            self._prev_mean = mean
+            return mean[0].clamp(-1, 1)
         choice = torch.multinomial(score.squeeze(1), 1)
         action = elite_actions[0, choice[0]]
         if not eval_mode:
@@ -313,6 +347,15 @@ class Demo3Agent:
             + cfg.reward_coef * reward_loss
             + cfg.value_coef * value_loss
         ) / horizon + disc_loss
+        if num_demo and cfg.pi_bc_coef > 0 and cfg.pi_bc_encoder:
+            # keep what makes the latent good for acting: the world-model losses alone
+            # rewrite the BC-trained encoder within a few hundred updates (the prior's pi
+            # gradients from this term are discarded: _update_pi zeroes them first)
+            with self._autocast():
+                demo_mean = m.policy(z0[:num_demo], deterministic=True)[0].float()
+            encoder_bc = F.mse_loss(demo_mean, action[0, :num_demo])
+            total = total + cfg.pi_bc_coef * encoder_bc
+            metrics["train/encoder_bc_loss"] = float(encoder_bc.detach())
         self.optim.zero_grad(set_to_none=True)
         total.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(

@@ -39,11 +39,17 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #: TD-MPC2's max(1000, 5 episodes) = 1000 steps with a burst, as the paper's TD-MPC2 does.
 SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 1.0,
-                 "disc_gate": 500, "disc_balanced": True, "bc_loss": "nll"},
+                 "disc_gate": 500, "disc_balanced": True, "bc_loss": "nll",
+                 "mppi_prior_init": True, "bc_noise": 0.3, "mppi_eval_mean": True,
+                 "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "pi_bc_coef": 0.0,
-              "disc_gate": 0, "disc_balanced": False, "bc_loss": "nll"},
+              "disc_gate": 0, "disc_balanced": False, "bc_loss": "nll",
+              "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
+              "mppi_bc_anchor": False, "mppi_pessimism": False},
     "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 0.0,
-               "disc_gate": 0, "disc_balanced": True, "bc_loss": "mse"},
+               "disc_gate": 0, "disc_balanced": True, "bc_loss": "mse",
+               "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
+              "mppi_bc_anchor": False, "mppi_pessimism": False},
 }  # fmt: skip
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
 RANDOM_SEED_STEPS = 1000
@@ -117,6 +123,30 @@ class Demo3Config:
     """Lower bound of the MPPI standard deviation."""
     max_std: float = 2.0
     """Initial MPPI standard deviation."""
+    mppi_prior_init: bool | None = None
+    """Start MPPI's Gaussian at the policy prior's trajectory (the last plan's where it
+    continues one) with std ``mppi_prior_std``, instead of at 0 with ``max_std`` (TD-MPC2).
+    A model trained on demo-like data overrates far-off Gaussian samples it has never seen
+    (measured: the planner at 0 % beside a 40 % prior); ``None``: from ``schedule``."""
+    mppi_eval_mean: bool | None = None
+    """In evaluation, act with the first action of MPPI's score-weighted mean instead of an
+    elite drawn by score (TD-MPC2 draws one in both); training still draws, with noise, to
+    explore. ``None``: from ``schedule``."""
+    mppi_bc_anchor: bool | None = None
+    """With ``mppi_prior_init`` and a BC policy: centre MPPI's first action on the frozen
+    BC policy's action for the real observation (the rest of the trajectory on the prior's),
+    so that a planner whose model cannot rank actions yet acts like BC instead of worse, and
+    moves away from it where the model's values say so. ``None``: from ``schedule``."""
+    mppi_pessimism: bool | None = None
+    """Score MPPI's trajectories with the minimum over all Q-ensemble members instead of the
+    mean of two random ones (TD-MPC2): pessimism where the members disagree, i.e. on actions
+    unlike the data. ``None``: from ``schedule``."""
+    mppi_prior_std: float = 0.5
+    """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``)."""
+    bc_noise: float | None = None
+    """Std of Gaussian noise added to the frozen BC policy's actions in phase 2 (seeding and
+    annealing), so that Q sees actions beside the BC ones and can rank them (deterministic
+    BC data alone teaches it V(s), not Q(s, a)); ``None``: from ``schedule``."""
     temperature: float = 0.5
     """MPPI softmax temperature."""
     log_std_min: float = -10.0
@@ -188,6 +218,9 @@ class Demo3Config:
     demo part of every policy-prior update. Without it the prior forgets BC within a few
     hundred updates while Q cannot yet rank actions (measured: prior success 0.5 -> 0.0),
     and the planner's 24 prior trajectories are then no help. ``None``: from ``schedule``."""
+    pi_bc_encoder: bool = True
+    """Let the ``pi_bc_coef`` term train the encoder too (on the demo rows' latents), so that
+    the world-model losses do not overwrite the features BC found."""
     disc_gate: int | None = None
     """Discriminator updates before the learned term enters the reward targets (0: live
     from the first update, with random discriminators); ``None``: from ``schedule``."""
@@ -256,7 +289,18 @@ class Demo3Config:
             self.seed_steps = RANDOM_SEED_STEPS if random_seeding else preset["seed_steps"]
         if self.seed_burst is None:
             self.seed_burst = True if self.seed_policy == "random" else preset["seed_burst"]
-        for key in ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "bc_loss"):
+        for key in (
+            "alpha0",
+            "pi_bc_coef",
+            "disc_gate",
+            "disc_balanced",
+            "bc_loss",
+            "mppi_prior_init",
+            "bc_noise",
+            "mppi_eval_mean",
+            "mppi_bc_anchor",
+            "mppi_pessimism",
+        ):
             if getattr(self, key) is None:
                 setattr(self, key, preset[key])
         if self.anneal_steps > 0:

@@ -259,6 +259,9 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
                 action = env.action_space.sample()
             elif agent.bc_model is not None and (step < seed_steps or rng.random() >= alpha):
                 action = agent.act(obs, use_bc=True)
+                if cfg.bc_noise:
+                    noise = rng.normal(0.0, cfg.bc_noise, action.shape)
+                    action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
             else:
                 action = agent.act(obs, t0=t == 0)
             obs, _, terminated, truncated, info = env.step(action)
