@@ -63,8 +63,14 @@ class EpisodeBuffer:
                 f"episode arrays disagree: {steps} actions, rewards {reward.shape}, "
                 f"obs rows {[len(v) for v in obs.values()]} (expected T+1)"
             )
-        item = {"obs": obs, "action": action, "reward": reward,
-                "stage_label": max_stage_labels(reward).astype(np.float32)}  # fmt: skip
+        label = max_stage_labels(reward).astype(np.float32)
+        stage, positive = reward.astype(np.int64), label > reward
+        stage_steps = {
+            (int(k), bool(p)): np.flatnonzero((stage == k) & (positive == p))
+            for k, p in set(zip(stage.tolist(), positive.tolist(), strict=True))
+        }
+        item = {"obs": obs, "action": action, "reward": reward, "stage_label": label,
+                "stage_steps": stage_steps}  # fmt: skip
         self._episodes.append(item)
         self._steps += steps
         self._stage_index = None
@@ -106,16 +112,15 @@ class EpisodeBuffer:
 
     def _stage_examples(self) -> dict[tuple[int, bool], np.ndarray]:
         """``(stage, positive) -> (n, 2)`` rows of (episode, t) for the state ``obs[t + 1]``
-        reached with stage reward ``stage``, positive when the episode later passed it."""
+        reached with stage reward ``stage``, positive when the episode later passed it.
+
+        Each episode's own steps per class are found once, when it is added; this only
+        joins them (rebuilt after an add, i.e. once per finished episode)."""
         if self._stage_index is None:
             rows: dict[tuple[int, bool], list[np.ndarray]] = {}
             for e, episode in enumerate(self._episodes):
-                stage = episode["reward"].astype(np.int64)
-                positive = episode["stage_label"] > episode["reward"]
-                t = np.arange(len(stage))
-                for key in {(int(k), bool(p)) for k, p in zip(stage, positive, strict=True)}:
-                    mask = (stage == key[0]) & (positive == key[1])
-                    rows.setdefault(key, []).append(np.stack([np.full(mask.sum(), e), t[mask]], 1))
+                for key, steps in episode["stage_steps"].items():
+                    rows.setdefault(key, []).append(np.stack([np.full(len(steps), e), steps], 1))
             self._stage_index = {k: np.concatenate(v) for k, v in rows.items()}
         return self._stage_index
 

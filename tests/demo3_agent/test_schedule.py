@@ -137,3 +137,29 @@ def test_seeding_runs_the_burst_before_the_planner_acts(tmp_path, monkeypatch) -
     assert {"success_rate", "pi_success_rate", "pi_max_stage"} <= set(point)
     header = (tmp_path / "toy" / "eval.csv").read_text().splitlines()[0]
     assert "eval/success_rate" in header and "eval/pi_success_rate" in header
+
+
+def test_an_untrained_planner_anchored_on_bc_acts_like_bc() -> None:
+    """With every value equal (fresh model: zero reward and Q heads), MPPI centred on the BC
+    action returns about that action in evaluation, where TD-MPC2's search (centred on 0,
+    std 2, an elite drawn at random) returns noise: the 0 % planner beside a 40 % BC policy."""
+    torch.manual_seed(0)
+    obs = {"state": np.linspace(-1, 1, 10).astype(np.float32)}
+    gaps = {}
+    for schedule in ("stagegym", "paper"):
+        cfg = Demo3Config(**{**TINY, "num_samples": 64, "num_elites": 16}, schedule=schedule)
+        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        agent.freeze_bc_policy()
+        bc = agent.act(obs, use_bc=True)
+        plans = np.stack([agent.act(obs, t0=True, eval_mode=True) for _ in range(20)])
+        gaps[schedule] = float(np.abs(plans - bc).mean())
+    assert gaps["stagegym"] < 0.15 < gaps["paper"], gaps
+
+
+def test_bc_noise_and_pessimism_switches_are_off_in_the_paper_presets() -> None:
+    for schedule in ("paper", "public"):
+        cfg = Demo3Config(task="x", schedule=schedule)
+        assert not (cfg.bc_noise or cfg.mppi_pessimism or cfg.mppi_bc_anchor)
+        assert not (cfg.mppi_prior_init or cfg.mppi_eval_mean)
+    cfg = Demo3Config(task="x")
+    assert cfg.bc_noise > 0 and cfg.mppi_pessimism and cfg.mppi_bc_anchor
