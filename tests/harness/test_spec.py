@@ -6,6 +6,7 @@ import json
 import shlex
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -186,3 +187,30 @@ def test_missing_ray_names_the_extra(tmp_path, monkeypatch) -> None:
                      sweep_dir=str(tmp_path))  # fmt: skip
     with pytest.raises(HarnessError, match=r"pip install 'stagegym\[cluster\]'"):
         run_sweep(spec, backend="ray", progress=False)
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted((Path(__file__).parents[2] / "benchmarks" / "sweeps").glob("*.yaml")),
+    ids=lambda p: p.name,
+)
+def test_committed_sweep_specs_build_valid_configs(path: Path) -> None:
+    """Every committed spec's flags make a config its learner accepts (a typo in a flag
+    would otherwise surface hours into a sweep)."""
+    from demo3_agent.config import Demo3Config
+    from demo3_agent.train import build_parser as demo3_parser
+    from stagegym.baselines.config import BaselineConfig
+    from stagegym.baselines.train import build_parser as sb3_parser
+    from stagegym.dataclass_cli import parse_config
+    from stagegym.harness.methods import get_method
+
+    spec = SweepSpec.from_file(path)
+    for name in spec.methods:
+        method = get_method(name)
+        argv = [*method.fixed_args, "--task", "ToyPickPlace", *spec.extra_args.get(name, ())]
+        if method.family == "demo3":
+            cfg, _ = parse_config(demo3_parser(), Demo3Config, argv)
+            assert cfg.mode == name
+        else:
+            cfg, _ = parse_config(sb3_parser(), BaselineConfig, argv)
+            assert cfg.method == name

@@ -1,0 +1,28 @@
+# Issue 12's simulator sweep: DEMO3 against TD-MPC2, MoDem and SAC with demos on Meta-World
+# PickPlace (5 demos) and ManiSkill PickPlace (100 demos), state observations, 3 seeds, 20k
+# interactions, the CPU-sized agent of toy.yaml. Not yet run to the end: at ~4 min per 1,000
+# interactions per DEMO3 run on one core (toy figures; the simulators add their step cost),
+# the 24 runs need about 16 core-hours; a rerun resumes whatever has been done.
+# Run: stagegym harness run --spec benchmarks/sweeps/pickplace.yaml --report
+methods: [demo3, tdmpc2, modem, sac+demos]
+tasks: [MetaWorldPickPlace, PickPlace]
+seeds: 1-3
+steps: 20000
+eval_every: 2000
+eval_episodes: 10
+jobs: 2
+sweep_dir: runs/sweeps/pickplace
+extra_args:
+  demo3: >-
+    --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
+    --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
+    --bc-steps 4000 --bc-eval-every 1000 --save-video false --device cpu --threads 1
+  modem: >-
+    --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
+    --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
+    --bc-steps 4000 --bc-eval-every 1000 --save-video false --device cpu --threads 1
+  tdmpc2: >-
+    --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
+    --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
+    --save-video false --device cpu --threads 1
+  sac+demos: --obs state --learning-starts 500
