@@ -36,7 +36,8 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 
 #: phase-2 schedule presets (``Demo3Config.schedule``): values of the switches left at None.
 #: ``seed_steps`` applies to BC-policy seeding; random seeding (no pretraining) always uses
-#: TD-MPC2's max(1000, 5 episodes) = 1000 steps with a burst, as the paper's TD-MPC2 does.
+#: TD-MPC2's max(1000, 5 episodes) = 1000 steps with a burst, as the paper's TD-MPC2 does,
+#: and TD-MPC2's own planner (the ``mppi_*`` remedies are for demo-derived data).
 SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "bc_loss": "nll",
@@ -51,6 +52,9 @@ SCHEDULES: dict[str, dict[str, Any]] = {
                "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
 }  # fmt: skip
+#: the switches ``schedule`` fills (besides the seeding ones)
+_SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "bc_loss", "bc_noise",
+             "mppi_prior_init", "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
 RANDOM_SEED_STEPS = 1000
 
@@ -289,20 +293,12 @@ class Demo3Config:
             self.seed_steps = RANDOM_SEED_STEPS if random_seeding else preset["seed_steps"]
         if self.seed_burst is None:
             self.seed_burst = True if self.seed_policy == "random" else preset["seed_burst"]
-        for key in (
-            "alpha0",
-            "pi_bc_coef",
-            "disc_gate",
-            "disc_balanced",
-            "bc_loss",
-            "mppi_prior_init",
-            "bc_noise",
-            "mppi_eval_mean",
-            "mppi_bc_anchor",
-            "mppi_pessimism",
-        ):
+        for key in _SWITCHES:
             if getattr(self, key) is None:
-                setattr(self, key, preset[key])
+                # the planner remedies answer demo-derived data: without pretraining (plain
+                # TD-MPC2, random seeding) the planner is TD-MPC2's own
+                own = key.startswith("mppi_") and not self.pretrain
+                setattr(self, key, SCHEDULES["paper"][key] if own else preset[key])
         if self.anneal_steps > 0:
             self.alpha0 = 1.0 / self.anneal_steps
         if self.bc_loss not in ("nll", "mse"):

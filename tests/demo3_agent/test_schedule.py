@@ -51,6 +51,7 @@ def test_presets_fill_only_the_switches_left_unset() -> None:
     for schedule in SCHEDULES:
         tdmpc2 = Demo3Config(task="x", mode="tdmpc2", schedule=schedule)
         assert (tdmpc2.seed_policy, tdmpc2.seed_steps, tdmpc2.seed_burst) == ("random", 1000, True)
+        assert not (tdmpc2.mppi_prior_init or tdmpc2.mppi_pessimism or tdmpc2.mppi_eval_mean)
     assert Demo3Config(task="x", anneal_steps=20_000).alpha0 == pytest.approx(5e-5)
     with pytest.raises(ValueError, match="schedule"):
         Demo3Config(task="x", schedule="fast")
