@@ -129,7 +129,8 @@ class Demo3Config:
     """Initial MPPI standard deviation."""
     mppi_prior_init: bool | None = None
     """Start MPPI's Gaussian at the policy prior's trajectory (the last plan's where it
-    continues one) with std ``mppi_prior_std``, instead of at 0 with ``max_std`` (TD-MPC2).
+    continues one and no BC anchor is set) with std ``mppi_prior_std``, instead of at 0 with
+    ``max_std`` (TD-MPC2).
     A model trained on demo-like data overrates far-off Gaussian samples it has never seen
     (measured: the planner at 0 % beside a 40 % prior); ``None``: from ``schedule``."""
     mppi_eval_mean: bool | None = None

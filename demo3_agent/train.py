@@ -1,11 +1,14 @@
 """Train DEMO3 (or its ablations) on a StageGym task: ``python -m demo3_agent.train``.
 
 Phase 1 clones the demos (policy + encoder), evaluating in the env and keeping the best
-evaluation (early stopping). Phase 2 interacts: the frozen BC policy acts with probability
+evaluation (early stopping). Phase 2 seeds the replay for ``seed_steps`` interactions (the
+frozen BC policy, or random actions without pretraining), optionally runs a burst of
+``seed_steps * utd`` updates, then interacts: the frozen BC policy acts with probability
 ``1 - alpha`` (``alpha = min(1, alpha0 * t)``), the planner otherwise; every update draws
-half its batch from the demos and trains the world model, the policy and the stage
-discriminators. Every finished episode is written to the run folder at once and the agent is
-checkpointed regularly, so a crashed run resumes (``--resume``) without losing an episode.
+``demo_ratio`` of its batch from the demos and trains the world model, the policy and the
+stage discriminators (``Demo3Config.schedule`` sets how). Every finished episode is
+written to the run folder at once and the agent is checkpointed regularly, so a crashed run
+resumes (``--resume``) without losing an episode.
 
 Outputs in ``runs/<name>/``: ``config.json``, ``train.csv``/``eval.csv``/``bc.csv`` and
 TensorBoard logs, ``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``,
