@@ -24,6 +24,7 @@ from stagegym.specs import BACKENDS, TaskSpec
 __all__ = [
     "OBS_MODES",
     "REWARD_MODES",
+    "RendererForkError",
     "SimulatorNotInstalledError",
     "StageEnv",
     "require_simulator",
@@ -36,6 +37,25 @@ OBS_MODES = ("rgb", "state")
 
 class SimulatorNotInstalledError(ImportError):
     """The simulator behind a task is not installed; the message names the pip extra."""
+
+
+class RendererForkError(RuntimeError):
+    """A rendering env was asked for in a process forked after its parent had rendered.
+
+    Neither SAPIEN's Vulkan renderer nor MuJoCo's OpenGL contexts survive ``fork()``: the
+    child would crash or wait forever on its first frame. The message names the fix (the
+    ``spawn`` start method)."""
+
+
+def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:
+    """The one explanation of :class:`RendererForkError`, shared by every backend."""
+    return (
+        f"{task_id}: this process was forked from process {parent_pid} after that one had "
+        f"initialised {renderer}, which does not survive fork(). Create rendering envs in the "
+        "workers only, or start them with multiprocessing's 'spawn'/'forkserver' context, "
+        "e.g. gym.make_vec(id, num_envs=n, vectorization_mode='async', "
+        "vector_kwargs={'context': 'spawn'})."
+    )
 
 
 def require_simulator(backend: str, task: str = "") -> Any:
@@ -66,6 +86,26 @@ def stage_reward(flags: Mapping[str, bool], stage_names: Sequence[str]) -> int:
     """
     success = bool(flags[stage_names[-1]])
     return sum(bool(flags[name]) or success for name in stage_names)
+
+
+#: the largest square image an env renders: one 2048 px RGB frame is 12 MiB per camera per
+#: step, already more than any replay buffer here can hold for long; beyond it is a typo
+MAX_IMAGE_SIZE = 2048
+
+
+def _check_image_size(task_id: str, value: Any) -> int:
+    """``value`` as a whole number of pixels in ``[8, MAX_IMAGE_SIZE]``, or a ValueError
+    naming the parameter (a float with a fraction is refused, not cut)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer | float | np.floating):
+        raise ValueError(
+            f"{task_id}: image_size must be an integer number of pixels, got {value!r}"
+        )
+    if float(value) != int(value):
+        raise ValueError(f"{task_id}: image_size must be a whole number of pixels, got {value!r}")
+    size = int(value)
+    if not 8 <= size <= MAX_IMAGE_SIZE:
+        raise ValueError(f"{task_id}: image_size must be in [8, {MAX_IMAGE_SIZE}], got {size}")
+    return size
 
 
 class StageEnv(gym.Env):
@@ -149,9 +189,9 @@ class StageEnv(gym.Env):
             raise ValueError(f"{spec.id}: duplicate cameras in {cameras}")
         if not cameras and obs_mode != "state":
             raise ValueError(f"{spec.id}: cameras=() needs obs_mode='state'")
-        image_size = int(spec.image_size if image_size is None else image_size)
-        if image_size < 8:
-            raise ValueError(f"{spec.id}: image_size must be >= 8, got {image_size}")
+        image_size = _check_image_size(
+            spec.id, spec.image_size if image_size is None else image_size
+        )
 
         self.obs_mode = obs_mode
         self.reward_mode = reward_mode

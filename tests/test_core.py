@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -175,6 +177,21 @@ def test_step_before_reset_and_bad_kwargs() -> None:
         gym.make(TOY, cameras=("wrist",))
     with pytest.raises(ValueError, match="obs_mode='state'"):
         gym.make(TOY, cameras=())
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("abc", "image_size must be an integer number of pixels, got 'abc'"),
+        (64.7, "image_size must be a whole number of pixels, got 64.7"),
+        (10000, r"image_size must be in \[8, 2048\], got 10000"),
+        (4, r"image_size must be in \[8, 2048\], got 4"),
+        (True, "image_size must be an integer"),
+    ],
+)
+def test_bad_image_size_names_the_parameter(value: Any, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        gym.make(TOY, image_size=value)
 
 
 def test_image_size_and_camera_overrides() -> None:

@@ -16,8 +16,10 @@ Written once here, used by both backends:
 - Renderers are made at an env's first frame, not when it is built, so that
   ``gym.make_vec(..., vectorization_mode="async")`` (which builds a throwaway env in the
   parent, then forks) works. A process that has already rendered must not fork workers that
-  render (EGL's driver threads do not survive ``fork``): pass
-  ``vector_kwargs={"context": "spawn"}`` there.
+  render (neither EGL's nor OSMesa's state survives ``fork``: the child's first frame would
+  wait forever), so a fork child of a process that rendered raises
+  :class:`~stagegym.core.RendererForkError` naming the fix, ``vector_kwargs={"context":
+  "spawn"}``.
 - :func:`get_physics_state` / :func:`set_physics_state`: the full MuJoCo integration state
   (time, qpos, qvel, act, warm start, controls, applied forces, mocap poses, ...) as one flat
   float64 vector, so that a restored state steps on exactly as the original did.
@@ -38,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from stagegym.core import StageEnv
+from stagegym.core import RendererForkError, StageEnv, renderer_fork_message
 
 __all__ = [
     "FAST_SCENE_FLAGS_OFF",
@@ -55,6 +57,10 @@ __all__ = [
 ]
 
 RENDER_QUALITIES = ("fast", "default")
+
+# pid of the process that made this module's first OpenGL context: its fork children inherit
+# a driver state they cannot use (see the module docstring on fork)
+_GL_PID: int | None = None
 
 
 def prepare_rendering(
@@ -147,7 +153,10 @@ def ensure_mujoco_gl() -> str:
     )
 
 
-def _gl_context(backend: str, width: int, height: int) -> Any:
+def _gl_context(backend: str, width: int, height: int, owner: str = "a MuJoCo env") -> Any:
+    """A new offscreen context; refused in a fork child of a process that made one before,
+    where it would hang (EGL) or crash instead of rendering."""
+    global _GL_PID
     import importlib
 
     if backend not in ("egl", "osmesa", "glfw"):
@@ -155,13 +164,19 @@ def _gl_context(backend: str, width: int, height: int) -> Any:
             f"MUJOCO_GL={backend!r} is not supported for offscreen rendering; "
             "use 'egl', 'osmesa' or 'glfw'"
         )
+    if _GL_PID is not None and os.getpid() != _GL_PID:
+        raise RendererForkError(
+            renderer_fork_message(owner, f"a MuJoCo OpenGL context ({backend})", _GL_PID)
+        )
     try:
         module = importlib.import_module(f"mujoco.{backend}")
-        return module.GLContext(width, height)
+        context = module.GLContext(width, height)
     except Exception as exc:  # GL failures come as many types; re-raised with the cause
         raise MujocoGLError(
             f"Could not create a MuJoCo OpenGL context with MUJOCO_GL={backend!r}: {exc}"
         ) from exc
+    _GL_PID = os.getpid()
+    return context
 
 
 class CameraRenderer:
@@ -206,6 +221,7 @@ class CameraRenderer:
         rotate: tuple[str, ...] = (),
         max_geom: int = 2000,
         cull: bool = True,
+        owner: str = "a MuJoCo env",
     ) -> None:
         if quality not in RENDER_QUALITIES:
             raise ValueError(f"render_quality must be one of {RENDER_QUALITIES}, got {quality!r}")
@@ -233,7 +249,7 @@ class CameraRenderer:
         if quality == "fast":
             model.vis.quality.offsamples = 0
         self._backend = ensure_mujoco_gl()
-        self._gl = _gl_context(self._backend, self.width, self.height)
+        self._gl = _gl_context(self._backend, self.width, self.height, owner)
         self._gl.make_current()
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)

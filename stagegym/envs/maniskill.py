@@ -36,7 +36,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from stagegym.core import StageEnv, stage_reward
+from stagegym.core import RendererForkError, StageEnv, renderer_fork_message, stage_reward
 from stagegym.specs import TASKS
 
 __all__ = [
@@ -72,10 +72,6 @@ _VULKAN_HINTS = (
 
 class VulkanUnavailableError(RuntimeError):
     """SAPIEN found no usable Vulkan device; the message says what to install."""
-
-
-class RendererForkError(RuntimeError):
-    """A rendering ManiSkill env was requested in a process forked after SAPIEN rendered."""
 
 
 class _DropUnsupportedRobotWarning(logging.Filter):
@@ -289,11 +285,7 @@ class ManiSkillTask(StageEnv):
 
         if render and _RENDER_PID is not None and os.getpid() != _RENDER_PID:
             raise RendererForkError(
-                f"{self.task.id}: this process was forked from process {_RENDER_PID} after "
-                "that one had initialised SAPIEN's renderer, which does not survive fork(). "
-                "Create rendering envs in the workers only, or start them with "
-                "multiprocessing's 'spawn'/'forkserver' context, e.g. gym.make_vec(id, "
-                "num_envs=n, vectorization_mode='async', vector_kwargs={'context': 'spawn'})."
+                renderer_fork_message(self.task.id, "SAPIEN's renderer", _RENDER_PID)
             )
         cls = REGISTERED_ENVS[self.task.backend_id].cls
         try:

@@ -184,6 +184,7 @@ class MetaWorldTask(_mujoco.MujocoStageEnv):
                 # corner4 sees the whole scene (view culling found nothing to leave out on
                 # any of the five tasks), so the check would only cost time
                 cull=False,
+                owner=self.task.id,
             )
         return self._renderer
 

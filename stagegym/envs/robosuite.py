@@ -164,6 +164,7 @@ class RobosuiteTask(_mujoco.MujocoStageEnv):
                 self.image_size,
                 self.image_size,
                 quality=self.render_quality,
+                owner=self.task.id,
             )
             # robosuite's renderer shows visual meshes (group 1) and hides collision geoms
             # (group 0); so must we, or the collision hulls are drawn over the scene.

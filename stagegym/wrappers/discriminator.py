@@ -150,15 +150,22 @@ def _field(episode: Any, *names: str) -> Any:
     )
 
 
-def _load_demos(demos: Any, match: Mapping[str, Any] | None = None) -> Iterable[Any]:
+def _load_demos(
+    demos: Any, match: Mapping[str, Any] | None = None, num_stages: int | None = None
+) -> Iterable[Any]:
     """Episodes from a DemoDataset, a path, a task id or an iterable of episodes.
 
-    ``match`` (``image_size``/``cameras``/``obs_mode`` of the env) is passed to
-    ``stagegym.demos.load`` for a task id, so that the shipped demos are rendered like the
-    env; a file path is read as it is (and checked against the env when stored).
+    ``match`` holds the env's ``image_size``/``cameras``/``obs_mode`` and, from the wrappers,
+    its ``env_id``. A task id, or a compact file (states, no observations), is rendered with
+    those settings so that the observations fit the env; a file that stores observations is
+    read as it is. A file or dataset recorded on another task, or with another stage count
+    than ``num_stages``, is refused with :class:`~stagegym.demos.DemoMismatchError` before
+    any observation is read.
     """
     if demos is None:
         return []
+    match = dict(match or {})
+    env_id = match.pop("env_id", None)
     if isinstance(demos, str | os.PathLike):
         try:
             from stagegym import demos as demo_io
@@ -168,11 +175,16 @@ def _load_demos(demos: Any, match: Mapping[str, Any] | None = None) -> Iterable[
                 "episodes themselves instead"
             ) from exc
         if Path(demos).exists() or Path(demos).suffix in (".hdf5", ".h5"):
-            return demo_io.load(demos)
+            header = demo_io.load(demos, render=False)
+            _check_demo_header(header, env_id, num_stages)
+            # a compact file is rendered like the env; stored observations are used as they are
+            return demo_io.load(demos, **match) if header.compact else header
         from stagegym.specs import get_spec
 
         # the bare name: the loader reads an id with a "/" as a path
-        return demo_io.load(get_spec(str(demos)).name, **dict(match or {}))
+        dataset = demo_io.load(get_spec(str(demos)).name, **match)
+        _check_demo_header(dataset, env_id, num_stages)
+        return dataset
     if isinstance(demos, Mapping):
         raise TypeError(
             "demos= takes a DemoDataset, a path, a task id or an iterable of episodes, "
@@ -183,7 +195,28 @@ def _load_demos(demos: Any, match: Mapping[str, Any] | None = None) -> Iterable[
             f"demos= takes a DemoDataset, a path, a task id or an iterable of episodes; got "
             f"{type(demos).__name__}"
         )
+    _check_demo_header(demos, env_id, num_stages)
     return demos
+
+
+def _check_demo_header(dataset: Any, env_id: str | None, num_stages: int | None) -> None:
+    """Refuse demos whose header names another task or stage count (a DemoDataset has both;
+    plain iterables of episodes have neither and are checked episode by episode later)."""
+    file_id, file_stages = getattr(dataset, "env_id", None), getattr(dataset, "num_stages", None)
+    where = getattr(dataset, "path", "the demos")
+    problems = []
+    if env_id is not None and file_id is not None and file_id != env_id:
+        problems.append(f"they were recorded on {file_id!r}, the env is {env_id!r}")
+    if num_stages is not None and file_stages is not None and int(file_stages) != num_stages:
+        problems.append(f"they have {file_stages} stages, the env {num_stages}")
+    if problems:
+        from stagegym.demos import DemoMismatchError
+
+        raise DemoMismatchError(
+            f"{where}: these demos do not fit the env: "
+            + "; ".join(problems)
+            + " (pass the demos of the env's task, e.g. its task id)"
+        )
 
 
 # --------------------------------------------------------------------------- learner
@@ -356,7 +389,7 @@ class StageRewardLearner:
         ``match``: the env's ``image_size``/``cameras``/``obs_mode``, used to render the
         shipped demos of a task id like the env."""
         count = 0
-        for i, episode in enumerate(_load_demos(demos, match)):
+        for i, episode in enumerate(_load_demos(demos, match, self.num_stages)):
             obs = _field(episode, "observations", "obs")
             rewards = np.asarray(_field(episode, "rewards"))
             if not np.array_equal(rewards, np.round(rewards)):
@@ -636,7 +669,11 @@ class _Episode:
 def _env_config(env: Any) -> dict[str, Any]:
     """The settings a task id's shipped demos must be rendered with to match ``env``."""
     names = ("image_size", "cameras", "obs_mode")
-    return {n: getattr(env, n) for n in names if getattr(env, n, None) is not None}
+    config = {n: getattr(env, n) for n in names if getattr(env, n, None) is not None}
+    task = getattr(env, "task", None)
+    if getattr(task, "id", None) is not None:
+        config["env_id"] = task.id
+    return config
 
 
 def _check_reward_mode(mode: Any) -> None:
@@ -830,7 +867,10 @@ class DiscriminatorRewardVectorWrapper(gym.vector.VectorWrapper):
             device=device,
             seed=seed,
             num_threads=num_threads,
-            demo_match={n: env.get_attr(n)[0] for n in ("image_size", "cameras", "obs_mode")},
+            demo_match={
+                **{n: env.get_attr(n)[0] for n in ("image_size", "cameras", "obs_mode")},
+                "env_id": env.get_attr("task")[0].id,
+            },
         )
         self._episodes = [_Episode() for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, bool)

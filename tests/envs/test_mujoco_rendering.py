@@ -240,6 +240,47 @@ def test_async_vector_env_renders_in_its_workers():
     assert done.returncode == 0 and "ok" in done.stdout, done.stderr[-2000:]
 
 
+_FORK_AFTER_RENDER_SCRIPT = """
+import gymnasium as gym, stagegym
+env = gym.make("%s")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+envs = gym.make_vec("%s", num_envs=2, vectorization_mode="async")
+try:
+    envs.reset(seed=0)
+except Exception as exc:
+    print(type(exc).__name__, exc)
+else:
+    raise SystemExit("the fork children rendered")
+envs.close(terminate=True)
+envs = gym.make_vec("%s", num_envs=2, vectorization_mode="async",
+                    vector_kwargs={"context": "spawn"})
+obs, _ = envs.reset(seed=0)
+assert obs["rgb_front"].shape[0] == 2
+envs.close()
+print("spawn ok")
+"""
+
+
+@pytest.mark.metaworld
+def test_fork_after_rendering_raises_a_clear_error_not_a_hang():
+    """A process that rendered and then forks async workers: their first frame would wait
+    forever on the inherited GL state; the workers raise RendererForkError naming 'spawn',
+    and the spawn context then works."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", _FORK_AFTER_RENDER_SCRIPT % (_MW, _MW, _MW)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "RendererForkError" in done.stdout and "'spawn'" in done.stdout, done.stdout
+    assert "spawn ok" in done.stdout, done.stdout
+
+
 _CULL_XML = """<mujoco><asset>
   <mesh name="rod" vertex="0.6 -.02 -.02  3 -.02 -.02  0.6 .02 -.02  3 .02 -.02
                            0.6 -.02 .02  3 -.02 .02  0.6 .02 .02  3 .02 .02"/>

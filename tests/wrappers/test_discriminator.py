@@ -314,6 +314,26 @@ def test_bad_input_fails_clearly(toy_demos) -> None:
         DiscriminatorRewardWrapper(gym.make("CartPole-v1"))
 
 
+def test_a_demo_file_path_is_rendered_like_the_env_and_checked_against_its_task() -> None:
+    from stagegym.demos import DemoMismatchError
+    from stagegym.demos.manifest import shipped_path
+
+    toy_file = shipped_path("ToyPickPlace")
+    env = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), demos=toy_file, seed=0)
+    assert env.learner.demos is not None and env.learner.demos.size > 0
+    vec = DiscriminatorRewardVectorWrapper(
+        gym.make_vec(TOY, num_envs=2, vectorization_mode="sync", **STATE), demos=toy_file
+    )
+    assert vec.learner.demos.size == env.learner.demos.size
+    # another task's file: refused by its header, before anything is rendered
+    other = shipped_path("PickPlace")
+    with pytest.raises(DemoMismatchError) as err:
+        DiscriminatorRewardWrapper(gym.make(TOY, **STATE), demos=other)
+    message = str(err.value)
+    assert str(other) in message and "'StageGym/PickPlace-v0'" in message
+    assert f"'{TOY}'" in message and "3 stages, the env 2" in message
+
+
 def test_demos_as_mappings_and_shared_learner(toy_demos) -> None:
     episodes = [{"observations": e.observations, "rewards": e.rewards} for e in toy_demos]
     learner = StageRewardLearner(gym.make(TOY, **STATE).observation_space, 2, demos=episodes)
