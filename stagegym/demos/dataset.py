@@ -71,6 +71,11 @@ def load(
         for k, v in (("image_size", image_size), ("cameras", cameras), ("obs_mode", obs_mode))
         if v is not None
     }
+    if not str(source).strip():
+        # Path("") is "." (the working directory): say what was actually passed
+        raise DemoNotFoundError(
+            f"{str(source)!r}: empty path, expected a demo file (.hdf5) or a task id"
+        )
     path = Path(source)
     if not path.exists():
         from stagegym.demos.manifest import shipped_path

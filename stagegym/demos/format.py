@@ -36,11 +36,14 @@ __all__ = [
     "LIBVER",
     "REQUIRED_EPISODE_ATTRS",
     "REQUIRED_FILE_ATTRS",
+    "SEED_MAX",
+    "UNKNOWN_SEED",
     "AtomicH5",
     "DemoError",
     "DemoFormatError",
     "DemoMismatchError",
     "DemoNotFoundError",
+    "check_seed",
     "is_image_key",
     "open_demo_file",
     "space_from_json",
@@ -69,6 +72,11 @@ REQUIRED_FILE_ATTRS = (
     "created",
 )
 REQUIRED_EPISODE_ATTRS = ("seed", "num_samples", "success", "max_stage")
+#: the largest storable episode seed: the ``seed`` attribute is an HDF5 int64 (a larger Python
+#: int would become an object array, which HDF5 cannot store)
+SEED_MAX = 2**63 - 1
+#: the ``seed`` attribute of an episode whose seed is unknown
+UNKNOWN_SEED = -1
 
 
 class DemoError(Exception):
@@ -91,6 +99,35 @@ class DemoMismatchError(DemoError, ValueError):
 def is_image_key(key: str) -> bool:
     """Whether an observation key holds camera images (``rgb_<camera>``)."""
     return key.startswith("rgb_")
+
+
+def check_seed(seed: Any, where: str, *, allow_unknown: bool = False) -> int:
+    """``seed`` as an int if a demo file can store it, else a ``ValueError`` naming ``where``,
+    the seed and the allowed range (``0 .. SEED_MAX``; also ``UNKNOWN_SEED`` when
+    ``allow_unknown``).
+
+    Example:
+        >>> check_seed(7, "reset")
+        7
+        >>> check_seed(2**64, "reset")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: reset: seed 18446744073709551616 cannot be stored in a demo file: ...
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(
+            f"{where}: seed {seed!r} cannot be stored in a demo file: seeds must be integers "
+            f"in 0 .. 2**63 - 1 ({SEED_MAX}), not {type(seed).__name__}"
+        )
+    value = int(seed)
+    if allow_unknown and value == UNKNOWN_SEED:
+        return value
+    if not 0 <= value <= SEED_MAX:
+        raise ValueError(
+            f"{where}: seed {value} cannot be stored in a demo file: seeds must be integers "
+            f"in 0 .. 2**63 - 1 ({SEED_MAX}), the range of the int64 'seed' attribute"
+        )
+    return value
 
 
 # ----------------------------------------------------------------------------- spaces as JSON
@@ -158,6 +195,9 @@ def open_demo_file(path: str | os.PathLike[str]) -> Any:
     """
     import h5py
 
+    if not str(path).strip():
+        # Path("") is "." (the working directory): say what was actually passed
+        raise DemoNotFoundError(f"{str(path)!r}: empty path, expected a demo file (.hdf5)")
     path = Path(path)
     if not path.exists():
         raise DemoNotFoundError(f"{path}: no such demo file")
@@ -202,7 +242,13 @@ def _check_header(path: Path, f: Any) -> None:
             f"{path}: not a StageGym demo file (attribute 'format' is "
             f"{attrs.get('format')!r}, expected {FORMAT_NAME!r}).{hint}"
         )
-    version = int(attrs.get("format_version", -1))
+    raw = attrs.get("format_version", -1)
+    if isinstance(raw, bool | np.bool_) or not isinstance(raw, int | np.integer):
+        raise DemoFormatError(
+            f"{path}: invalid format_version {_plain_attr(raw)!r}, expected an integer "
+            f"1 .. {FORMAT_VERSION}"
+        )
+    version = int(raw)
     if version > FORMAT_VERSION:
         raise DemoFormatError(
             f"{path}: format_version {version} is newer than this StageGym reads "
@@ -215,6 +261,14 @@ def _check_header(path: Path, f: Any) -> None:
         raise DemoFormatError(f"{path}: missing file attribute(s) {missing}")
     if "data" not in f:
         raise DemoFormatError(f"{path}: missing group 'data'")
+
+
+def _plain_attr(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 # ----------------------------------------------------------------------------- writing

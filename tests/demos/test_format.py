@@ -158,3 +158,16 @@ def test_unexpected_group(toy_file, tmp_path):
     path = _edited(toy_file, tmp_path, lambda f: f.create_group("data/junk"))
     with pytest.raises(DemoFormatError, match="unexpected group data/junk"):
         load(path)
+
+
+@pytest.mark.parametrize("version", ["abc", 1.5, True])
+def test_invalid_version_names_the_file(toy_file, tmp_path, version):
+    path = _edited(toy_file, tmp_path, lambda f: f.attrs.__setitem__("format_version", version))
+    with pytest.raises(DemoFormatError, match=r"edited\.hdf5: invalid format_version .*integer"):
+        load(path)
+
+
+@pytest.mark.parametrize("source", ["", "  "])
+def test_empty_path(source):
+    with pytest.raises(DemoNotFoundError, match=rf"^{source!r}: empty path, expected a demo file"):
+        load(source)
