@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 from stagegym.demos.episode import Episode
+from stagegym.demos.format import UNKNOWN_SEED, check_seed
 from stagegym.demos.writer import DemoWriter
 
 __all__ = ["RecordDemos"]
@@ -114,12 +115,17 @@ class RecordDemos(gym.Wrapper):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """Reset the env and start recording an episode; a seed that a demo file cannot store
+        (outside ``0 .. 2**63 - 1``) is refused here, before the episode is played."""
+        where = f"RecordDemos({self.path}).reset"
+        if kwargs.get("seed") is not None:
+            check_seed(kwargs["seed"], where)
         obs, info = self.env.reset(**kwargs)
         seed = getattr(self.env.unwrapped, "episode_seed", None)
         if seed is None:
             seed = kwargs.get("seed")
         self._buffer = {
-            "seed": -1 if seed is None else int(seed),
+            "seed": UNKNOWN_SEED if seed is None else check_seed(seed, where),
             "obs": [_copy(obs)] if self.record_observations else None,
             "actions": [],
             "rewards": [],

@@ -23,12 +23,17 @@ from stagegym.demos.format import (
     IMAGE_COMPRESSION,
     AtomicH5,
     DemoMismatchError,
+    check_seed,
     is_image_key,
     open_demo_file,
     space_to_json,
 )
 
 __all__ = ["DemoWriter", "env_kwargs_to_json"]
+
+# An episode is written under this prefix and renamed to demo_<i> only when complete, so a
+# failure part-way leaves no half episode that readers would take for a broken file.
+_INCOMPLETE_PREFIX = "incomplete_"
 
 # Arrays smaller than this are stored contiguous and uncompressed: a chunked, compressed
 # dataset costs a few kB of B-tree and filter metadata, more than a short episode's rewards.
@@ -183,20 +188,46 @@ class DemoWriter:
         return len(self._data)
 
     def add_episode(self, episode: Episode) -> int:
-        """Write ``episode`` as ``data/demo_<i>``; returns ``i``."""
+        """Write ``episode`` as ``data/demo_<i>``; returns ``i``.
+
+        All or nothing: a failure part-way (an unstorable attribute, a full disk) removes what
+        was written of this episode and re-raises, so the earlier episodes and the file stay
+        valid and the writer can go on. A seed outside ``0 .. 2**63 - 1`` (or -1, unknown) is
+        refused before anything is written.
+        """
         index = self._next
         name = f"demo_{index}"
-        episode.check(f"{self.path}:{name}")
+        where = f"{self.path}: data/{name}"
+        seed = check_seed(episode.seed, where, allow_unknown=True)
+        episode.check(where)
         if self.store_observations:
             missing = [k for k in self._obs_space.spaces if k not in episode.observations]
             if missing:
-                raise ValueError(f"{self.path}:{name}: observations lack keys {missing}")
+                raise ValueError(f"{where}: observations lack keys {missing}")
         elif episode.states is None:
-            raise ValueError(
-                f"{self.path}:{name}: a compact file (no observations) needs states to replay"
-            )
-        group = self._data.create_group(name)
-        group.attrs["seed"] = int(episode.seed)
+            raise ValueError(f"{where}: a compact file (no observations) needs states to replay")
+        staging = _INCOMPLETE_PREFIX + name
+        if staging in self._data:  # left by a failure whose clean-up failed too
+            del self._data[staging]
+        group = self._data.create_group(staging)
+        try:
+            self._write_episode(group, episode, seed)
+            self._data.move(staging, name)
+        except BaseException:
+            # Roll back this episode only. HDF5 does not reclaim the space of deleted objects,
+            # so a failed episode costs some file size until the file is rewritten.
+            if staging in self._data:
+                del self._data[staging]
+            raise
+        self._data.attrs["total"] = int(self._data.attrs.get("total", 0)) + episode.num_samples
+        self._next += 1
+        # Flush so that the temporary file holds every finished episode in a consistent state
+        # if the process is killed: the next writer of the file can then recover them.
+        self._h5.file.flush()
+        return index
+
+    def _write_episode(self, group: Any, episode: Episode, seed: int) -> None:
+        group.attrs["seed"] = seed
         group.attrs["num_samples"] = episode.num_samples
         group.attrs["success"] = bool(episode.success)
         group.attrs["max_stage"] = int(episode.max_stage)
@@ -215,9 +246,6 @@ class DemoWriter:
             # Simulators with float32 state (SAPIEN) lose nothing in float32: half the bytes
             narrow = states.astype(np.float32)
             _write(group, "states", narrow if np.array_equal(narrow, states) else states)
-        self._data.attrs["total"] = int(self._data.attrs.get("total", 0)) + episode.num_samples
-        self._next += 1
-        return index
 
     def commit(self) -> Path:
         """Finish the file and move it into place; the writer cannot be used afterwards."""

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from stagegym.demos import DemoMismatchError, RecordDemos, load
+from stagegym.demos import DemoMismatchError, DemoWriter, RecordDemos, load
 
 from .helpers import TOY, record
 
@@ -124,6 +124,66 @@ def test_interrupted_recording_leaves_previous_file_intact(tmp_path):
     ds = load(path)
     assert ds.seeds == [0, 1]
     ds[1]  # every dataset still readable
+
+
+def _play(env, seed):
+    env.reset(seed=seed)
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        done = terminated or truncated
+
+
+@pytest.mark.parametrize("seed", [2**64, 2**63, -1, 1.5])
+def test_unstorable_seed_is_refused_at_reset(tmp_path, seed):
+    env = RecordDemos(gym.make(TOY), tmp_path / "s.hdf5")
+    with pytest.raises(
+        ValueError,
+        match=rf"s\.hdf5.*reset: seed {seed!r} cannot be stored.*"
+        r"integers in 0 \.\. 2\*\*63 - 1",
+    ):
+        env.reset(seed=seed)
+    env.close()
+
+
+def test_failed_episode_write_rolls_back_that_episode_only(tmp_path, monkeypatch):
+    from stagegym.demos import writer
+
+    path = record(tmp_path / "f.hdf5", [0, 1])
+    env = RecordDemos(gym.make(TOY), path)
+    real_write = writer._write
+
+    def failing_write(group, name, data, **kwargs):
+        if name == "rewards":  # after the attributes, observations and actions
+            raise OSError("disk full")
+        real_write(group, name, data, **kwargs)
+
+    monkeypatch.setattr(writer, "_write", failing_write)
+    with pytest.raises(OSError, match="disk full"):
+        _play(env, 2)
+    monkeypatch.setattr(writer, "_write", real_write)
+    _play(env, 3)
+    env.close()
+    ds = load(path)
+    assert ds.seeds == [0, 1, 3]
+    ds.validate(gym.make(TOY))
+    for episode in ds:
+        assert episode.num_samples == 100
+
+
+def test_unstorable_seed_in_an_appended_episode_keeps_the_file(tmp_path):
+    from .bad_files import synthetic_episode, write_synthetic
+
+    path = write_synthetic(tmp_path / "many.hdf5", list(range(25)))
+    env = gym.make(TOY)
+    w = DemoWriter.for_env(path, env, env_id=TOY, env_kwargs={}, source="test")
+    with pytest.raises(ValueError, match=r"many\.hdf5: data/demo_25: seed 18446744073709551616"):
+        w.add_episode(synthetic_episode(env, 2**64))
+    w.add_episode(synthetic_episode(env, 99))
+    w.commit()
+    ds = load(path)
+    assert ds.seeds == [*range(25), 99]
+    ds.validate(env)
 
 
 def test_commit_every_makes_episodes_durable(tmp_path):
