@@ -11,6 +11,11 @@ Usage::
 2. **Slice sampling.** ``DemoDataset.sample(batch, horizon)`` with images read lazily from
    the file (per-frame chunks) vs. ``in_memory=True``; ``ratio`` = lazy / in-memory time.
 3. **File size** per episode: with images, state observations only, and compact (states only).
+4. **Commit cost.** ``--commit-episodes`` random-action episodes recorded with images into a
+   new file with ``commit_every=1`` (the default: each finished episode is moved into place,
+   so a killed process loses none) and with ``commit_every=None`` (one commit at ``close``).
+   Each commit copies the file so far into the next temporary file, so the cost per episode
+   grows with the file: the table gives the mean per episode and the last episode's.
 """
 
 from __future__ import annotations
@@ -43,12 +48,34 @@ def _run(env: gym.Env, episodes: int) -> float:
     return time.perf_counter() - start
 
 
+def _commit_cost(folder: Path, episodes: int, commit_every: int | None) -> list[float]:
+    """Seconds spent in each episode's final ``step`` (the write and, by default, the commit)
+    beyond a normal step, and the ``close``."""
+    env = RecordDemos(
+        gym.make(TOY), folder / f"commit-{commit_every}.hdf5", commit_every=commit_every
+    )
+    env.action_space.seed(0)
+    costs = []
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        for _ in range(99):
+            env.step(env.action_space.sample())
+        start = time.perf_counter()
+        env.step(env.action_space.sample())  # the 100th step ends the episode
+        costs.append(time.perf_counter() - start)
+    start = time.perf_counter()
+    env.close()
+    costs[-1] += time.perf_counter() - start
+    return costs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--horizon", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--commit-episodes", type=int, default=50)
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench_demos_"))
     steps = args.episodes * 100
@@ -90,6 +117,17 @@ def main() -> None:
     print("\n| file | kB / episode | ratio |\n|---|---|---|")
     for name, size in sizes.items():
         print(f"| {name} | {size / 1e3:.1f} | {size / sizes['images + states']:.3f} |")
+
+    n = args.commit_episodes
+    print(f"\n| {n} episodes, images | episode end ms, mean | last episode ms | total s |")
+    print("|---|---|---|---|")
+    for label, every in (("commit_every=1 (default)", 1), ("commit_every=None", None)):
+        costs = _commit_cost(folder, n, every)
+        print(
+            f"| {label} | {1000 * sum(costs) / n:.1f} | {1000 * costs[-1]:.1f} | {sum(costs):.2f} |"
+        )
+    size = os.path.getsize(folder / "commit-1.hdf5")
+    print(f"(file of {n} episodes: {size / 1e6:.1f} MB)")
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ __all__ = [
     "check_seed",
     "is_image_key",
     "open_demo_file",
+    "replace_private",
     "space_from_json",
     "space_to_json",
 ]
@@ -272,6 +273,15 @@ def _plain_attr(value: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- writing
+def replace_private(tmp: Path, path: Path) -> None:
+    """``os.replace(tmp, path)`` after giving ``tmp`` the mode a plain ``open()`` would
+    (``mkstemp`` creates files private, 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
 class AtomicH5:
     """An ``h5py.File`` that is written to a temporary file beside ``path`` and only replaces
     ``path`` on :meth:`commit`.
@@ -294,8 +304,10 @@ class AtomicH5:
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        # The writer's pid in the name tells a later writer whether a leftover temporary file
+        # belongs to a live process (leave it) or to one that was killed (recover or remove it).
         fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent
+            prefix=f".{self.path.name}.{os.getpid()}.", suffix=".partial", dir=self.path.parent
         )
         os.close(fd)
         self.tmp_path = Path(tmp)
@@ -311,11 +323,7 @@ class AtomicH5:
         if self.closed:
             raise RuntimeError(f"{self.path}: already committed or aborted")
         self.file.close()
-        # mkstemp creates the file private (0600); give it the mode a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self.tmp_path, 0o666 & ~umask)
-        os.replace(self.tmp_path, self.path)
+        replace_private(self.tmp_path, self.path)
         self.closed = True
         return self.path
 

@@ -27,9 +27,20 @@ class RecordDemos(gym.Wrapper):
     none), the states from ``env.unwrapped.get_sim_state()``.
 
     Writes are atomic: episodes go to a temporary file beside ``path``, which replaces
-    ``path`` at :meth:`close` (and every ``commit_every`` episodes), so a crash leaves the
-    previous version of the file intact. ``mode="a"`` (default) keeps the episodes already in
-    ``path``; ``mode="w"`` replaces them.
+    ``path`` after every ``commit_every`` finished episodes (default 1: every episode) and at
+    :meth:`close`, so a crash or ``SIGKILL`` loses no finished episode and never leaves a
+    half-written ``path``. ``mode="a"`` (default) keeps the episodes already in ``path``;
+    ``mode="w"`` replaces them. An episode whose write fails (e.g. a full disk) is rolled
+    back alone and the error raised from :meth:`step`; the earlier ones stay.
+
+    Each commit copies the file so far into the next temporary file, so its cost grows with
+    the file: on ``ToyPickPlace`` with images (42 kB per episode, an episode of 100 steps
+    takes ~0.4 s to record), 50 episodes committed one by one cost 12-23 ms more per episode
+    than one commit at close (``benchmarks/bench_demos.py``, 2 busy cores), 3-6 %; the copy
+    costs ~1.7 ms per MB of file. For files of hundreds of MB pass ``commit_every=k`` (or
+    None: only at :meth:`close`); the temporary file is flushed after every episode, and the
+    next writer of ``path`` recovers what a killed one held
+    (:func:`~stagegym.demos.writer.recover_partials`).
 
     Args:
         env: the env to record; wrap the env ``gym.make`` returned (not one whose observations
@@ -39,7 +50,8 @@ class RecordDemos(gym.Wrapper):
         record_states: store ``states`` (needs ``env.unwrapped.get_sim_state``).
         source: who made the episodes (the file's ``source`` attribute).
         env_kwargs: the ``gym.make`` kwargs to store; default ``env.spec.kwargs``.
-        commit_every: also move the file into place after every this many kept episodes.
+        commit_every: move the file into place after every this many kept episodes (1:
+            each; None: only at :meth:`close`).
         record_observations: False writes a compact file (actions, rewards, states; no
             observations), re-rendered on load by :mod:`~stagegym.demos.replay`.
 
@@ -70,7 +82,7 @@ class RecordDemos(gym.Wrapper):
         source: str = "unknown",
         env_kwargs: dict[str, Any] | None = None,
         mode: str = "a",
-        commit_every: int | None = None,
+        commit_every: int | None = 1,
         record_observations: bool = True,
     ) -> None:
         super().__init__(env)
@@ -197,14 +209,16 @@ class RecordDemos(gym.Wrapper):
         self.episodes_kept += 1
         self._since_commit += 1
         if self.commit_every and self._since_commit >= self.commit_every:
-            self._writer.commit()
-            self._writer = self._open_writer(mode="a")
+            writer, self._writer = self._writer, None
+            writer.commit()
             self._since_commit = 0
+            # the next writer starts from a copy of the committed file (see the cost above)
+            self._writer = self._open_writer(mode="a")
 
     def __del__(self) -> None:
         # An unclosed recorder (e.g. after an exception) must not leave its temporary file.
         writer = getattr(self, "_writer", None)
-        if writer is not None and not writer.closed:
+        if writer is not None and not writer.closed and getattr(self, "_since_commit", 0):
             import warnings
 
             warnings.warn(
@@ -213,6 +227,7 @@ class RecordDemos(gym.Wrapper):
                 RuntimeWarning,
                 stacklevel=1,
             )
+        if writer is not None and not writer.closed:
             writer.abort()
 
 

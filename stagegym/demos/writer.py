@@ -6,8 +6,10 @@ generation) goes through this class, so the layout is defined in one place.
 
 from __future__ import annotations
 
+import glob
 import json
 import os
+import warnings
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
@@ -22,18 +24,25 @@ from stagegym.demos.format import (
     FORMAT_VERSION,
     IMAGE_COMPRESSION,
     AtomicH5,
+    DemoError,
+    DemoFormatError,
     DemoMismatchError,
     check_seed,
     is_image_key,
     open_demo_file,
+    replace_private,
     space_to_json,
 )
 
-__all__ = ["DemoWriter", "env_kwargs_to_json"]
+__all__ = ["DemoWriter", "env_kwargs_to_json", "recover_partials"]
 
 # An episode is written under this prefix and renamed to demo_<i> only when complete, so a
 # failure part-way leaves no half episode that readers would take for a broken file.
 _INCOMPLETE_PREFIX = "incomplete_"
+
+# Root attribute of a temporary file (removed at commit): what the target was when the file
+# was started, so that a leftover one can be recovered without losing newer episodes.
+_PARTIAL_ATTR = "stagegym_partial_of"
 
 # Arrays smaller than this are stored contiguous and uncompressed: a chunked, compressed
 # dataset costs a few kB of B-tree and filter metadata, more than a short episode's rewards.
@@ -109,7 +118,9 @@ class DemoWriter:
             "source": source,
             "compact": not store_observations,
         }
-        appending = mode == "a" and self.path.exists()
+        recover_partials(self.path)
+        target = _identity(self.path)
+        appending = mode == "a" and target is not None
         if appending:
             self._check_compatible(header)
         self._h5 = AtomicH5(self.path, keep_existing=appending)
@@ -127,6 +138,8 @@ class DemoWriter:
             f.attrs[key] = value
         self._data = f["data"]
         self._next = 1 + max((int(k.split("_")[1]) for k in self._data), default=-1)
+        f.attrs[_PARTIAL_ATTR] = json.dumps({"target": target, "episodes": len(self._data)})
+        f.flush()
         self._obs_space = observation_space
         self.store_observations = bool(store_observations)
 
@@ -249,6 +262,9 @@ class DemoWriter:
 
     def commit(self) -> Path:
         """Finish the file and move it into place; the writer cannot be used afterwards."""
+        for name in [k for k in self._data if k.startswith(_INCOMPLETE_PREFIX)]:
+            del self._data[name]  # only left when a failed episode's clean-up failed too
+        del self._h5.file.attrs[_PARTIAL_ATTR]
         self._h5.file.flush()
         return self._h5.commit()
 
@@ -268,6 +284,198 @@ class DemoWriter:
             self.commit()
         else:
             self.abort()
+
+
+def recover_partials(path: str | os.PathLike[str]) -> list[str]:
+    """Deal with the temporary files that killed writers of ``path`` left behind; returns
+    what was done, one line per file, each also issued as a ``RuntimeWarning``.
+
+    A writer works on ``.<name>.<pid>.<random>.partial`` beside ``path`` (see
+    :class:`~stagegym.demos.format.AtomicH5`) and flushes it after every finished episode. A
+    leftover one whose process is gone is: recovered (moved over ``path``) when it opens, its
+    episodes read, it holds finished episodes that ``path`` lacks and ``path`` is unchanged
+    since the writer started; kept as ``<stem>.recovered<suffix>`` beside ``path`` when
+    ``path`` changed since (another writer committed: merging could lose its episodes);
+    otherwise removed (unreadable, or nothing that ``path`` lacks). An episode the process
+    was writing when it died is dropped. :class:`DemoWriter` calls this on open, so a new
+    recording of ``path`` picks the episodes up.
+
+    Example:
+        >>> import os, tempfile
+        >>> folder = tempfile.mkdtemp()
+        >>> dead = os.path.join(folder, ".d.hdf5.999999999.x.partial")  # no such process
+        >>> open(dead, "wb").close()
+        >>> import warnings
+        >>> with warnings.catch_warnings():
+        ...     warnings.simplefilter("ignore")
+        ...     [line.split(": ")[1] for line in recover_partials(os.path.join(folder, "d.hdf5"))]
+        ['removed .d.hdf5.999999999.x.partial']
+        >>> os.listdir(folder)
+        []
+    """
+    path = Path(path)
+    leftovers = [
+        tmp
+        for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.partial")
+        if not _writer_alive(tmp, path)
+    ]
+    done = []
+    for tmp in sorted(leftovers, key=lambda p: p.stat().st_mtime_ns):
+        what = "the temporary file of an interrupted write"
+        try:
+            line = _recover(tmp, path, what)
+        except (DemoError, OSError, KeyError, ValueError, TypeError) as exc:
+            tmp.unlink(missing_ok=True)
+            line = f"{path}: removed {tmp.name}: {what} could not be opened or read ({exc})"
+        warnings.warn(line, RuntimeWarning, stacklevel=2)
+        done.append(line)
+    return done
+
+
+def _writer_alive(tmp: Path, path: Path) -> bool:
+    pid = tmp.name[len(path.name) + 2 :].split(".", 1)[0]
+    if not pid.isdigit() or int(pid) <= 0:
+        return False  # named before names held the writer's pid: an old leftover
+    if int(pid) == os.getpid():
+        return True  # maybe another writer of this process, still open
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's live process
+    return True
+
+
+def _identity(path: Path) -> list[int] | None:
+    """What tells one version of ``path`` from the next (each commit makes a new inode)."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return None
+    return [st.st_ino, st.st_size, st.st_mtime_ns]
+
+
+def _recover(tmp: Path, path: Path, what: str) -> str:
+    import h5py
+
+    from stagegym.demos.dataset import DemoDataset
+
+    if tmp.stat().st_size == 0:
+        raise DemoFormatError("it is empty")
+    _clear_write_flag(tmp)
+    with h5py.File(tmp, "r+") as f:
+        if _PARTIAL_ATTR not in f.attrs:
+            raise DemoFormatError(f"no {_PARTIAL_ATTR!r} attribute: not a demo writer's file")
+        base = json.loads(f.attrs[_PARTIAL_ATTR])
+        data = f["data"]
+        for name in [k for k in data if k.startswith(_INCOMPLETE_PREFIX)]:
+            del data[name]  # the episode being written when the process died
+        new = len(data) - int(base["episodes"])
+        del f.attrs[_PARTIAL_ATTR]
+    if new <= 0:
+        tmp.unlink()
+        return f"{path}: removed {tmp.name}: {what} held no episodes that the file lacks"
+    with DemoDataset(tmp) as ds:  # a DemoFormatError here removes the file
+        for index in range(len(ds) - new, len(ds)):
+            ds[index]
+    if base["target"] != _identity(path):
+        keep = path.with_name(f"{path.stem}.recovered{path.suffix}")
+        count = 1
+        while keep.exists():
+            count += 1
+            keep = path.with_name(f"{path.stem}.recovered-{count}{path.suffix}")
+        replace_private(tmp, keep)
+        return (
+            f"{path}: kept {tmp.name}, {what} with {new} finished episode(s) that the file "
+            f"lacks, as {keep.name}: the file changed since that write began, so the two "
+            "cannot be merged safely"
+        )
+    replace_private(tmp, path)
+    return f"{path}: recovered {new} episode(s) from {tmp.name}, {what}"
+
+
+def _clear_write_flag(path: Path) -> None:
+    """Clear the "open for writing" flag that a killed writer leaves in the superblock (what
+    ``h5clear -s`` does): HDF5 refuses to open such a file at all.
+
+    Only superblock versions 2 and 3 (``libver`` 1.10 and later, what :data:`LIBVER` writes)
+    have the flag; they end in a Jenkins lookup3 checksum, recomputed here. The stored checksum
+    is verified first, so a file this does not understand is left as it is.
+    """
+    with open(path, "r+b") as fh:
+        head = fh.read(12)
+        if head[:8] != b"\x89HDF\r\n\x1a\n" or head[8] not in (2, 3) or head[11] == 0:
+            return
+        size = 12 + 4 * head[9]  # flags, then 4 addresses of `size of offsets` bytes
+        fh.seek(0)
+        block = bytearray(fh.read(size + 4))
+        if len(block) < size + 4:
+            return
+        stored = int.from_bytes(block[size:], "little")
+        if _lookup3(bytes(block[:size])) != stored:
+            return
+        block[11] = 0
+        block[size:] = _lookup3(bytes(block[:size])).to_bytes(4, "little")
+        fh.seek(0)
+        fh.write(block)
+
+
+def _lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 ``hashlittle``, HDF5's metadata checksum."""
+    mask = 0xFFFFFFFF
+
+    def rot(x: int, k: int) -> int:
+        return ((x << k) | (x >> (32 - k))) & mask
+
+    a = b = c = (0xDEADBEEF + len(data) + initval) & mask
+    rest = len(data)
+    pos = 0
+    while rest > 12:
+        a = (a + int.from_bytes(data[pos : pos + 4], "little")) & mask
+        b = (b + int.from_bytes(data[pos + 4 : pos + 8], "little")) & mask
+        c = (c + int.from_bytes(data[pos + 8 : pos + 12], "little")) & mask
+        a = (a - c) & mask
+        a ^= rot(c, 4)
+        c = (c + b) & mask
+        b = (b - a) & mask
+        b ^= rot(a, 6)
+        a = (a + c) & mask
+        c = (c - b) & mask
+        c ^= rot(b, 8)
+        b = (b + a) & mask
+        a = (a - c) & mask
+        a ^= rot(c, 16)
+        c = (c + b) & mask
+        b = (b - a) & mask
+        b ^= rot(a, 19)
+        a = (a + c) & mask
+        c = (c - b) & mask
+        c ^= rot(b, 4)
+        b = (b + a) & mask
+        rest -= 12
+        pos += 12
+    if rest == 0:
+        return c
+    tail = data[pos:] + bytes(12 - rest)  # missing bytes add nothing
+    a = (a + int.from_bytes(tail[0:4], "little")) & mask
+    b = (b + int.from_bytes(tail[4:8], "little")) & mask
+    c = (c + int.from_bytes(tail[8:12], "little")) & mask
+    c ^= b
+    c = (c - rot(b, 14)) & mask
+    a ^= c
+    a = (a - rot(c, 11)) & mask
+    b ^= a
+    b = (b - rot(a, 25)) & mask
+    c ^= b
+    c = (c - rot(b, 16)) & mask
+    a ^= c
+    a = (a - rot(c, 4)) & mask
+    b ^= a
+    b = (b - rot(a, 14)) & mask
+    c ^= b
+    c = (c - rot(b, 24)) & mask
+    return c
 
 
 def _write(group: Any, name: str, data: np.ndarray, *, image: bool = False) -> None:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -103,13 +106,31 @@ def test_seed_drawn_when_reset_without_seed(tmp_path):
     assert load(path).seeds == [seed]
 
 
-def test_interrupted_recording_leaves_previous_file_intact(tmp_path):
+def _play(env, seed):
+    env.reset(seed=seed)
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        done = terminated or truncated
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen(["true"])
+    proc.wait()  # reaped: no process has this id any more
+    return proc.pid
+
+
+def _partials(path):
+    return sorted(path.parent.glob(f".{path.name}.*.partial"))
+
+
+def test_interrupted_batched_recording_is_recovered(tmp_path):
     path = record(tmp_path / "i.hdf5", [0, 1])
     script = textwrap.dedent(
         f"""
         import os, signal, gymnasium as gym, stagegym
         from stagegym.demos import RecordDemos
-        env = RecordDemos(gym.make("{TOY}"), {str(path)!r})
+        env = RecordDemos(gym.make("{TOY}"), {str(path)!r}, commit_every=None)
         for seed in (2, 3):
             env.reset(seed=seed)
             done = False
@@ -122,16 +143,71 @@ def test_interrupted_recording_leaves_previous_file_intact(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], check=False)
     assert proc.returncode == -9
     ds = load(path)
-    assert ds.seeds == [0, 1]
-    ds[1]  # every dataset still readable
+    assert ds.seeds == [0, 1]  # the previous version stays intact...
+    ds[1]
+    (leftover,) = _partials(path)
+    # ...and the next writer of the file recovers the finished episodes the dead one held
+    with pytest.warns(
+        RuntimeWarning, match=rf"i\.hdf5: recovered 2 episode\(s\) .*{leftover.name}"
+    ):
+        env = RecordDemos(gym.make(TOY), path)
+    env.close()
+    ds = load(path)
+    assert ds.seeds == [0, 1, 2, 3] and _partials(path) == []
+    for episode in ds:
+        assert episode.num_samples == 100
 
 
-def _play(env, seed):
-    env.reset(seed=seed)
-    done = False
-    while not done:
-        *_, terminated, truncated, _ = env.step(env.action_space.sample())
-        done = terminated or truncated
+def test_sigkill_loses_no_finished_episode(tmp_path):
+    path = tmp_path / "k.hdf5"
+    script = textwrap.dedent(
+        f"""
+        import gymnasium as gym, stagegym
+        from stagegym.demos import RecordDemos
+        env = RecordDemos(gym.make("{TOY}"), {str(path)!r})  # default commit_every
+        for seed in range(1000):
+            env.reset(seed=seed)
+            done = False
+            while not done:
+                *_, te, tr, _ = env.step(env.action_space.sample())
+                done = te or tr
+            print("finished", seed + 1, flush=True)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            if line.split() == ["finished", "3"]:
+                break
+        proc.send_signal(signal.SIGKILL)  # mid-episode or mid-write: wherever it is
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -9
+    ds = load(path)
+    assert len(ds) >= 3 and ds.seeds == list(range(len(ds)))
+    for episode in ds:
+        assert episode.num_samples == 100
+    # a leftover partial file is recovered or removed (with a warning naming it) on next open
+    leftovers = _partials(path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        RecordDemos(gym.make(TOY), path).close()
+    for leftover in leftovers:
+        assert any(leftover.name in str(w.message) for w in caught), caught
+    assert _partials(path) == [] and load(path).seeds == ds.seeds
+
+
+def test_unreadable_leftover_partial_is_removed_with_a_warning(tmp_path):
+    path = record(tmp_path / "u.hdf5", [0])
+    junk = tmp_path / f".u.hdf5.{_dead_pid()}.abcd1234.partial"
+    junk.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)  # killed right after it began
+    live = tmp_path / f".u.hdf5.{os.getpid()}.efgh5678.partial"  # a live writer's: kept
+    live.write_bytes(b"")
+    with pytest.warns(RuntimeWarning, match=rf"removed {junk.name}: .*could not be opened"):
+        RecordDemos(gym.make(TOY), path).close()
+    assert not junk.exists() and live.exists()
+    assert load(path).seeds == [0]
 
 
 @pytest.mark.parametrize("seed", [2**64, 2**63, -1, 1.5])
