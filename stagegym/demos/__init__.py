@@ -21,6 +21,7 @@ from stagegym.demos.format import (
     DemoFormatError,
     DemoMismatchError,
     DemoNotFoundError,
+    DemoReplayError,
 )
 from stagegym.demos.recorder import RecordDemos
 from stagegym.demos.replay import ReplayResult, cached_render, render_file, replay_episode
@@ -33,6 +34,7 @@ __all__ = [
     "DemoFormatError",
     "DemoMismatchError",
     "DemoNotFoundError",
+    "DemoReplayError",
     "DemoWriter",
     "Episode",
     "RecordDemos",

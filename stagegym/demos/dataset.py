@@ -161,6 +161,7 @@ class DemoDataset:
             raise DemoFormatError(f"{self.path}: unreadable file attributes ({exc})") from exc
         self._names = self._episode_names(f)
         self._meta = [self._episode_meta(f, name) for name in self._names]
+        self._check_state_widths(f)
         self._lowdim: list[dict[str, np.ndarray]] | None = None
         self._images: list[dict[str, np.ndarray]] | None = None
         if in_memory:
@@ -213,13 +214,25 @@ class DemoDataset:
 
     def _read(self, name: str, sel: Any = ()) -> np.ndarray:
         try:
-            return np.asarray(self._open()["data"][name][sel])
+            values = np.asarray(self._open()["data"][name][sel])
         except KeyError as exc:
             raise DemoFormatError(f"{self.path}: missing dataset data/{name}") from exc
         except OSError as exc:  # h5py raises OSError for unreadable (corrupt) chunks
             raise DemoFormatError(
                 f"{self.path}: data/{name} cannot be read, the file is corrupt ({exc})"
             ) from exc
+        # Every read of float data is checked: NaN or inf in actions, rewards or states would
+        # otherwise travel silently into training batches. The cost is one pass over data
+        # just read from the file; images (uint8) need none.
+        if values.dtype.kind == "f":
+            bad = ~np.isfinite(values)
+            if bad.any():
+                first = np.unravel_index(int(np.argmax(bad)), bad.shape)
+                raise DemoFormatError(
+                    f"{self.path}: data/{name} has {int(bad.sum())} non-finite value(s) "
+                    f"(NaN or inf), first at row {int(first[0]) if first else 0}"
+                )
+        return values
 
     def _episode_names(self, f: Any) -> list[str]:
         names = []
@@ -261,8 +274,65 @@ class DemoDataset:
                 for k, n in wrong.items()
             )
             raise DemoFormatError(f"{where}: num_samples is {t} but {detail}")
+        self._check_layout(where, group, t)
         attrs = {k: _plain(v) for k, v in group.attrs.items()}
         return {"name": name, "num_samples": t, "has_states": "states" in group, **attrs}
+
+    def _check_layout(self, where: str, group: Any, t: int) -> None:
+        """Shapes and dtypes of one episode against the header, from HDF5 metadata only (no
+        data read): a file of an odd episode fails here, not as a numpy error in a batch."""
+        action = "the header's action space"
+        # key -> (shape, whose, dtype wanted: exact, or a kind "f" float / "b" bool-like)
+        expected: dict[str, tuple[tuple[int, ...], str, str]] = {
+            "actions": ((t, *self.action_space.shape), action, "float32"),
+            "rewards": ((t,), "the format", "f"),
+            "terminations": ((t,), "the format", "b"),
+            "truncations": ((t,), "the format", "b"),
+        }
+        if not self.compact:
+            for key, space in self.observation_space.spaces.items():
+                expected[f"obs/{key}"] = (
+                    (t + 1, *space.shape),
+                    "the header's observation space",
+                    np.dtype(space.dtype).name,
+                )
+        for key, (shape, whose, want) in expected.items():
+            dataset = group[key]
+            if dataset.shape != shape:
+                raise DemoFormatError(
+                    f"{where}/{key} has shape {dataset.shape}, {whose} needs {shape}"
+                )
+            dtype = dataset.dtype
+            if want == "f":
+                ok, want = dtype.kind == "f", "a float dtype"
+            elif want == "b":
+                ok, want = dtype.kind in "biu", "bool"  # readers cast 0/1 integers too
+            else:
+                ok = dtype == np.dtype(want)
+            if not ok:
+                says = "says" if whose.startswith("the header") else "needs"
+                raise DemoFormatError(f"{where}/{key} has dtype {dtype}, {whose} {says} {want}")
+        if "states" in group:
+            states = group["states"]
+            if states.ndim != 2 or states.dtype.kind != "f":
+                raise DemoFormatError(
+                    f"{where}/states has shape {states.shape} and dtype {states.dtype}, the "
+                    "format needs (T+1, D) float"
+                )
+
+    def _check_state_widths(self, f: Any) -> None:
+        # one simulator, one state size: an episode unlike the first cannot be replayed
+        widths = [
+            (m["name"], f["data"][m["name"]]["states"].shape[1])
+            for m in self._meta
+            if m["has_states"]
+        ]
+        for name, width in widths[1:]:
+            if width != widths[0][1]:
+                raise DemoFormatError(
+                    f"{self.path}: data/{name}/states has {width} columns, "
+                    f"data/{widths[0][0]}/states {widths[0][1]}"
+                )
 
     # ------------------------------------------------------------------ summary properties
     def __len__(self) -> int:
@@ -339,7 +409,7 @@ class DemoDataset:
         index %= len(self)
         meta = self._meta[index]
         name = meta["name"]
-        obs = {} if self.compact else {k: self._obs(index, k) for k in self.obs_keys}
+        obs = {} if self.compact else {k: self._episode_obs(index, k) for k in self.obs_keys}
         extra = {
             k: v
             for k, v in meta.items()
@@ -363,6 +433,12 @@ class DemoDataset:
         for i in range(len(self)):
             yield self[i]
 
+    def _episode_obs(self, index: int, key: str) -> np.ndarray:
+        if is_image_key(key) or self._lowdim is not None:
+            return self._obs(index, key)
+        # read this episode alone: the all-episodes cache would fail on another's bad data
+        return self._read(f"{self._meta[index]['name']}/obs/{key}")
+
     def _obs(self, index: int, key: str, sel: Any = ()) -> np.ndarray:
         if is_image_key(key) and self._images is not None:
             return self._images[index][key][sel]
@@ -380,11 +456,14 @@ class DemoDataset:
         if self._lowdim is None:
             stored = [] if self.compact else self.obs_keys
             keys = [f"obs/{k}" for k in stored if not is_image_key(k)]
-            self._lowdim = []
+            # built aside: an error in one episode must not leave a half list behind that the
+            # next call would index
+            lowdim = []
             for m in self._meta:
                 arrays = {k: self._read(f"{m['name']}/{k}") for k in (*keys, "actions", "rewards")}
                 arrays["stage_labels"] = stage_labels(arrays["rewards"])
-                self._lowdim.append(arrays)
+                lowdim.append(arrays)
+            self._lowdim = lowdim
         return self._lowdim
 
     # ------------------------------------------------------------------ training slices
@@ -492,10 +571,24 @@ class DemoDataset:
         return out
 
     # ------------------------------------------------------------------ validation
-    def validate(self, env: Any) -> None:
+    def validate(self, env: Any = None) -> None:
         """Check that this file fits ``env``: id, stage count, observation keys, image sizes,
-        dtypes and shapes, action space. Raises :class:`DemoMismatchError` naming the file and
-        every mismatch."""
+        dtypes and shapes, action space; raises :class:`DemoMismatchError` naming the file and
+        every mismatch. Then (with or without ``env``) check every episode's data against the
+        header: shapes and dtypes (already at load) and that actions, rewards, states and
+        low-dimensional observations are finite; raises :class:`DemoFormatError` naming the
+        file, the episode and the key. Images are not read."""
+        if env is not None:
+            self._validate_env(env)
+        for meta in self._meta:
+            name = meta["name"]
+            stored = [] if self.compact else self.obs_keys
+            keys = [f"obs/{k}" for k in stored if not is_image_key(k)]
+            keys += ["actions", "rewards", *(["states"] if meta["has_states"] else [])]
+            for key in keys:
+                self._read(f"{name}/{key}")
+
+    def _validate_env(self, env: Any) -> None:
         base = env.unwrapped
         env_id = env.spec.id if getattr(env, "spec", None) is not None else None
         env_id = env_id or getattr(getattr(base, "task", None), "id", None)

@@ -43,6 +43,7 @@ __all__ = [
     "DemoFormatError",
     "DemoMismatchError",
     "DemoNotFoundError",
+    "DemoReplayError",
     "check_seed",
     "is_image_key",
     "open_demo_file",
@@ -95,6 +96,11 @@ class DemoFormatError(DemoError, ValueError):
 
 class DemoMismatchError(DemoError, ValueError):
     """A demo file that does not fit an env (id, spaces, image size, stage count)."""
+
+
+class DemoReplayError(DemoError, RuntimeError):
+    """Replaying (re-rendering) an episode failed in the env; the message names the file,
+    the episode and its seed, and the original error is the ``__cause__``."""
 
 
 def is_image_key(key: str) -> bool:

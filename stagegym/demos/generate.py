@@ -204,7 +204,7 @@ def verify_replay(
     from tqdm.auto import tqdm
 
     from stagegym.demos.dataset import DemoDataset
-    from stagegym.demos.replay import replay_episode
+    from stagegym.demos.replay import replay_in_file
 
     with DemoDataset(path) as ds:
         env = ds.make_env()
@@ -212,7 +212,7 @@ def verify_replay(
         try:
             ds.validate(env)
             good = sum(
-                replay_episode(env, ds[i], mode="actions").rewards_match
+                replay_in_file(env, ds[i], path, mode="actions").rewards_match
                 for i in tqdm(range(count), desc=f"replay {Path(path).name}", disable=not progress)
             )
         finally:

@@ -30,7 +30,7 @@ import numpy as np
 
 from stagegym.demos.dataset import DemoDataset
 from stagegym.demos.episode import Episode
-from stagegym.demos.format import FORMAT_VERSION, DemoFormatError
+from stagegym.demos.format import FORMAT_VERSION, DemoError, DemoFormatError, DemoReplayError
 from stagegym.demos.manifest import sha256_of
 from stagegym.demos.writer import DemoWriter
 
@@ -40,6 +40,7 @@ __all__ = [
     "cached_render",
     "render_file",
     "replay_episode",
+    "replay_in_file",
     "replay_kwargs",
 ]
 
@@ -201,7 +202,7 @@ def render_file(
         for episode in tqdm(
             src, total=len(src), desc=f"render {Path(source).name}", disable=not progress
         ):
-            result = replay_episode(env, episode)
+            result = replay_in_file(env, episode, source)
             if not result.rewards_match:
                 bad.append(f"demo_{episode.index} ({result.reward_mismatches} steps)")
             # provenance: how faithfully this episode was re-rendered
@@ -225,6 +226,19 @@ def render_file(
             stacklevel=2,
         )
     return path
+
+
+def replay_in_file(env: Any, episode: Episode, source: Any, mode: str = "auto") -> ReplayResult:
+    """:func:`replay_episode` of an episode of the file ``source``, with errors that name the
+    file and the episode: a :class:`~stagegym.demos.format.DemoError` keeps its class, any
+    other error of the env becomes a :class:`~stagegym.demos.format.DemoReplayError`."""
+    where = f"{source}: data/demo_{episode.index} (seed {episode.seed}): replay failed"
+    try:
+        return replay_episode(env, episode, mode=mode)
+    except DemoError as exc:
+        raise type(exc)(f"{where}: {exc}") from exc
+    except Exception as exc:  # the env's own error (bad action, simulator failure)
+        raise DemoReplayError(f"{where}: {type(exc).__name__}: {exc}") from exc
 
 
 def cache_dir() -> Path:

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from stagegym.demos import DemoMismatchError, DemoNotFoundError, load
+from stagegym.demos import DemoFormatError, DemoMismatchError, DemoNotFoundError, load
 
 from .helpers import TOY
 
@@ -145,3 +145,48 @@ def test_compact_needs_states(tmp_path):
         RecordDemos(
             gym.make(TOY), tmp_path / "x.hdf5", record_observations=False, record_states=False
         )
+
+
+def _with_nan(src, tmp_path, name="data/demo_1/actions"):
+    import h5py
+
+    path = tmp_path / "nan.hdf5"
+    path.write_bytes(src.read_bytes())
+    with h5py.File(path, "a") as f:
+        values = f[name][()]
+        values[3] = np.nan
+        del f[name]
+        f[name] = values
+    return path
+
+
+def test_nan_actions_never_reach_a_batch(toy_file, tmp_path):
+    path = _with_nan(toy_file, tmp_path)
+    ds = load(path, seed=0)  # load reads no data: it cannot see NaN
+    where = r"nan\.hdf5: data/demo_1/actions has 3 non-finite value\(s\) \(NaN or inf\), first"
+    with pytest.raises(DemoFormatError, match=where):
+        ds.validate(gym.make(TOY))
+    with pytest.raises(DemoFormatError, match=where):
+        ds.sample(4, horizon=3)
+    with pytest.raises(DemoFormatError, match=where):
+        ds[1]
+    ds[0]  # the other episodes stay readable
+
+
+def test_validate_without_env_checks_the_data(toy_file, tmp_path):
+    load(toy_file).validate()
+    with pytest.raises(DemoFormatError, match=r"data/demo_1/states has \d+ non-finite"):
+        load(_with_nan(toy_file, tmp_path, "data/demo_1/states")).validate()
+
+
+def test_states_of_one_episode_unlike_the_others(toy_file, tmp_path):
+    import h5py
+
+    path = tmp_path / "odd.hdf5"
+    path.write_bytes(toy_file.read_bytes())
+    with h5py.File(path, "a") as f:
+        states = f["data/demo_2/states"][()]
+        del f["data/demo_2/states"]
+        f["data/demo_2/states"] = states[:, :-1]
+    with pytest.raises(DemoFormatError, match=r"odd\.hdf5: data/demo_2/states has \d+ columns"):
+        load(path)

@@ -87,3 +87,42 @@ def test_load_task_id_renders_compact_demos_for_the_default_env():
     assert ds.has_images and ds.path.is_relative_to(cache_dir())
     ds.validate(gym.make(TOY))
     assert len(ds) >= 10 and ds.successes.all()
+
+
+def test_render_errors_name_the_file_and_episode(toy_compact, tmp_path):
+    import h5py
+
+    from stagegym.demos import DemoFormatError
+
+    # every episode's states one value short: consistent within the file, so load accepts it,
+    # but the env's states have one more value; the error surfaces while rendering
+    path = tmp_path / "short-states.hdf5"
+    path.write_bytes(toy_compact.read_bytes())
+    with h5py.File(path, "a") as f:
+        for name in f["data"]:
+            states = f[f"data/{name}/states"][()]
+            del f[f"data/{name}/states"]
+            f[f"data/{name}/states"] = states[:, :-1]
+    with pytest.raises(
+        DemoFormatError,
+        match=r"short-states\.hdf5: data/demo_0 \(seed 5\): replay failed: recorded state has",
+    ):
+        load(path)
+
+
+def test_an_env_error_while_rendering_names_the_file_and_episode(
+    toy_compact, tmp_path, monkeypatch
+):
+    from stagegym.demos import DemoReplayError, replay
+
+    def crash(env, episode, **kwargs):
+        raise RuntimeError("simulator crashed")
+
+    monkeypatch.setattr(replay, "replay_episode", crash)
+    with pytest.raises(
+        DemoReplayError,
+        match=r"compact\.hdf5: data/demo_0 \(seed 5\): replay failed: RuntimeError: simulator",
+    ) as caught:
+        render_file(toy_compact, tmp_path / "out.hdf5", progress=False)
+    assert isinstance(caught.value.__cause__, RuntimeError)
+    assert not (tmp_path / "out.hdf5").exists()
