@@ -252,8 +252,8 @@ def _check_header(path: Path, f: Any) -> None:
     raw = attrs.get("format_version", -1)
     if isinstance(raw, bool | np.bool_) or not isinstance(raw, int | np.integer):
         raise DemoFormatError(
-            f"{path}: invalid format_version {_plain_attr(raw)!r}, expected an integer "
-            f"1 .. {FORMAT_VERSION}"
+            f"{path}: invalid format_version {_plain_attr(raw)!r}, expected an integer (this "
+            f"StageGym reads versions 1 to {FORMAT_VERSION})"
         )
     version = int(raw)
     if version > FORMAT_VERSION:
