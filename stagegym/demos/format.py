@@ -36,13 +36,18 @@ __all__ = [
     "LIBVER",
     "REQUIRED_EPISODE_ATTRS",
     "REQUIRED_FILE_ATTRS",
+    "SEED_MAX",
+    "UNKNOWN_SEED",
     "AtomicH5",
     "DemoError",
     "DemoFormatError",
     "DemoMismatchError",
     "DemoNotFoundError",
+    "DemoReplayError",
+    "check_seed",
     "is_image_key",
     "open_demo_file",
+    "replace_private",
     "space_from_json",
     "space_to_json",
 ]
@@ -69,6 +74,11 @@ REQUIRED_FILE_ATTRS = (
     "created",
 )
 REQUIRED_EPISODE_ATTRS = ("seed", "num_samples", "success", "max_stage")
+#: the largest storable episode seed: the ``seed`` attribute is an HDF5 int64 (a larger Python
+#: int would become an object array, which HDF5 cannot store)
+SEED_MAX = 2**63 - 1
+#: the ``seed`` attribute of an episode whose seed is unknown
+UNKNOWN_SEED = -1
 
 
 class DemoError(Exception):
@@ -88,9 +98,43 @@ class DemoMismatchError(DemoError, ValueError):
     """A demo file that does not fit an env (id, spaces, image size, stage count)."""
 
 
+class DemoReplayError(DemoError, RuntimeError):
+    """Replaying (re-rendering) an episode failed in the env; the message names the file,
+    the episode and its seed, and the original error is the ``__cause__``."""
+
+
 def is_image_key(key: str) -> bool:
     """Whether an observation key holds camera images (``rgb_<camera>``)."""
     return key.startswith("rgb_")
+
+
+def check_seed(seed: Any, where: str, *, allow_unknown: bool = False) -> int:
+    """``seed`` as an int if a demo file can store it, else a ``ValueError`` naming ``where``,
+    the seed and the allowed range (``0 .. SEED_MAX``; also ``UNKNOWN_SEED`` when
+    ``allow_unknown``).
+
+    Example:
+        >>> check_seed(7, "reset")
+        7
+        >>> check_seed(2**64, "reset")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: reset: seed 18446744073709551616 cannot be stored in a demo file: ...
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(
+            f"{where}: seed {seed!r} cannot be stored in a demo file: seeds must be integers "
+            f"in 0 .. 2**63 - 1 ({SEED_MAX}), not {type(seed).__name__}"
+        )
+    value = int(seed)
+    if allow_unknown and value == UNKNOWN_SEED:
+        return value
+    if not 0 <= value <= SEED_MAX:
+        raise ValueError(
+            f"{where}: seed {value} cannot be stored in a demo file: seeds must be integers "
+            f"in 0 .. 2**63 - 1 ({SEED_MAX}), the range of the int64 'seed' attribute"
+        )
+    return value
 
 
 # ----------------------------------------------------------------------------- spaces as JSON
@@ -158,6 +202,9 @@ def open_demo_file(path: str | os.PathLike[str]) -> Any:
     """
     import h5py
 
+    if not str(path).strip():
+        # Path("") is "." (the working directory): say what was actually passed
+        raise DemoNotFoundError(f"{str(path)!r}: empty path, expected a demo file (.hdf5)")
     path = Path(path)
     if not path.exists():
         raise DemoNotFoundError(f"{path}: no such demo file")
@@ -202,7 +249,13 @@ def _check_header(path: Path, f: Any) -> None:
             f"{path}: not a StageGym demo file (attribute 'format' is "
             f"{attrs.get('format')!r}, expected {FORMAT_NAME!r}).{hint}"
         )
-    version = int(attrs.get("format_version", -1))
+    raw = attrs.get("format_version", -1)
+    if isinstance(raw, bool | np.bool_) or not isinstance(raw, int | np.integer):
+        raise DemoFormatError(
+            f"{path}: invalid format_version {_plain_attr(raw)!r}, expected an integer (this "
+            f"StageGym reads versions 1 to {FORMAT_VERSION})"
+        )
+    version = int(raw)
     if version > FORMAT_VERSION:
         raise DemoFormatError(
             f"{path}: format_version {version} is newer than this StageGym reads "
@@ -217,7 +270,24 @@ def _check_header(path: Path, f: Any) -> None:
         raise DemoFormatError(f"{path}: missing group 'data'")
 
 
+def _plain_attr(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode(errors="replace")
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
 # ----------------------------------------------------------------------------- writing
+def replace_private(tmp: Path, path: Path) -> None:
+    """``os.replace(tmp, path)`` after giving ``tmp`` the mode a plain ``open()`` would
+    (``mkstemp`` creates files private, 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
 class AtomicH5:
     """An ``h5py.File`` that is written to a temporary file beside ``path`` and only replaces
     ``path`` on :meth:`commit`.
@@ -240,8 +310,10 @@ class AtomicH5:
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        # The writer's pid in the name tells a later writer whether a leftover temporary file
+        # belongs to a live process (leave it) or to one that was killed (recover or remove it).
         fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent
+            prefix=f".{self.path.name}.{os.getpid()}.", suffix=".partial", dir=self.path.parent
         )
         os.close(fd)
         self.tmp_path = Path(tmp)
@@ -257,11 +329,7 @@ class AtomicH5:
         if self.closed:
             raise RuntimeError(f"{self.path}: already committed or aborted")
         self.file.close()
-        # mkstemp creates the file private (0600); give it the mode a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self.tmp_path, 0o666 & ~umask)
-        os.replace(self.tmp_path, self.path)
+        replace_private(self.tmp_path, self.path)
         self.closed = True
         return self.path
 
