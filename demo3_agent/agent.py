@@ -285,7 +285,7 @@ class Demo3Agent:
                 # the discriminators' loss trains the encoder on the reached states too
                 z_all = m.encode(obs)
                 z0, next_z = z_all[0], z_all[1:].detach()
-                disc_z = z_all[1:].float()
+                disc_z = z_all[1:].float() if cfg.disc_encoder_grad else next_z.float()
             else:
                 z0 = m.encode({k: v[0] for k, v in obs.items()})
                 with torch.no_grad():
@@ -298,8 +298,8 @@ class Demo3Agent:
                 assert disc_batch is not None
                 disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
                             for k in self.obs_keys}  # fmt: skip
-                with self._autocast():
-                    disc_z = m.encode(disc_obs).float()  # trains the encoder too
+                with self._autocast(), torch.set_grad_enabled(bool(cfg.disc_encoder_grad)):
+                    disc_z = m.encode(disc_obs).float()
                 disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
                 disc_label = torch.as_tensor(disc_batch["label"], device=self.device)
             disc_loss = m.discriminators.loss(disc_z, disc_stage, disc_label)

@@ -40,20 +40,21 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #: and TD-MPC2's own planner (the ``mppi_*`` remedies are for demo-derived data).
 SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 1.0,
-                 "disc_gate": 500, "disc_balanced": True, "bc_loss": "nll",
-                 "mppi_prior_init": True, "bc_noise": 0.3, "mppi_eval_mean": True,
+                 "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": True,
+                 "bc_loss": "nll", "mppi_prior_init": True, "bc_noise": 0.3, "mppi_eval_mean": True,
                  "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "pi_bc_coef": 0.0,
-              "disc_gate": 0, "disc_balanced": False, "bc_loss": "nll",
-              "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
+              "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
+              "bc_loss": "nll", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
     "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 0.0,
-               "disc_gate": 0, "disc_balanced": True, "bc_loss": "mse",
-               "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
+               "disc_gate": 0, "disc_balanced": True, "disc_encoder_grad": False,
+               "bc_loss": "mse", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
 }  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding ones)
-_SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "bc_loss", "bc_noise",
+_SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
+             "bc_loss", "bc_noise",
              "mppi_prior_init", "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
 RANDOM_SEED_STEPS = 1000
@@ -233,6 +234,10 @@ class Demo3Config:
     """Train the discriminators on class-balanced batches (up to ``batch_size / 2``
     positives and as many negatives per stage, drawn from demos and replay, as the public
     code does) instead of the world-model batch; ``None``: from ``schedule``."""
+    disc_encoder_grad: bool | None = None
+    """Let the discriminators' loss train the encoder, as the paper's total loss does
+    (Section 3.3); the public code trains them on detached latents with their own
+    optimiser, so the encoder never sees that loss. ``None``: from ``schedule``."""
     bc_steps: int = 20_000
     """Phase 1: maximum BC gradient steps."""
     bc_loss: str | None = None

@@ -94,6 +94,35 @@ def test_the_learned_term_is_gated_until_the_discriminators_trained() -> None:
     assert agent.state_dict()["disc_updates"] == 5
 
 
+@pytest.mark.parametrize("disc_balanced", [False, True])
+def test_disc_encoder_grad_decides_whether_the_discriminators_train_the_encoder(
+    disc_balanced: bool,
+) -> None:
+    """With every other loss that reaches the encoder switched off, the encoder moves only
+    when the discriminators' loss may train it (the paper), not on detached latents (the
+    public code)."""
+    from demo3_agent.buffer import sample_stage_states
+
+    buf = EpisodeBuffer(10**4, seed=0)
+    buf.extend(_demo_like_episode(np.random.default_rng(1)) for _ in range(3))
+    quiet = dict(consistency_coef=0.0, reward_coef=0.0, value_coef=0.0, pi_bc_coef=0.0)
+    moved = {}
+    for grad in (False, True):
+        torch.manual_seed(0)
+        cfg = Demo3Config(**TINY, **quiet, disc_encoder_grad=grad, disc_balanced=disc_balanced)
+        agent = Demo3Agent(cfg, {"state": (10,)}, 3, num_stages=2)
+        before = [p.detach().clone() for p in agent.model.encoders.parameters()]
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            disc = sample_stage_states([buf], 8, 2, rng) if disc_balanced else None
+            agent.update(buf.sample(16, 3), disc_batch=disc)
+        after = list(agent.model.encoders.parameters())
+        moved[grad] = max(float((a.detach() - b).abs().max()) for a, b in zip(after, before))
+    assert moved[False] == 0.0 and moved[True] > 0.0, moved
+    assert Demo3Config(task="x", schedule="public").disc_encoder_grad is False
+    assert Demo3Config(task="x", schedule="paper").disc_encoder_grad is True
+
+
 def test_the_warm_start_is_only_used_right_after_a_plan() -> None:
     torch.manual_seed(0)
     agent = Demo3Agent(Demo3Config(**TINY), {"state": (10,)}, action_dim=3, num_stages=2)
