@@ -117,7 +117,9 @@ def test_disc_encoder_grad_decides_whether_the_discriminators_train_the_encoder(
             disc = sample_stage_states([buf], 8, 2, rng) if disc_balanced else None
             agent.update(buf.sample(16, 3), disc_batch=disc)
         after = list(agent.model.encoders.parameters())
-        moved[grad] = max(float((a.detach() - b).abs().max()) for a, b in zip(after, before))
+        moved[grad] = max(
+            float((a.detach() - b).abs().max()) for a, b in zip(after, before, strict=True)
+        )
     assert moved[False] == 0.0 and moved[True] > 0.0, moved
     assert Demo3Config(task="x", schedule="public").disc_encoder_grad is False
     assert Demo3Config(task="x", schedule="paper").disc_encoder_grad is True
