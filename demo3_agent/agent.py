@@ -150,7 +150,7 @@ class Demo3Agent:
                 if self.cfg.mppi_bc_anchor and self.bc_model is not None:
                     bc_z = self.bc_model.encode(self._to_torch(obs, 0))
                     anchor = self.bc_model.policy(bc_z, deterministic=True)[0][0].float()
-                out = self._plan(z, t0=t0, eval_mode=eval_mode, anchor=anchor)
+                out = self._plan(z, eval_mode=eval_mode, anchor=anchor)
         self.model.train()
         return out.float().clamp(-1, 1).cpu().numpy()
 
@@ -180,7 +180,7 @@ class Demo3Agent:
         return torch.stack(actions)
 
     def _plan(
-        self, z: torch.Tensor, *, t0: bool, eval_mode: bool, anchor: torch.Tensor | None = None
+        self, z: torch.Tensor, *, eval_mode: bool, anchor: torch.Tensor | None = None
     ) -> torch.Tensor:
         """MPPI from latent ``z`` ``(1, L)``; ``anchor``: a first action to centre on."""
         cfg, horizon, adim = self.cfg, self.cfg.horizon, self.action_dim

@@ -7,27 +7,13 @@ import json
 import numpy as np
 import pytest
 import torch
+from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
 from demo3_agent.train import main, train
-
-TINY = dict(
-    task="StageGym/ToyPickPlace-v0",
-    model_size="1M",
-    latent_dim=32,
-    mlp_dim=64,
-    enc_dim=32,
-    num_q=2,
-    num_samples=16,
-    num_elites=4,
-    num_pi_trajs=4,
-    iterations=2,
-    batch_size=16,
-    device="cpu",
-)
 
 
 def _episode(rng: np.random.Generator, shapes: dict) -> dict:
