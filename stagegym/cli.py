@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import inspect
+import os
 import sys
 from collections.abc import Sequence
 
@@ -30,11 +31,9 @@ _SUBCOMMAND_MODULES = (
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    table = Table(title="StageGym tasks")
-    for column in ("id", "simulator", "N", "stages", "cameras", "image", "A", "demos", "ok"):
-        table.add_column(column)
-    for spec in TASKS.values():
-        table.add_row(
+    header = ("id", "simulator", "N", "stages", "cameras", "image", "A", "demos", "ok")
+    rows = [
+        (
             spec.id,
             spec.simulator,
             str(spec.num_stages),
@@ -45,6 +44,18 @@ def _cmd_list(args: argparse.Namespace) -> int:
             str(spec.paper_demos or "-"),
             "installed" if spec.is_installed() else f"pip install 'stagegym[{spec.extra}]'",
         )
+        for spec in TASKS.values()
+    ]
+    if args.width is None and not sys.stdout.isatty():
+        # piped or redirected: tab-separated rows with nothing cut to fit a width
+        for row in (header, *rows):
+            print("\t".join(row))
+        return 0
+    table = Table(title="StageGym tasks")
+    for column in header:
+        table.add_column(column)
+    for row in rows:
+        table.add_row(*row)
     Console(width=args.width).print(table)
     return 0
 
@@ -73,7 +84,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from stagegym import __version__
+
     parser = argparse.ArgumentParser(prog="stagegym", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"stagegym {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("list", help="print the task table")
     p.add_argument("--width", type=int, default=None, help="console width")
@@ -101,6 +115,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UnknownTaskError as exc:  # a typo in a task id: one line with the suggestions
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `stagegym list | head`: the reader has all it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

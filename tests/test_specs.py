@@ -83,3 +83,24 @@ def test_cli_list_and_info(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["info", "PegInsertion", "--width", "200"]) == 0
     out = capsys.readouterr().out
     assert "peg_grasped" in out and "Stages" in out
+
+
+def test_cli_piped_list_keeps_whole_ids_and_bad_ids_exit_2() -> None:
+    import subprocess
+    import sys
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "stagegym", *args], capture_output=True, text=True, timeout=120
+        )
+
+    listed = run("list")  # stdout is a pipe here, as under `| grep` or at 80 columns
+    assert listed.returncode == 0
+    rows = [line.split("\t") for line in listed.stdout.splitlines()]
+    assert rows[0][0] == "id" and {row[0] for row in rows[1:]} == set(TASKS)
+    assert run("--version").stdout.startswith("stagegym ")
+    for command in ("info", "rollout"):
+        bad = run(command, "PegInsertoin")
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
+        assert bad.stderr.startswith("error: Unknown StageGym task 'PegInsertoin'")
+        assert "StageGym/PegInsertion-v0" in bad.stderr
