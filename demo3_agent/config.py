@@ -83,7 +83,8 @@ class Demo3Config:
     seed: int = 1
     """Seeds torch, numpy, the env and the buffers."""
     steps: int = 100_000
-    """Environment interactions (agent steps) of phase 2."""
+    """The interaction budget: environment (agent) steps of phase 2. Phase 1, BC on the demos
+    (``bc_steps`` gradient steps, no interaction), runs before it."""
     demos: str | None = None
     """Demo source: a file or a task id (``None``: the task's shipped demos)."""
     num_demos: int | None = None
@@ -239,7 +240,8 @@ class Demo3Config:
     (Section 3.3); the public code trains them on detached latents with their own
     optimiser, so the encoder never sees that loss. ``None``: from ``schedule``."""
     bc_steps: int = 20_000
-    """Phase 1: maximum BC gradient steps."""
+    """Phase 1: maximum BC gradient steps, before the first interaction (the 20k default
+    takes 7-15 min on a CPU core with the default model: scale it down for smoke runs)."""
     bc_loss: str | None = None
     """Phase 1 loss: ``nll`` (``-log pi(a|z)`` with the ``bc_min_log_std`` floor) or
     ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``."""
