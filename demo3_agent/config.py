@@ -40,7 +40,7 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #: and TD-MPC2's own planner (the ``mppi_*`` remedies are for demo-derived data).
 SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 1.0,
-                 "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": True,
+                 "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
                  "bc_loss": "nll", "mppi_prior_init": True, "bc_noise": 0.3, "mppi_eval_mean": True,
                  "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "pi_bc_coef": 0.0,
@@ -238,7 +238,11 @@ class Demo3Config:
     disc_encoder_grad: bool | None = None
     """Let the discriminators' loss train the encoder, as the paper's total loss does
     (Section 3.3); the public code trains them on detached latents with their own
-    optimiser, so the encoder never sees that loss. ``None``: from ``schedule``."""
+    optimiser, so the encoder never sees that loss. ``None``: from ``schedule``; the
+    ``stagegym`` preset detaches, measured on ToyPickPlace (seed 1, 10 episodes): the
+    planner at 0.1/0.3/0.4/0.7 at 1k-4k interactions detached against 0.0/0.2/0.4/0.3 with
+    the gradient, the prior at 0.3-0.5 against 0.1-0.2 (the encoder, shared with BC's
+    prior, is what the extra loss pulled away)."""
     bc_steps: int = 20_000
     """Phase 1: maximum BC gradient steps, before the first interaction (the 20k default
     takes 7-15 min on a CPU core with the default model: scale it down for smoke runs)."""

@@ -109,6 +109,7 @@ def test_disc_encoder_grad_decides_whether_the_discriminators_train_the_encoder(
     assert moved[False] == 0.0 and moved[True] > 0.0, moved
     assert Demo3Config(task="x", schedule="public").disc_encoder_grad is False
     assert Demo3Config(task="x", schedule="paper").disc_encoder_grad is True
+    assert Demo3Config(task="x").disc_encoder_grad is False  # measured: detached learns faster
 
 
 def test_the_warm_start_is_only_used_right_after_a_plan() -> None:
