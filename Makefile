@@ -38,7 +38,7 @@ test: setup
 
 # Only the fast tests (built-in task, no simulator).
 test-fast: $(VENV)/.installed
-	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n $(JOBS) -m "not maniskill and not metaworld and not robosuite and not slow"
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n $(JOBS) -m "not maniskill and not metaworld and not robosuite and not robotics and not slow"
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check .

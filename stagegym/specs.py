@@ -37,6 +37,7 @@ BACKENDS: dict[str, tuple[str | None, str | None, str]] = {
     "maniskill": ("mani_skill", "maniskill", "ManiSkill3"),
     "metaworld": ("metaworld", "metaworld", "Meta-World"),
     "robosuite": ("robosuite", "robosuite", "robosuite"),
+    "robotics": ("gymnasium_robotics", "robotics", "Gymnasium-Robotics"),
 }
 
 
@@ -195,6 +196,35 @@ _ALL: tuple[TaskSpec, ...] = (
     _rs("RobosuiteDoor", "Door", 10),
     _rs("RobosuitePickPlaceCan", "PickPlaceCan", 10),
     _rs("RobosuiteStack", "Stack", 20),
+    # Beyond the paper: Gymnasium-Robotics (DESIGN.md's second table)
+    TaskSpec(
+        name="FrankaKitchen",
+        backend="robotics",
+        backend_id="FrankaKitchen-v1",
+        stage_names=("microwave_open", "kettle_moved", "light_switch_on", "success"),
+        cameras=("front",),
+        image_size=128,
+        action_dim=9,
+        action_repeat=1,
+        # four subtasks at 12.5 Hz need more than 100 steps: FrankaKitchen's own limit
+        horizon=280,
+        entry_point="stagegym.envs.robotics:FrankaKitchen",
+        in_paper=False,
+        tags=("manipulation",),
+    ),
+    TaskSpec(
+        name="FetchPickAndPlace",
+        backend="robotics",
+        backend_id="FetchPickAndPlace-v4",
+        stage_names=("object_grasped", "object_lifted", "success"),
+        cameras=("front",),
+        image_size=128,
+        action_dim=4,
+        action_repeat=1,
+        entry_point="stagegym.envs.robotics:FetchPickAndPlace",
+        in_paper=False,
+        tags=("manipulation",),
+    ),
     TaskSpec(
         name="ToyPickPlace",
         backend="builtin",

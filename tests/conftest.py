@@ -13,7 +13,8 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import pytest
 
-_SIMULATORS = {"maniskill": "mani_skill", "metaworld": "metaworld", "robosuite": "robosuite"}
+_SIMULATORS = {"maniskill": "mani_skill", "metaworld": "metaworld", "robosuite": "robosuite",
+               "robotics": "gymnasium_robotics"}  # fmt: skip
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 from stagegym.specs import TASKS, TaskSpec
 
 _MARKS = {"maniskill": pytest.mark.maniskill, "metaworld": pytest.mark.metaworld,
-          "robosuite": pytest.mark.robosuite}  # fmt: skip
+          "robosuite": pytest.mark.robosuite, "robotics": pytest.mark.robotics}  # fmt: skip
 
 
 def _params() -> list:

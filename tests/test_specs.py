@@ -33,15 +33,18 @@ def test_all_paper_tasks_registered() -> None:
 @pytest.mark.parametrize("spec", list(TASKS.values()), ids=lambda s: s.name)
 def test_spec_fields_follow_the_contract(spec: stagegym.TaskSpec) -> None:
     assert spec.stage_names[-1] == "success" and len(set(spec.stage_names)) == spec.num_stages
-    assert spec.horizon == 100
+    # FrankaKitchen's four subtasks need its own 280-step limit (see its docstring)
+    assert spec.horizon == (280 if spec.name == "FrankaKitchen" else 100)
     expected = {
         "maniskill": (3, 128, 2),
         "metaworld": (2, 224, 2),
         "robosuite": (1, 128, 1),
         "builtin": (2, 64, 2),
+        "robotics": (4 if spec.name == "FrankaKitchen" else 3, 128, 1),
     }[spec.backend]
     assert (spec.num_stages, spec.image_size, spec.action_repeat) == expected
-    dims = {"maniskill": 25 if "Humanoid" in spec.name else 7, "metaworld": 4, "robosuite": 7}
+    dims = {"maniskill": 25 if "Humanoid" in spec.name else 7, "metaworld": 4, "robosuite": 7,
+            "robotics": 9 if spec.name == "FrankaKitchen" else 4}  # fmt: skip
     assert spec.action_dim == dims.get(spec.backend, 3)
     assert spec.entry_point.startswith("stagegym.envs.")
 
@@ -50,7 +53,8 @@ def test_import_registers_without_importing_simulators() -> None:
     code = (
         "import sys, gymnasium as gym, stagegym; "
         "assert sum(i.startswith('StageGym/') for i in gym.registry) >= 17; "
-        "heavy = [m for m in ('mani_skill', 'sapien', 'metaworld', 'robosuite', 'mujoco', 'torch')"
+        "heavy = [m for m in ('mani_skill', 'sapien', 'metaworld', 'robosuite', 'mujoco', 'torch',"
+        " 'gymnasium_robotics')"
         " if m in sys.modules]; print(heavy)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -35,7 +35,7 @@ import atexit
 import os
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -185,7 +185,9 @@ class CameraRenderer:
     ``quality="fast"`` turns multisampling off (``model.vis.quality.offsamples = 0``, set
     before the render context is made, which is when MuJoCo reads it), the shadow map and
     planar reflections off (:data:`FAST_SCENE_FLAGS_OFF` in this renderer's own scene, which
-    nothing else resets).
+    nothing else resets). ``free_cameras`` names views that no model camera gives (a free
+    camera's ``lookat``, ``distance``, ``azimuth``, ``elevation``, as a viewer sets them);
+    :meth:`camera_frame` returns the pose a view was last drawn from.
     ``quality="default"`` keeps the model's settings. ``rotate`` names cameras mounted upside
     down, whose upright view is a 180-degree rotation. ``cull`` (fast quality only) leaves
     out of each frame the geoms wholly outside the camera's view: the same image for less
@@ -222,6 +224,7 @@ class CameraRenderer:
         max_geom: int = 2000,
         cull: bool = True,
         owner: str = "a MuJoCo env",
+        free_cameras: Mapping[str, Mapping[str, Any]] | None = None,
     ) -> None:
         if quality not in RENDER_QUALITIES:
             raise ValueError(f"render_quality must be one of {RENDER_QUALITIES}, got {quality!r}")
@@ -263,6 +266,9 @@ class CameraRenderer:
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._camera_ids: dict[str, int] = {}
+        #: named views with no camera in the model: name -> mjvCamera fields of a free camera
+        #: (``lookat``, ``distance``, ``azimuth``, ``elevation``)
+        self.free_cameras = {k: dict(v) for k, v in (free_cameras or {}).items()}
         # Free the context before mujoco.egl's own exit hook terminates the EGL display
         # (hooks run last-registered first); freed later, the GL context's __del__ raises.
         self._resources = [self._gl, self._context]
@@ -288,7 +294,16 @@ class CameraRenderer:
         if self._gl is None:
             raise RuntimeError("CameraRenderer.render() called after close()")
         mj = self._mj
-        self._camera.fixedcamid = self.camera_id(camera)
+        free = self.free_cameras.get(camera)
+        if free is None:
+            self._camera.type = mj.mjtCamera.mjCAMERA_FIXED
+            self._camera.fixedcamid = self.camera_id(camera)
+        else:
+            self._camera.type = mj.mjtCamera.mjCAMERA_FREE
+            self._camera.lookat[:] = free["lookat"]
+            self._camera.distance = free["distance"]
+            self._camera.azimuth = free["azimuth"]
+            self._camera.elevation = free["elevation"]
         # Another env in this process may have made its own context current since our last
         # frame; rendering without this draws into (or reads from) the wrong scene.
         self._gl.make_current()
@@ -301,7 +316,7 @@ class CameraRenderer:
             mj.mjtCatBit.mjCAT_ALL,
             self._scene,
         )
-        if self.cull:
+        if self.cull and free is None:  # the frustum test reads a model camera's pose
             self._cull_outside_view()
         mj.mjr_render(self._viewport, self._scene, self._context)
         mj.mjr_readPixels(self._rgb, None, self._viewport, self._context)
@@ -316,6 +331,13 @@ class CameraRenderer:
                 upright[:, :, channel] = self._rgb[:, ::-1, channel]
             return upright
         return self._rgb[::-1].copy()
+
+    def camera_frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(position, forward, up)`` in the world of the view last rendered (free cameras
+        included: their pose exists only in the scene MuJoCo built for that frame)."""
+        cam = self._scene.camera[0]
+        pos = 0.5 * (np.asarray(cam.pos) + np.asarray(self._scene.camera[1].pos))
+        return pos, np.asarray(cam.forward, np.float64), np.asarray(cam.up, np.float64)
 
     def _cull_outside_view(self) -> None:
         """Drop from this frame's scene the geoms that lie wholly outside the camera's view.

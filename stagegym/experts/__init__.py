@@ -1,7 +1,8 @@
 """Scripted experts that generate the shipped demonstrations.
 
 An expert drives a StageGym env from privileged state (``env.unwrapped``) or plans from it.
-Each backend module (``toy``, ``maniskill``, ``metaworld``, ``robosuite``) registers its experts
+Each backend module (``toy``, ``maniskill``, ``metaworld``, ``robosuite``,
+``robotics``) registers its experts
 with :func:`register_expert`; :func:`get_expert` looks one up by task id and imports the
 backend module only then.
 
@@ -55,6 +56,7 @@ _BACKEND_MODULES = {
     "maniskill": "stagegym.experts.maniskill",
     "metaworld": "stagegym.experts.metaworld",
     "robosuite": "stagegym.experts.robosuite",
+    "robotics": "stagegym.experts.robotics",
 }
 
 

@@ -56,6 +56,7 @@ PAPER_BUDGETS: dict[str, int] = {
     "maniskill": 500_000,
     "metaworld": 500_000,
     "robosuite": 100_000,
+    "robotics": 100_000,  # not in the paper: robosuite's budget, the smallest manipulation one
     "builtin": 10_000,  # the toy task is not in the paper: enough to see it learn
 }
 HUMANOID_BUDGET = 100_000
