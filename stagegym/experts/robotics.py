@@ -27,7 +27,7 @@ import numpy as np
 from stagegym.core import StageEnv
 from stagegym.experts import register_expert
 
-__all__ = ["FetchPickAndPlaceExpert", "FrankaKitchenExpert"]
+__all__ = ["FetchPickAndPlaceExpert"]
 
 OPEN, CLOSE = 1.0, -1.0
 
