@@ -57,7 +57,7 @@ def test_check_env_spaces_and_seeds(envs, task_id):
         assert a[key].tobytes() == c[key].tobytes()
     assert a["state"].tobytes() != b["state"].tobytes()
     assert env.unwrapped.horizon == TASKS[task_id].horizon
-    with pytest.raises(TypeError, match="render_qualty.*render_quality"):
+    with pytest.raises(TypeError, match=r"render_qualty.*render_quality"):
         gym.make(task_id, render_qualty="fast")
 
 
@@ -88,7 +88,7 @@ def test_fetch_expert_reaches_every_stage_in_order(envs):
 def test_fetch_lift_flag_and_dense_reward(envs):
     env = gym.make(FETCH, obs_mode="state", cameras=(), reward_mode="dense")
     try:
-        obs, _ = env.reset(seed=0)
+        env.reset(seed=0)
         _, reward, *_, info = env.step(np.zeros(4, np.float32))
         raw = env.unwrapped
         assert reward == pytest.approx(-np.linalg.norm(raw.object_position - raw.goal))
