@@ -123,8 +123,9 @@ class FrankaKitchenExpert:
     back to -0.37 when the hand lets go, and pushing the kettle moves it 0.13 m of the
     ~0.25 m its test needs before the arm runs out of reach at burner height; the light
     switch and slide cabinet phases are untested. Each subtask is a list of phases
-    ``(target, fingers, done)``: an end-effector target (a function of the simulator state), a finger command and a
-    test that ends the phase; the arm follows by damped least squares.
+    ``(target, fingers, done)``: an end-effector target (a function of the simulator
+    state), a finger command and a test that ends the phase; the arm follows by damped
+    least squares.
     """
 
     name = "robotics-scripted"
