@@ -1,6 +1,6 @@
-"""Steps/s with image observations: our 9 MuJoCo tasks against the raw simulator envs.
+"""Steps/s with image observations: our 11 MuJoCo tasks against the raw simulator envs.
 
-For each Meta-World and robosuite task, one run measures three envs on the same random
+For each Meta-World, robosuite and Gymnasium-Robotics task, one run measures three envs on the same random
 actions:
 
 - ``ours``: ``gym.make("StageGym/<Task>-v0")`` (fast render settings, default cameras).
@@ -8,7 +8,10 @@ actions:
   producing the same images per agent step: Meta-World ``gym.make("Meta-World/MT1", ...)``
   stepped twice (our action repeat) then ``render()`` of ``corner4`` at 224 px; robosuite
   ``robosuite.make`` with camera observations of ``agentview`` and ``robot0_eye_in_hand`` at
-  128 px (its default hard reset included).
+  128 px (its default hard reset included); Gymnasium-Robotics ``gym.make(<its id>,
+  render_mode="rgb_array", width=128, height=128)`` stepped then ``render()`` of its own
+  default view (gymnasium's ``MujocoRenderer``; Fetch's 50-step and FrankaKitchen's
+  280-step time limits are within an episode of ``--steps`` steps).
 - ``raw equal``: the same raw env with our render settings (MSAA off, shadow map and planar
   reflections off; robosuite with ``hard_reset=False`` so that they persist, as ours does).
 
@@ -197,6 +200,49 @@ def make_raw_robosuite(spec: TaskSpec, fast: bool) -> Runner:
     return runner
 
 
+def make_raw_robotics(spec: TaskSpec, fast: bool) -> Runner:
+    """Gymnasium-Robotics' env from ``gym.make`` as its user gets it, ``render()`` of its own
+    default view at our image size after every step (FrankaKitchen's renderer lives on its
+    inner robot env)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()):  # its import-time notice
+        import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    size = spec.image_size
+    env = gym.make(spec.backend_id, render_mode="rgb_array", width=size, height=size)
+    raw = env.unwrapped
+    holder = getattr(raw, "robot_env", raw)
+    if fast:
+        holder.model.vis.quality.offsamples = 0  # read when the render context is made
+    env.reset(seed=0)
+    env.render()
+    viewer = holder.mujoco_renderer._get_viewer("rgb_array")
+    if fast:
+        _fast_scene(viewer.scn)
+    runner = Runner(reset=None, step=None, close=env.close)  # type: ignore[arg-type]
+
+    def render() -> None:
+        viewer.make_context_current()  # as for Meta-World: three envs in this process
+        env.render()
+
+    render = _timed(render, runner.render_s)
+
+    def step(action: np.ndarray) -> None:
+        for _ in range(spec.action_repeat):
+            env.step(action)
+        render()
+
+    def reset() -> None:
+        env.reset()
+        render()
+
+    runner.reset, runner.step = reset, step
+    return runner
+
+
 def _cpu(fn: Callable[[], Any]) -> float:
     start = time.process_time()
     fn()
@@ -212,7 +258,11 @@ def bench_task(
     same state of a shared machine; each starts a new episode every ``steps`` steps. The raw
     default env, several times slower and far from its target, takes part in the first
     ``default_blocks`` episodes only."""
-    raw = make_raw_metaworld if spec.backend == "metaworld" else make_raw_robosuite
+    raw = {
+        "metaworld": make_raw_metaworld,
+        "robosuite": make_raw_robosuite,
+        "robotics": make_raw_robotics,
+    }[spec.backend]
     runners = {
         "ours": make_ours(spec),
         "raw default": raw(spec, fast=False),
@@ -313,7 +363,7 @@ def main() -> None:
     specs = [
         s
         for s in TASKS.values()
-        if s.backend in ("metaworld", "robosuite") and (not names or s.name in names)
+        if s.backend in ("metaworld", "robosuite", "robotics") and (not names or s.name in names)
     ]
     wall = time.perf_counter()
     results = {}
