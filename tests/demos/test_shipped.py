@@ -45,3 +45,20 @@ def test_shipped_demos_load_validate_and_replay(spec):
         f"{spec.name}: only {result.reproduced} of {result.replayed} replayed episodes "
         "reproduce their stage rewards"
     )
+
+
+@pytest.mark.robotics
+def test_fetch_pick_and_place_ships_ten_demos_that_load_validate_and_replay():
+    """Beyond the paper: 10 compact episodes (ship_count's default); two replayed, as for
+    the paper's tasks (``stagegym demos verify`` replays all ten)."""
+    from stagegym.demos import load
+
+    task = "StageGym/FetchPickAndPlace-v0"
+    result = verify_shipped(task, episodes=2)
+    assert result.ok and result.episodes == ship_count(task) == 10
+    assert result.reproduced == result.replayed == 2
+    entry = read_manifest()["datasets"][task]
+    assert entry["count"] == 10 and entry["replay_reproduces"] == "10/10"
+    with load(task, obs_mode="state", cameras=()) as ds:  # compact: rendered from states
+        episode = ds[0]
+        assert episode.observations["goal"].shape == (episode.num_samples + 1, 3)

@@ -1,4 +1,4 @@
-"""Meta-World and robosuite experts: registered, and succeeding on our tasks (small N here;
+"""Meta-World, robosuite and Gymnasium-Robotics experts: registered, and succeeding on our tasks (small N here;
 the 50-episode rates come from benchmarks/bench_experts_mujoco.py)."""
 
 from __future__ import annotations
@@ -48,6 +48,12 @@ def test_metaworld_expert_ends_in_success(task_id):
 def test_robosuite_expert_ends_in_success(task_id):
     info = _episode(task_id, seed=4)
     assert info["success"] and info["max_stage"] == 1
+
+
+@pytest.mark.robotics
+def test_fetch_expert_ends_in_success_holding_the_block():
+    info = _episode("StageGym/FetchPickAndPlace-v0", seed=4)
+    assert info["success"] and info["max_stage"] == 3
 
 
 def test_osc_action_points_at_the_target():
