@@ -8,10 +8,9 @@ import subprocess
 import sys
 
 import pytest
+from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 from stagegym.evaluation import read_results
-
-from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 pytestmark = [pytest.mark.robotics, pytest.mark.slow]
 
