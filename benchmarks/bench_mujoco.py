@@ -1,7 +1,7 @@
 """Steps/s with image observations: our 11 MuJoCo tasks against the raw simulator envs.
 
-For each Meta-World, robosuite and Gymnasium-Robotics task, one run measures three envs on the same random
-actions:
+For each Meta-World, robosuite and Gymnasium-Robotics task, one run measures three envs on
+the same random actions:
 
 - ``ours``: ``gym.make("StageGym/<Task>-v0")`` (fast render settings, default cameras).
 - ``raw default``: the simulator's own env as its user gets it, with its own render settings,
