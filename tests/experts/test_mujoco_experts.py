@@ -1,6 +1,5 @@
 """Meta-World, robosuite and Gymnasium-Robotics experts: registered, and succeeding on our
-tasks (small N here;
-the 50-episode rates come from benchmarks/bench_experts_mujoco.py)."""
+tasks (small N here; the 50-episode rates come from benchmarks/bench_experts_mujoco.py)."""
 
 from __future__ import annotations
 
