@@ -35,7 +35,8 @@ def test_demo3_tiny_run(tmp_path, task):
           "--steps", "200", *flags, *extra, "--eval-every=200", "--eval-episodes=1",
           f"--run-dir={tmp_path}", "--run-name=r", "--no-progress"])  # fmt: skip
     results = read_results(tmp_path / "r")
-    assert results["complete"] and results["curve"][-1]["step"] == 200
+    # the agent finishes the episode under way: FrankaKitchen's 280-step one runs past 200
+    assert results["complete"] and results["curve"][-1]["step"] >= 200
 
 
 @pytest.mark.parametrize("task", _TASKS, ids=["Fetch", "Kitchen"])
