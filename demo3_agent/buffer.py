@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from stagegym.checkpoints import reading
 from stagegym.reward import max_stage_labels
 
 __all__ = ["EpisodeBuffer", "sample_stage_states"]
@@ -138,11 +139,18 @@ class EpisodeBuffer:
         return path
 
     @staticmethod
-    def load_episodes(folder: str | Path) -> list[dict[str, Any]]:
-        """Every episode written by :meth:`save_episode`, in order."""
+    def load_episodes(folder: str | Path, count: int | None = None) -> list[dict[str, Any]]:
+        """Every episode written by :meth:`save_episode` (or the first ``count``), in order; a
+        missing or unreadable file is a :class:`~stagegym.checkpoints.CheckpointError`
+        naming it."""
+        folder = Path(folder)
+        if count is None:
+            paths = sorted(folder.glob("episode_*.npz"))
+        else:
+            paths = [folder / f"episode_{i:06d}.npz" for i in range(count)]
         episodes = []
-        for path in sorted(Path(folder).glob("episode_*.npz")):
-            with np.load(path) as data:
+        for path in paths:
+            with reading(path, "episode file"), np.load(path) as data:
                 obs = {k[4:]: data[k] for k in data.files if k.startswith("obs/")}
                 episodes.append({"obs": obs, "action": data["action"], "reward": data["reward"]})
         return episodes

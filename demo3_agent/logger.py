@@ -2,20 +2,47 @@
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Mapping
 from pathlib import Path
+
+from stagegym.csvlog import CSVLog
 
 __all__ = ["Logger"]
 
 
 class Logger:
-    """Appends each ``log(step, metrics)`` call to ``<run>/<namespace>.csv`` (one file per
-    key prefix, so resumed runs keep appending) and to TensorBoard under ``<run>/tb``."""
+    """Writes each ``log(step, metrics)`` call to ``<run>/<namespace>.csv`` (one file per key
+    prefix, one row per step: calls at one step share its row) and to TensorBoard under
+    ``<run>/tb``.
 
-    def __init__(self, run_dir: str | Path, tensorboard: bool = True) -> None:
+    ``keep_until`` maps a namespace to the last step a resumed run keeps in its CSV (its
+    checkpoint's step; rows after it are logged again); an existing CSV of a namespace not
+    named there starts empty, as for a fresh run.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> run = pathlib.Path(tempfile.mkdtemp())
+        >>> logger = Logger(run, tensorboard=False)
+        >>> logger.log(100, {"train/loss": 0.5}); logger.log(100, {"train/success": 1.0})
+        >>> logger.close()
+        >>> (run / "train.csv").read_text().splitlines()
+        ['step,train/loss,train/success', '100,0.5,1.0']
+    """
+
+    def __init__(
+        self,
+        run_dir: str | Path,
+        tensorboard: bool = True,
+        keep_until: Mapping[str, int] | None = None,
+    ) -> None:
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        keep = dict(keep_until or {})
+        # every namespace's CSV is cut now, also one this run will not log to again
+        self._csv = {
+            path.stem: CSVLog(path, keep_until=keep.get(path.stem, -1))
+            for path in sorted(self.run_dir.glob("*.csv"))
+        }
         self._tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -30,28 +57,12 @@ class Logger:
             if self._tb is not None:
                 self._tb.add_scalar(key, float(value), step)
         for namespace, values in groups.items():
-            path = self.run_dir / f"{namespace}.csv"
-            row = {"step": step, **values}
-            new = not path.exists()
-            fields = list(row)
-            if not new:
-                with path.open() as f:
-                    header = next(csv.reader(f), [])
-                fields = header + [k for k in row if k not in header]
-                if fields != header:  # a new key: rewrite with the wider header
-                    with path.open() as f:
-                        rows = list(csv.DictReader(f))
-                    with path.open("w", newline="") as f:
-                        writer = csv.DictWriter(f, fieldnames=fields)
-                        writer.writeheader()
-                        writer.writerows(rows)
-                    new = False
-            with path.open("a", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=fields)
-                if new:
-                    writer.writeheader()
-                writer.writerow(row)
+            if namespace not in self._csv:
+                self._csv[namespace] = CSVLog(self.run_dir / f"{namespace}.csv")
+            self._csv[namespace].log(step, values)
 
     def close(self) -> None:
+        for log in self._csv.values():
+            log.close()
         if self._tb is not None:
             self._tb.close()

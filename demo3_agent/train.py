@@ -6,20 +6,30 @@ frozen BC policy, or random actions without pretraining), optionally runs a burs
 ``seed_steps * utd`` updates, then interacts: the frozen BC policy acts with probability
 ``1 - alpha`` (``alpha = min(1, alpha0 * t)``), the planner otherwise; every update draws
 ``demo_ratio`` of its batch from the demos and trains the world model, the policy and the
-stage discriminators (``Demo3Config.schedule`` sets how). Every finished episode is
-written to the run folder at once and the agent is checkpointed regularly, so a crashed run
-resumes (``--resume``) without losing an episode.
+stage discriminators (``Demo3Config.schedule`` sets how).
+
+Resuming (``--resume``) continues from the last checkpoint, exactly: its agent, its step and
+episode count, its evaluation curve. The agent is checkpointed at episode ends (every
+``checkpoint_every`` steps, after phase 1 and at the end of the budget) and every finished
+episode is written to ``episodes/`` at once, but what a killed run did after its checkpoint
+(episodes, log rows, evaluations) belongs to an agent that is gone: it is dropped and done
+again, so that ``results.json``'s curve and ``eval.csv`` hold every evaluation once, in
+order, and the CSV logs' step column increases (rows past the checkpoint's step are cut).
+The checkpoint before the latest is kept (``checkpoint.prev.pt``); a resume falls back to it,
+with a warning, when the latest is unreadable. One trainer at a time holds the run folder
+(:mod:`stagegym.runlock`).
 
 Outputs in ``runs/<name>/``: ``config.json``, ``train.csv``/``eval.csv``/``bc.csv`` and
-TensorBoard logs, ``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``,
-``results.json`` and ``success.png`` (success rate vs interactions).
+TensorBoard logs, ``checkpoint.pt``/``checkpoint.prev.pt``, ``episodes/``,
+``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``, ``results.json`` and
+``success.png`` (success rate vs interactions).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import random
+import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -36,8 +46,10 @@ from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym.atomic import write_json
-from stagegym.dataclass_cli import parse_config, training_parser
+from stagegym.checkpoints import CheckpointError, commit, load_latest, reading
+from stagegym.dataclass_cli import parse_config, training_errors, training_parser
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
+from stagegym.runlock import RunLock
 
 __all__ = ["evaluate", "main", "make_env", "train"]
 
@@ -119,10 +131,50 @@ def evaluate(
     )
 
 
-def _atomic_torch_save(obj: Any, path: Path) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+def _save_checkpoint(agent: Demo3Agent, state: Mapping[str, Any], path: Path) -> None:
+    """Write the checkpoint atomically; the one it replaces becomes ``checkpoint.prev.pt``."""
+    tmp = path.with_name(path.name + ".partial")
+    torch.save({"agent": agent.state_dict(), "state": dict(state)}, tmp)
+    commit(tmp, path)
+
+
+def _load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
+    """Load ``path`` into ``agent``; returns the checkpoint's loop state."""
+    with reading(path, "checkpoint"):
+        ckpt = torch.load(path, map_location=agent.device, weights_only=False)
+        if not isinstance(ckpt, dict) or not {"agent", "state"} <= ckpt.keys():
+            raise ValueError("not a DEMO3 checkpoint (no 'agent' and 'state' entries)")
+    try:
+        agent.load_state_dict(ckpt["agent"])
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise CheckpointError(
+            f"{path}: does not fit this agent (another model size or task?): {exc}"
+        ) from exc
+    return ckpt["state"]
+
+
+def _restore_episodes(folder: Path, state: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The checkpoint's episodes; the ones a killed run wrote after it are removed (the
+    resumed run collects them again, with the checkpoint's agent)."""
+    count = int(state["episode"])
+    later = [p for p in folder.glob("episode_*.npz") if int(p.stem.split("_")[1]) >= count]
+    later += list(folder.glob(".episode_*.tmp.npz"))  # a kill mid-write
+    for path in later:
+        path.unlink()
+    if later:
+        print(
+            f"resuming from the checkpoint at step {state['step']} (episode {count}): "
+            f"dropped {len(later)} episode file(s) written after it",
+            file=sys.stderr,
+        )
+    episodes = EpisodeBuffer.load_episodes(folder, count)
+    steps = sum(len(e["action"]) for e in episodes)
+    if steps != state["step"]:
+        raise CheckpointError(
+            f"{folder}: the checkpoint's {count} episodes hold {steps} steps, not its "
+            f"{state['step']} (episode files from another run?)"
+        )
+    return episodes
 
 
 def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path: Path) -> None:
@@ -150,15 +202,24 @@ def _mix(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> dict[str, 
 
 
 def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
-    """Run both phases; returns the results summary (also written to ``results.json``)."""
+    """Run both phases; returns the results summary (also written to ``results.json``).
+
+    Raises :class:`~stagegym.runlock.RunLockedError` while another trainer holds the run
+    folder and :class:`~stagegym.checkpoints.CheckpointError` when no checkpoint (or an
+    episode file it needs) can be read."""
     run_dir = Path(cfg.run_dir) / cfg.name
+    with RunLock(run_dir):
+        return _train(cfg, run_dir, resume=resume, progress=progress)
+
+
+def _train(cfg: Demo3Config, run_dir: Path, *, resume: bool, progress: bool) -> dict[str, Any]:
     ckpt_path = run_dir / "checkpoint.pt"
-    earlier = ckpt_path.exists() or (run_dir / "episodes").exists()
+    checkpoints = [ckpt_path, run_dir / "checkpoint.prev.pt"]
+    earlier = any(p.exists() for p in checkpoints) or (run_dir / "episodes").exists()
     if earlier and not resume:
         raise FileExistsError(
             f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
         )
-    run_dir.mkdir(parents=True, exist_ok=True)
     write_json(run_dir / "config.json", cfg.to_dict())
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -170,7 +231,6 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
     keys = list(shapes)
     image_size = next((s[0] for k, s in shapes.items() if k.startswith("rgb_")), None)
     agent = Demo3Agent(cfg, shapes, env.action_space.shape[0], spec.num_stages)
-    logger = Logger(run_dir)
 
     uses_demos = cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward
     demo_buffer = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=keys)
@@ -185,16 +245,20 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
 
     state: dict[str, Any] = {"phase1_done": not cfg.pretrain, "step": 0, "episode": 0,
                              "curve": [], "bc_best": None, "bc_eval": None}  # fmt: skip
-    if resume and ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location=agent.device, weights_only=False)
-        agent.load_state_dict(ckpt["agent"])
-        state.update(ckpt["state"])
+    loaded = resume and any(p.exists() for p in checkpoints)
+    if loaded:
+        ckpt_state, _ = load_latest(ckpt_path, lambda p: _load_checkpoint(agent, p))
+        state.update(ckpt_state)
     episodes_dir = run_dir / "episodes"
-    finished = EpisodeBuffer.load_episodes(episodes_dir) if resume else []
-    if finished:  # every finished episode survives a crash, even those after the checkpoint
-        replay.extend(finished)
-        state["episode"] = len(finished)
-        state["step"] = sum(len(e["action"]) for e in finished)
+    if resume:
+        replay.extend(_restore_episodes(episodes_dir, state))
+    # the logs keep what the checkpoint saw: phase 1 whole once it is done, phase 2 to its step
+    keep = {"bc": None} if state["phase1_done"] and loaded else {}
+    if loaded:
+        keep.update({"train": state["step"], "eval": state["step"], "misc": state["step"]})
+    logger = Logger(run_dir, keep_until=keep)
+    if loaded and state["curve"]:  # what a killed run wrote after its checkpoint goes
+        write_results(run_dir, _results(cfg, spec.id, state, state.get("hours_per_100k", 0.0)))
     eval_seed = 10**6 + cfg.seed * 1000
 
     # ---------------------------------------------------------------- phase 1: BC
@@ -226,7 +290,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             agent.model.load_state_dict(best_state)
         agent.freeze_bc_policy()
         state["phase1_done"], state["bc_best"] = True, best
-        _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
+        _save_checkpoint(agent, state, ckpt_path)
 
     # ---------------------------------------------------------------- phase 2
     seed_steps = int(cfg.seed_steps or 0)
@@ -245,7 +309,9 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             )
         return agent.update(batch, num_demo=num_demo, disc_batch=disc_batch)
 
-    last_ckpt, next_eval = state["step"], (state["step"] // cfg.eval_every + 1) * cfg.eval_every
+    last_ckpt = state["step"]
+    # stored since evaluations happen at episode ends, past their multiple of eval_every
+    next_eval = state.get("next_eval", (state["step"] // cfg.eval_every + 1) * cfg.eval_every)
     bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                disable=not progress)  # fmt: skip
     started, first_step = time.time(), state["step"]
@@ -304,7 +370,9 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
         logger.log(state["step"], episode_metrics)
         bar.set_postfix(success=info["success"], stage=info["max_stage"])
         if state["step"] >= next_eval or state["step"] >= cfg.steps:
-            next_eval += cfg.eval_every
+            while next_eval <= state["step"]:  # one evaluation, however long the episode
+                next_eval += cfg.eval_every
+            state["next_eval"] = next_eval
             video = run_dir / "videos" / f"eval_{state['step']}.mp4" if cfg.save_video else None
             result = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, video_path=video)
             prior = evaluate(agent, eval_env, cfg.eval_episodes, eval_seed, plan=False)
@@ -314,6 +382,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
             logger.log(state["step"], scalar_metrics(result, "eval"))
             # the curve so far, for a report on a sweep still running (not complete yet)
             hours = _hours_per_100k(started, state["step"] - first_step)
+            state["hours_per_100k"] = hours
             write_results(run_dir, _results(cfg, spec.id, state, hours))
             if cfg.learned_reward and demo_episodes:
                 plot_eps = [dict(demo_episodes[0], label="demo (success)"),
@@ -322,7 +391,7 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
                     agent, plot_eps, run_dir / f"learned_reward_{state['step']}.png"
                 )
         if state["step"] - last_ckpt >= cfg.checkpoint_every or state["step"] >= cfg.steps:
-            _atomic_torch_save({"agent": agent.state_dict(), "state": state}, ckpt_path)
+            _save_checkpoint(agent, state, ckpt_path)
             last_ckpt = state["step"]
     bar.close()
     results = _results(cfg, spec.id, state, _hours_per_100k(started, state["step"] - first_step))
@@ -390,8 +459,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    cfg, args = parse_config(build_parser(), Demo3Config, argv)
-    results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    parser = build_parser()
+    cfg, args = parse_config(parser, Demo3Config, argv)
+    with training_errors(parser) as failed:
+        results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    if failed:
+        return failed.code
     final = results["final"] or {}
     run_dir = Path(cfg.run_dir) / cfg.name
     bc = results.get("bc_eval") or {}

@@ -28,11 +28,14 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import dataclasses
 import inspect
 import itertools
+import sys
 import textwrap
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -44,6 +47,7 @@ __all__ = [
     "parse_config",
     "parse_dataclass_args",
     "parse_field_value",
+    "training_errors",
     "training_parser",
 ]
 
@@ -129,6 +133,50 @@ def training_parser(
     parser.add_argument("--resume", action="store_true", help="continue the run in run-dir")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     return parser
+
+
+class TrainingFailure:
+    """What :func:`training_errors` caught: ``code`` is the exit status (0: nothing)."""
+
+    code: int = 0
+
+    def __bool__(self) -> bool:
+        return self.code != 0
+
+
+@contextlib.contextmanager
+def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure]:
+    """Report the run-folder problems a user can meet (another trainer holds the folder, an
+    earlier run there without ``--resume``, no readable checkpoint) as ``<prog>: error:
+    <message>`` and exit status 1 instead of a traceback, and the trainers' own warnings
+    (:class:`~stagegym.runlock.RunWarning`: a stale lock, a fallback checkpoint) as ``<prog>:
+    warning: <message>``. The body's exception is swallowed: check the yielded failure."""
+    from stagegym.checkpoints import CheckpointError
+    from stagegym.runlock import RunLockedError, RunWarning
+
+    failure = TrainingFailure()
+    with warnings.catch_warnings():
+        show = warnings.showwarning
+
+        def show_warning(
+            message: Warning | str,
+            category: type[Warning],
+            filename: str,
+            lineno: int,
+            file: Any = None,
+            line: str | None = None,
+        ) -> None:
+            if issubclass(category, RunWarning):
+                print(f"{parser.prog}: warning: {message}", file=sys.stderr)
+            else:
+                show(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show_warning
+        try:
+            yield failure
+        except (RunLockedError, CheckpointError, FileExistsError) as exc:
+            print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            failure.code = 1
 
 
 def parse_dataclass_args(args: argparse.Namespace, cls: type) -> dict[str, Any]:

@@ -17,10 +17,16 @@ evaluates the deterministic policy with :func:`stagegym.evaluation.evaluate_poli
 seeds, logs ``eval/*``, and commits a checkpoint (model, SAC's replay buffer, the reward
 learner, the curve) together with ``results.json`` and ``success.png``. ``--resume``
 continues from the last checkpoint to the (possibly raised) ``--steps`` budget (the demos of
-``--demos-in-buffer`` come back with the replay buffer, or are loaded again without it).
+``--demos-in-buffer`` come back with the replay buffer, or are loaded again without it):
+what a killed run logged after its checkpoint is cut from ``progress.csv`` (rows with
+``time/total_timesteps`` past the checkpoint's step) and logged again. The checkpoint before
+the latest is kept as ``checkpoint.prev/``, which a resume falls back to, with a warning, when
+a file of the latest is unreadable. One trainer at a time holds the run folder
+(:mod:`stagegym.runlock`).
 
-Outputs in ``<run-dir>/<run-name>/``: ``config.json``, ``progress.csv`` and ``tb/``
-(SB3's logger: ``train/*``, ``eval/*``, ``reward/*``, ``rollout/*``), ``checkpoint/``,
+Outputs in ``<run-dir>/<run-name>/``: ``config.json``, ``progress.csv`` (one row per step, see
+:mod:`stagegym.csvlog`) and ``tb/`` (SB3's logger: ``train/*``, ``eval/*``, ``reward/*``,
+``rollout/*``), ``checkpoint/`` and ``checkpoint.prev/``,
 ``videos/eval_<step>.mp4`` (image observations), ``results.json`` and ``success.png``.
 
 Example (a few seconds on one CPU thread):
@@ -36,8 +42,6 @@ Example (a few seconds on one CPU thread):
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import shutil
 import time
 from pathlib import Path
@@ -52,7 +56,12 @@ try:
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.buffers import DictReplayBuffer
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+    from stable_baselines3.common.logger import (
+        KVWriter,
+        Logger,
+        filter_excluded_keys,
+        make_output_format,
+    )
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 except ImportError as exc:  # pragma: no cover - depends on the install
@@ -66,7 +75,9 @@ import stagegym
 from stagegym.atomic import write_json
 from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
-from stagegym.dataclass_cli import parse_config, training_parser
+from stagegym.checkpoints import commit, load_latest, read_json, reading
+from stagegym.csvlog import CSVLog
+from stagegym.dataclass_cli import parse_config, training_errors, training_parser
 from stagegym.evaluation import (
     RESULTS_FILE,
     evaluate_policy,
@@ -75,6 +86,7 @@ from stagegym.evaluation import (
     scalar_metrics,
     write_results,
 )
+from stagegym.runlock import RunLock
 from stagegym.wrappers import DiscriminatorRewardWrapper, describe_device, resolve_device
 
 __all__ = [
@@ -220,30 +232,53 @@ def _grow_replay_buffer(model: SAC, capacity: int) -> None:
     model.replay_buffer = new
 
 
-class _ResumableCSV(CSVOutputFormat):
-    """SB3's CSV writer, keeping the rows of the run it resumes (SB3's truncates the file)."""
+class _CSVLogFormat(KVWriter):
+    """SB3's logger writing to a :class:`~stagegym.csvlog.CSVLog`: one row per dumped step
+    (SAC's ``dump_logs`` and the evaluation's dump at one step share it), the step in
+    ``time/total_timesteps``, the rows of the run it resumes kept up to its checkpoint."""
 
-    def __init__(self, filename: str | Path):
-        earlier = Path(filename).read_text() if Path(filename).exists() else ""
-        super().__init__(str(filename))
-        if earlier.strip():
-            self.file.write(earlier if earlier.endswith("\n") else earlier + "\n")
-            self.file.flush()
-            self.keys = earlier.splitlines()[0].split(self.separator)
+    def __init__(self, path: Path, keep_until: int) -> None:
+        self.log = CSVLog(path, step_key="time/total_timesteps", keep_until=keep_until)
+
+    def write(
+        self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0
+    ) -> None:
+        self.log.log(step, filter_excluded_keys(key_values, key_excluded, "csv"))
+
+    def close(self) -> None:
+        self.log.close()
 
 
-def _make_logger(run_dir: Path) -> Logger:
-    csv_format = _ResumableCSV(run_dir / "progress.csv")
+def _make_logger(run_dir: Path, keep_until: int) -> Logger:
+    """SB3's logger to ``progress.csv`` (cut to ``keep_until``) and ``tb/``."""
+    csv_format = _CSVLogFormat(run_dir / "progress.csv", keep_until)
     tensorboard = make_output_format("tensorboard", str(run_dir / "tb"))
     return Logger(str(run_dir), [csv_format, tensorboard])
 
 
-def _latest_checkpoint(run_dir: Path) -> Path | None:
-    """The last complete checkpoint folder (``checkpoint.old`` survives a crash mid-swap)."""
-    for name in (CHECKPOINT_DIR, CHECKPOINT_DIR + ".old"):
-        if (run_dir / name / "state.json").exists():
-            return run_dir / name
-    return None
+def _checkpoint_files(
+    folder: Path, cfg: BaselineConfig, build: Any
+) -> tuple[dict[str, Any], BaseAlgorithm | None]:
+    """The state and model of a checkpoint folder (``None`` for a complete run: its model
+    is not needed); ``build()`` makes the envs, once, only when the model is loaded."""
+    state = read_json(folder / "state.json")
+    with reading(folder / "state.json", "checkpoint state"):
+        state["step"], state["curve"] = int(state["step"]), list(state["curve"])
+    if state["step"] >= cfg.steps:
+        return state, None
+    vec_env, wrapper = build()
+    algo = SAC if cfg.algo == "sac" else PPO
+    with reading(folder / "model.zip", "SB3 model"):
+        model = algo.load(folder / "model.zip", env=vec_env, device=resolve_device(cfg.device))
+    buffer = folder / "replay_buffer.pkl"
+    if cfg.algo == "sac" and buffer.exists():
+        with reading(buffer, "replay buffer"):
+            model.load_replay_buffer(buffer)
+        _grow_replay_buffer(model, min(cfg.buffer_size, cfg.steps))
+    if wrapper is not None and (folder / "reward.pt").exists():
+        with reading(folder / "reward.pt", "reward learner"):
+            wrapper.load(folder / "reward.pt")
+    return state, model
 
 
 class EvalCheckpointCallback(BaseCallback):
@@ -367,9 +402,9 @@ class EvalCheckpointCallback(BaseCallback):
         )
 
     def _save_checkpoint(self) -> None:
-        """Write a full checkpoint folder, then swap it in (a crash keeps the previous one)."""
+        """Write a full checkpoint folder, then swap it in; the one it replaces becomes
+        ``checkpoint.prev`` (a crash, or a file found corrupt later, falls back to it)."""
         tmp = self.run_dir / (CHECKPOINT_DIR + ".tmp")
-        final, old = self.run_dir / CHECKPOINT_DIR, self.run_dir / (CHECKPOINT_DIR + ".old")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         self.model.save(tmp / "model.zip")
@@ -378,11 +413,8 @@ class EvalCheckpointCallback(BaseCallback):
         if self.reward_wrapper is not None:
             self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
         write_json(tmp / "state.json", self.state)
-        shutil.rmtree(old, ignore_errors=True)
-        if final.exists():
-            os.replace(final, old)
-        os.replace(tmp, final)
-        shutil.rmtree(old, ignore_errors=True)
+        commit(tmp, self.run_dir / CHECKPOINT_DIR)
+        shutil.rmtree(self.run_dir / (CHECKPOINT_DIR + ".old"), ignore_errors=True)  # legacy
 
 
 def build_results(
@@ -411,7 +443,7 @@ def _check_resumable(cfg: BaselineConfig, run_dir: Path) -> None:
     path = run_dir / "config.json"
     if not path.exists():
         return
-    earlier = json.loads(path.read_text())
+    earlier = read_json(path)
     # a field newer than the run's config.json had its default there
     defaults = BaselineConfig.__dataclass_fields__
     earlier = {k: earlier.get(k, defaults[k].default) for k in _IDENTITY}
@@ -493,53 +525,67 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
 
     ``resume=True`` continues the run in ``run_dir/name`` from its last checkpoint (a
     complete run is returned as it is); without it a folder holding a run is an error.
+    Raises :class:`~stagegym.runlock.RunLockedError` while another trainer holds the folder
+    and :class:`~stagegym.checkpoints.CheckpointError` when no checkpoint can be read.
     """
     run_dir = Path(cfg.run_dir) / cfg.name
-    checkpoint = _latest_checkpoint(run_dir)
-    if not resume and (checkpoint is not None or (run_dir / RESULTS_FILE).exists()):
+    with RunLock(run_dir):
+        return _train(cfg, run_dir, resume=resume, progress=progress)
+
+
+def _train(cfg: BaselineConfig, run_dir: Path, *, resume: bool, progress: bool) -> dict[str, Any]:
+    latest = run_dir / CHECKPOINT_DIR
+    # checkpoint.old: where the trainer before checkpoint.prev kept one during its swap
+    folders = [latest, run_dir / (CHECKPOINT_DIR + ".prev"), run_dir / (CHECKPOINT_DIR + ".old")]
+    has_checkpoint = any(f.exists() for f in folders)
+    if not resume and (has_checkpoint or (run_dir / RESULTS_FILE).exists()):
         raise FileExistsError(
             f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
         )
     if resume:
         _check_resumable(cfg, run_dir)
-    if resume and checkpoint is None and (run_dir / RESULTS_FILE).exists():
+    if resume and not has_checkpoint and (run_dir / RESULTS_FILE).exists():
         raise FileNotFoundError(
             f"--resume: {run_dir} has {RESULTS_FILE} but no checkpoint (checkpoint=false?)"
         )
-    state: dict[str, Any] = {"step": 0, "curve": [], "hours_per_100k": None}
-    if checkpoint is not None:
-        state = json.loads((checkpoint / "state.json").read_text())
-        if state["step"] >= cfg.steps:
-            return read_results(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json(run_dir / "config.json", cfg.to_dict())
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
+    built: list[Any] = []
 
-    vec_env, wrapper, demos = _training_env(cfg, progress)
+    def build() -> tuple[DummyVecEnv, DiscriminatorRewardWrapper | None]:
+        if not built:  # the envs (and demos) are made once, and not for a complete run
+            built.extend(_training_env(cfg, progress))
+        return built[0], built[1]
+
+    state: dict[str, Any] = {"step": 0, "curve": [], "hours_per_100k": None}
+    model = None
+    if has_checkpoint:
+        (state, model), _ = load_latest(
+            latest, lambda f: _checkpoint_files(f, cfg, build), candidates=folders[2:]
+        )
+        if model is None:  # complete
+            return read_results(run_dir)
+    write_json(run_dir / "config.json", cfg.to_dict())
+    vec_env, wrapper = build()
+    demos = built[2]
     eval_env = make_env(cfg)
-    if checkpoint is None:
+    if model is None:
         model = build_model(cfg, vec_env)
     else:
-        algo = SAC if cfg.algo == "sac" else PPO
-        model = algo.load(checkpoint / "model.zip", env=vec_env, device=resolve_device(cfg.device))
-        if cfg.algo == "sac" and (checkpoint / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(checkpoint / "replay_buffer.pkl")
-            _grow_replay_buffer(model, min(cfg.buffer_size, cfg.steps))
-        if wrapper is not None and (checkpoint / "reward.pt").exists():
-            wrapper.load(checkpoint / "reward.pt")
+        # the results of the checkpoint, not of what a killed run evaluated after it
+        write_results(run_dir, build_results(cfg, state, model.device))
         # fresh env episodes and RNG streams for the continued part, still fixed by the seed
         model.set_random_seed(cfg.seed + model.num_timesteps)
     if cfg.demos_in_buffer:
         _attach_demos(model, cfg, demos, wrapper)
-    model.set_logger(_make_logger(run_dir))
+    model.set_logger(_make_logger(run_dir, keep_until=state["step"] if has_checkpoint else -1))
     callback = EvalCheckpointCallback(
         cfg, run_dir, eval_env, state, reward_wrapper=wrapper, progress=progress
     )
     model.learn(
         total_timesteps=cfg.steps - model.num_timesteps,
         callback=callback,
-        reset_num_timesteps=checkpoint is None,
+        reset_num_timesteps=not has_checkpoint,
     )
     write_results(run_dir, build_results(cfg, state, model.device))
     model.logger.close()
@@ -558,8 +604,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; prints a one-line summary of the run."""
-    cfg, args = parse_config(build_parser(), BaselineConfig, argv)
-    results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    parser = build_parser()
+    cfg, args = parse_config(parser, BaselineConfig, argv)
+    with training_errors(parser) as failed:
+        results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    if failed:
+        return failed.code
     final = results["final"] or {}
     hours = results.get("hours_per_100k")
     print(

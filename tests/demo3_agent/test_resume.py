@@ -1,0 +1,98 @@
+"""DEMO3 resumes on the built-in task: after a kill between an evaluation and the next
+checkpoint, from a corrupt checkpoint or episode file, and the CSV logs it leaves."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from demo3_agent.config import Demo3Config
+from demo3_agent.logger import Logger
+from demo3_agent.train import build_parser, main, train
+from stagegym.checkpoints import CheckpointError
+from stagegym.dataclass_cli import parse_config
+
+# test_agent's tiny model
+TINY = dict(task="StageGym/ToyPickPlace-v0", model_size="1M", latent_dim=32, mlp_dim=64,
+            enc_dim=32, num_q=2, num_samples=16, num_elites=4, num_pi_trajs=4, iterations=2,
+            batch_size=16, device="cpu")  # fmt: skip
+
+# random seeding to step 150 then a quarter update per step: the cheapest run with updates
+FAST = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()] + [
+    "--mode=tdmpc2", "--obs=state", "--seed-steps=150", "--seed-burst=false", "--utd=0.25",
+    "--eval-episodes=1", "--eval-every=100", "--checkpoint-every=200", "--save-video=false",
+    "--no-progress",
+]  # fmt: skip
+
+
+def _steps(path: Path) -> list[int]:
+    with path.open() as f:
+        return [int(row["step"]) for row in csv.DictReader(f)]
+
+
+def _curve(run: Path) -> list[int]:
+    return [p["step"] for p in json.loads((run / "results.json").read_text())["curve"]]
+
+
+def _config(tmp_path: Path, **overrides) -> dict:
+    args = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy"]
+    args += [f"--{k}={v}" for k, v in overrides.items()]
+    return parse_config(build_parser(), Demo3Config, args)[0].to_dict()
+
+
+def _run(tmp_path: Path, *args: str) -> Path:
+    assert main([*FAST, f"--run-dir={tmp_path}", "--run-name=toy", *args]) == 0
+    return tmp_path / "toy"
+
+
+def test_logger_writes_one_row_per_step(tmp_path: Path) -> None:
+    logger = Logger(tmp_path, tensorboard=False)
+    logger.log(100, {"train/loss": 1.0})
+    logger.log(100, {"train/episode_success": 0.0})  # same step, other keys: the same row
+    logger.log(200, {"train/loss": 0.5, "train/episode_success": 1.0})
+    logger.close()
+    with (tmp_path / "train.csv").open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["step", "train/loss", "train/episode_success"]
+    assert rows[1:] == [["100", "1.0", "0.0"], ["200", "0.5", "1.0"]]
+
+
+def test_resume_after_a_kill_between_evaluation_and_checkpoint(tmp_path: Path) -> None:
+    run = _run(tmp_path, "--steps=200")
+    at_200 = (run / "checkpoint.pt").read_bytes()
+    _run(tmp_path, "--steps=300", "--resume")
+    assert _curve(run) == [100, 200, 300]
+    # the state a kill after the step-300 evaluation and before its checkpoint leaves
+    (run / "checkpoint.pt").write_bytes(at_200)
+    _run(tmp_path, "--steps=300", "--resume")
+    assert _curve(run) == [100, 200, 300]  # every evaluation once, in order
+    assert _steps(run / "eval.csv") == [100, 200, 300]  # eval.csv agrees
+    train_steps = _steps(run / "train.csv")
+    assert train_steps == sorted(set(train_steps)) and train_steps[-1] == 300
+    assert len(list((run / "episodes").glob("episode_*.npz"))) == 3
+
+
+def test_corrupt_checkpoints_and_episode_files(tmp_path: Path, capsys) -> None:
+    run = _run(tmp_path, "--steps=200", "--checkpoint-every=100")
+    latest = run / "checkpoint.pt"
+    latest.write_bytes(latest.read_bytes()[:1000])  # a torn write on a full disk, say
+    _run(tmp_path, "--steps=300", "--resume")
+    warning = capsys.readouterr().err
+    assert f"warning: {latest}: unreadable checkpoint (RuntimeError: " in warning
+    assert f"falling back to {run / 'checkpoint.prev.pt'}" in warning
+    assert _curve(run) == [100, 200, 300]
+    assert _steps(run / "eval.csv") == [100, 200, 300]
+    episode = run / "episodes" / "episode_000001.npz"
+    episode.write_bytes(episode.read_bytes()[:500])
+    with pytest.raises(CheckpointError, match=rf"{episode}: unreadable episode file \(BadZip"):
+        train(Demo3Config(**_config(tmp_path, steps=400)), resume=True, progress=False)
+    for path in (run / "checkpoint.pt", run / "checkpoint.prev.pt"):
+        path.write_bytes(b"not a checkpoint")
+    assert main([*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=400", "--resume"]) == 1
+    error = capsys.readouterr().err
+    assert "error: no readable checkpoint to resume from: " in error
+    assert f"{run / 'checkpoint.pt'}: unreadable checkpoint (UnpicklingError" in error
+    assert f"{run / 'checkpoint.prev.pt'}: unreadable checkpoint" in error

@@ -1,0 +1,60 @@
+"""One trainer per run folder: a second one is refused with a message naming the folder and
+the live process; the lock of a killed trainer is reported and taken over."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+TOY = ["--task", "ToyPickPlace", "--obs", "state", "--no-progress"]
+SAC = [sys.executable, "-m", "stagegym.baselines.train", *TOY, "--learning-starts", "100",
+       "--eval-episodes", "1", "--device", "cpu", "--threads", "1"]  # fmt: skip
+
+
+def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"no {path} after {timeout} s"
+        time.sleep(0.05)
+
+
+def test_a_second_trainer_on_a_live_run_folder_is_refused(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    from demo3_agent.train import main as demo3_main
+    from stagegym.baselines.train import main as sac_main
+
+    where = ["--run-dir", str(tmp_path), "--run-name", "run"]
+    live = subprocess.Popen([*SAC, *where, "--steps", "100000", "--eval-every", "100000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        _wait_for(tmp_path / "run" / "config.json", live)  # written once the run holds it
+        second = subprocess.run([*SAC, *where, "--steps", "100", "--eval-every", "100"],
+                                capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert second.returncode != 0
+        assert "Traceback" not in second.stderr
+        assert f"error: {tmp_path / 'run'} is in use by pid {live.pid}" in second.stderr
+        small = [*where, "--steps", "100", "--eval-every", "100"]
+        assert sac_main([*small[:-4], *TOY, "--steps", "100", "--resume"]) != 0
+        assert demo3_main([*where, "--task", "ToyPickPlace", "--obs", "state", "--steps",
+                           "100", "--no-progress", "--resume"]) != 0  # fmt: skip
+        err = capsys.readouterr().err
+        assert err.count(f"is in use by pid {live.pid}") == 2
+    finally:
+        live.kill()
+        live.communicate()
+    # the killed trainer's lock is stale: reported, taken over, the run goes on
+    assert live.returncode == -signal.SIGKILL
+    again = [*where, *TOY, "--steps", "100", "--eval-every", "100", "--learning-starts", "50",
+             "--eval-episodes", "1", "--resume"]  # fmt: skip
+    assert sac_main(again) == 0
+    err = capsys.readouterr().err
+    assert f"stale lock of pid {live.pid}" in err and "taking it over" in err
+    assert not (tmp_path / "run" / "run.lock").exists()  # released at the end
+    assert os.environ.get("OMP_NUM_THREADS") == "1"
