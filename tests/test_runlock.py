@@ -58,3 +58,25 @@ def test_a_second_trainer_on_a_live_run_folder_is_refused(tmp_path: Path, capsys
     assert f"stale lock of pid {live.pid}" in err and "taking it over" in err
     assert not (tmp_path / "run" / "run.lock").exists()  # released at the end
     assert os.environ.get("OMP_NUM_THREADS") == "1"
+
+
+def test_lock_unit_behaviour(tmp_path: Path) -> None:
+    from stagegym.runlock import LOCK_FILE, RunLock, RunLockedError, RunWarning
+
+    with RunLock(tmp_path) as lock:
+        record = (tmp_path / LOCK_FILE).read_text()
+        assert f'"pid": {os.getpid()}' in record and lock.host in record
+        with pytest.raises(RunLockedError, match=rf"{tmp_path} is in use by pid {os.getpid()}"):
+            RunLock(tmp_path).acquire()
+    assert not (tmp_path / LOCK_FILE).exists()
+    # a lock file left by a process that is gone (its flock went with it)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    pid = int(dead.stdout)
+    (tmp_path / LOCK_FILE).write_text(f'{{"pid": {pid}, "host": "{lock.host}"}}')
+    with pytest.warns(RunWarning, match=f"stale lock of pid {pid} on host"), RunLock(tmp_path):
+        pass
+    # a half-written lock file (its writer killed mid-write) is no holder either
+    (tmp_path / LOCK_FILE).write_text('{"pid": ')
+    with RunLock(tmp_path):
+        pass
