@@ -162,9 +162,9 @@ def _restore_episodes(folder: Path, state: Mapping[str, Any]) -> list[dict[str, 
     for path in later:
         path.unlink()
     if later:
+        where = f"the checkpoint at step {state['step']}" if count else "the start (no checkpoint)"
         print(
-            f"resuming from the checkpoint at step {state['step']} (episode {count}): "
-            f"dropped {len(later)} episode file(s) written after it",
+            f"resuming from {where}: dropped {len(later)} episode file(s) written after it",
             file=sys.stderr,
         )
     episodes = EpisodeBuffer.load_episodes(folder, count)

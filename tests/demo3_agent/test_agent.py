@@ -105,7 +105,7 @@ def test_learned_reward_is_non_zero_after_training() -> None:
     assert np.all(np.abs(learned) <= 1 / 3 + 1e-6) and np.all(learned[ep["reward"] == 2] == 0)
 
 
-def test_tiny_run_end_to_end_and_resume(tmp_path) -> None:
+def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     args = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
     common = [*args, "--obs=state", "--bc-steps=40", "--bc-eval-every=20", "--eval-episodes=1",
               "--eval-every=100", "--checkpoint-every=100", "--seed-steps=50",
@@ -117,8 +117,11 @@ def test_tiny_run_end_to_end_and_resume(tmp_path) -> None:
     assert (run / "eval.csv").exists() and (run / "train.csv").exists()
     assert (run / "learned_reward_100.png").exists() and (run / "success.png").exists()
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 1
+    capsys.readouterr()
+    assert main([*common, "--steps=200"]) == 1  # the CLI's error, not a traceback
+    assert f"error: {run} holds an earlier run: pass --resume" in capsys.readouterr().err
     with pytest.raises(FileExistsError, match="--resume"):
-        main([*common, "--steps=200"])
+        train(Demo3Config(**{**TINY, "run_dir": str(tmp_path), "run_name": "toy"}))
     assert main([*common, "--steps=200", "--resume"]) == 0
     results = json.loads((run / "results.json").read_text())
     assert results["steps"] == 200 and len(results["curve"]) == 2
