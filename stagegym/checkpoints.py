@@ -21,7 +21,7 @@ Example:
     >>> with warnings.catch_warnings(record=True) as caught:
     ...     warnings.simplefilter("always")
     ...     state, used = load_latest(run / "state.json", read_json)
-    >>> state, used.name, "falling back" in str(caught[0].message)
+    >>> state, used.name, "resuming from" in str(caught[0].message)
     ({'step': 1}, 'state.prev.json', True)
 """
 
@@ -86,7 +86,7 @@ def reading(path: str | os.PathLike, what: str = "file") -> Iterator[None]:
         if len(detail) > 120:  # torch's zip reader adds a paragraph of advice
             detail = detail.split(". ")[0]
         raise CheckpointError(
-            f"{path}: unreadable {what} ({type(exc).__name__}: {detail}); corrupt or truncated?"
+            f"{path}: unreadable {what}, corrupt or truncated ({type(exc).__name__}: {detail})"
         ) from exc
 
 
@@ -155,12 +155,12 @@ def load_latest(
             continue
         if problems:
             warnings.warn(
-                f"{'; '.join(problems)}: falling back to {option}", RunWarning, stacklevel=2
+                f"{'; '.join(problems)}; resuming from {option} instead", RunWarning, stacklevel=2
             )
         return value, option
     if problems == [f"{path}: missing"]:
         raise FileNotFoundError(f"no checkpoint at {path} (nor {previous_path(path)})")
     raise CheckpointError(
-        f"no readable checkpoint to resume from: {'; '.join(problems)} (remove the run "
-        "folder or pass another --run-name to start over)"
+        f"no readable checkpoint to resume from: {'; '.join(problems)}; remove the run "
+        "folder or pass another --run-name to start over"
     )

@@ -81,18 +81,20 @@ def test_corrupt_checkpoints_and_episode_files(tmp_path: Path, capsys) -> None:
     latest.write_bytes(latest.read_bytes()[:1000])  # a torn write on a full disk, say
     _run(tmp_path, "--steps=300", "--resume")
     warning = capsys.readouterr().err
-    assert f"warning: {latest}: unreadable checkpoint (RuntimeError: " in warning
-    assert f"falling back to {run / 'checkpoint.prev.pt'}" in warning
+    assert (
+        f"warning: {latest}: unreadable checkpoint, corrupt or truncated (RuntimeError" in warning
+    )
+    assert f"resuming from {run / 'checkpoint.prev.pt'} instead" in warning
     assert _curve(run) == [100, 200, 300]
     assert _steps(run / "eval.csv") == [100, 200, 300]
     episode = run / "episodes" / "episode_000001.npz"
     episode.write_bytes(episode.read_bytes()[:500])
-    with pytest.raises(CheckpointError, match=rf"{episode}: unreadable episode file \(BadZip"):
+    with pytest.raises(CheckpointError, match=rf"{episode}: unreadable episode file, corrupt"):
         train(Demo3Config(**_config(tmp_path, steps=400)), resume=True, progress=False)
     for path in (run / "checkpoint.pt", run / "checkpoint.prev.pt"):
         path.write_bytes(b"not a checkpoint")
     assert main([*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=400", "--resume"]) == 1
     error = capsys.readouterr().err
     assert "error: no readable checkpoint to resume from: " in error
-    assert f"{run / 'checkpoint.pt'}: unreadable checkpoint (UnpicklingError" in error
+    assert f"{run / 'checkpoint.pt'}: unreadable checkpoint, corrupt or truncated (Unp" in error
     assert f"{run / 'checkpoint.prev.pt'}: unreadable checkpoint" in error
