@@ -19,6 +19,7 @@ def test_reward_plot_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture)
     assert "success: 1 rollouts" in printed and f"wrote {out}" in printed
 
 
-def test_reward_plot_names_an_unknown_task() -> None:
-    with pytest.raises(LookupError, match="Did you mean 'StageGym/ToyPickPlace-v0'"):
-        main(["reward", "plot", "ToyPickPlaec", "--quiet"])
+def test_reward_plot_names_an_unknown_task(capsys: pytest.CaptureFixture[str]) -> None:
+    # the CLI prints one error line with the suggestion and exits 2, like every subcommand
+    assert main(["reward", "plot", "ToyPickPlaec", "--quiet"]) == 2
+    assert "Did you mean 'StageGym/ToyPickPlace-v0'" in capsys.readouterr().err
