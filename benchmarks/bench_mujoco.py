@@ -124,8 +124,12 @@ def make_raw_metaworld(spec: TaskSpec, fast: bool) -> Runner:
     env.render()
     if fast:
         _fast_scene(raw.mujoco_renderer._get_viewer("rgb_array").scn)
+    return _viewer_runner(spec, env, raw.mujoco_renderer._get_viewer("rgb_array"))
+
+
+def _viewer_runner(spec: TaskSpec, env: gym.Env, viewer: Any) -> Runner:
+    """A raw env stepped ``action_repeat`` times per agent step, then ``render()``-ed."""
     runner = Runner(reset=None, step=None, close=env.close)  # type: ignore[arg-type]
-    viewer = raw.mujoco_renderer._get_viewer("rgb_array")
 
     def render() -> None:
         # Gymnasium makes a viewer's GL context current only when that env has several
@@ -222,25 +226,7 @@ def make_raw_robotics(spec: TaskSpec, fast: bool) -> Runner:
     viewer = holder.mujoco_renderer._get_viewer("rgb_array")
     if fast:
         _fast_scene(viewer.scn)
-    runner = Runner(reset=None, step=None, close=env.close)  # type: ignore[arg-type]
-
-    def render() -> None:
-        viewer.make_context_current()  # as for Meta-World: three envs in this process
-        env.render()
-
-    render = _timed(render, runner.render_s)
-
-    def step(action: np.ndarray) -> None:
-        for _ in range(spec.action_repeat):
-            env.step(action)
-        render()
-
-    def reset() -> None:
-        env.reset()
-        render()
-
-    runner.reset, runner.step = reset, step
-    return runner
+    return _viewer_runner(spec, env, viewer)
 
 
 def _cpu(fn: Callable[[], Any]) -> float:
