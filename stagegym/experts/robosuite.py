@@ -32,6 +32,7 @@ import numpy as np
 
 from stagegym.core import StageEnv
 from stagegym.experts import register_expert
+from stagegym.experts._geometry import axis_angle
 
 __all__ = [
     "DoorExpert",
@@ -45,20 +46,6 @@ __all__ = [
 _POS_SCALE = 0.05  # metres per unit action (robosuite's Panda OSC_POSE output_max)
 _ROT_SCALE = 0.5  # radians per unit action
 OPEN, CLOSE = -1.0, 1.0
-
-
-def _axis_angle(rot: np.ndarray) -> np.ndarray:
-    """Axis-angle vector of a rotation matrix."""
-    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    if angle < 1e-6:
-        return np.zeros(3)
-    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
-    norm = np.linalg.norm(axis)
-    if norm < 1e-9:  # angle ~ pi: take the axis from the symmetric part
-        axis = np.sqrt(np.maximum((np.diag(rot) + 1.0) / 2.0, 0.0))
-        norm = np.linalg.norm(axis)
-    return axis / norm * angle
 
 
 def osc_action(
@@ -83,7 +70,7 @@ def osc_action(
     """
     base_rot = np.eye(3) if base_rot is None else base_rot
     delta = base_rot.T @ (np.asarray(target_pos) - eef_pos)
-    rot_err = base_rot.T @ _axis_angle(target_rot @ eef_rot.T)
+    rot_err = base_rot.T @ axis_angle(target_rot @ eef_rot.T)
     action = np.concatenate([gain * delta / _POS_SCALE, rot_err / _ROT_SCALE, [grip]])
     return np.clip(action, -1.0, 1.0).astype(np.float32)
 
@@ -300,7 +287,7 @@ class DoorExpert(RobosuiteExpert):
             np.column_stack([x, np.cross(z_axis, x), z_axis])
             for x in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0]))
         ]
-        self._target_rot = min(candidates, key=lambda r: np.linalg.norm(_axis_angle(r @ start.T)))
+        self._target_rot = min(candidates, key=lambda r: np.linalg.norm(axis_angle(r @ start.T)))
         self._start = self.eef_pos()
 
     def _about(self, joint: int, point: np.ndarray, angle: float) -> np.ndarray:
@@ -317,7 +304,7 @@ class DoorExpert(RobosuiteExpert):
             self.next_phase()
         if self.phase == 1:
             front = handle + 0.1 * self._normal
-            err = np.linalg.norm(_axis_angle(self._target_rot @ self._eef_rot().T))
+            err = np.linalg.norm(axis_angle(self._target_rot @ self._eef_rot().T))
             if (self.near(front, 0.025) and err < 0.15) or self.timer > 30:
                 self.next_phase()
             return front, OPEN

@@ -26,6 +26,7 @@ import numpy as np
 
 from stagegym.core import StageEnv
 from stagegym.experts import register_expert
+from stagegym.experts._geometry import axis_angle
 
 __all__ = ["FetchPickAndPlaceExpert", "FrankaKitchenExpert"]
 
@@ -95,16 +96,6 @@ class FetchPickAndPlaceExpert:
 
 
 register_expert("StageGym/FetchPickAndPlace-v0", FetchPickAndPlaceExpert)
-
-
-def _axis_angle(rot: np.ndarray) -> np.ndarray:
-    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    if angle < 1e-6:
-        return np.zeros(3)
-    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
-    norm = np.linalg.norm(axis)
-    return np.zeros(3) if norm < 1e-9 else axis / norm * angle
 
 
 def _v(*xyz: float) -> np.ndarray:
@@ -227,7 +218,7 @@ class FrankaKitchenExpert:
         mujoco.mj_jacSite(model, data, jacp, jacr, self._site)
         jac = np.vstack([jacp[:, :7], jacr[:, :7]])
         rot = data.site_xmat[self._site].reshape(3, 3)
-        err = np.concatenate([target - self._ee(), 0.5 * _axis_angle(self._rot @ rot.T)])
+        err = np.concatenate([target - self._ee(), 0.5 * axis_angle(self._rot @ rot.T)])
         err[:3] = np.clip(err[:3], -0.08, 0.08)
         dq = jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), err)
         action = np.zeros(9, np.float32)
