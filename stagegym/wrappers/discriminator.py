@@ -177,8 +177,10 @@ def _load_demos(
         if Path(demos).exists() or Path(demos).suffix in (".hdf5", ".h5"):
             header = demo_io.load(demos, render=False)
             _check_demo_header(header, env_id, num_stages)
-            # a compact file is rendered like the env; stored observations are used as they are
-            return demo_io.load(demos, **match) if header.compact else header
+            if not header.compact:  # stored observations are used as they are
+                return header
+            header.close()  # a compact file is rendered like the env
+            return demo_io.load(demos, **match)
         from stagegym.specs import get_spec
 
         # the bare name: the loader reads an id with a "/" as a path
