@@ -1,33 +1,192 @@
-"""Atomic file writes: the new content goes to a temporary file beside the target, which
-then replaces it (``os.replace``), so a reader or a crash never sees half a file.
+"""Atomic file writes: every file StageGym writes goes to a temporary file beside its target,
+which then replaces it (``os.replace``), so a reader or a crash never sees half a file.
+
+The temporary file is always named ``.<name>.<pid>.<random>.partial`` (:func:`temp_path`):
+hidden, git-ignored (``*.partial``), unique per writer, and carrying the writer's process id
+so that a later writer can tell a live writer's file from a killed one's
+(:func:`stale_temp_files`; the demo writer recovers episodes from those).
+
+- :func:`atomic_path`: a context manager yielding the temporary path, for libraries that
+  write by path (h5py, imageio, matplotlib, torch); committed on a clean exit, deleted on an
+  exception.
+- :func:`atomic_open`: the same, yielding an open file object (flushed and fsynced).
+- :func:`write_text`, :func:`write_bytes`, :func:`write_json`: one-call forms.
+- :func:`replace`: the commit step alone (gives the file the mode ``open()`` would).
 
 Example:
-    >>> import json, tempfile, pathlib
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "sub" / "state.json"
-    >>> write_json(path, {"step": 3}) == path, json.loads(path.read_text())
-    (True, {'step': 3})
+    >>> import json, os, tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> write_json(folder / "sub" / "state.json", {"step": 3}) == folder / "sub" / "state.json"
+    True
+    >>> json.loads((folder / "sub" / "state.json").read_text())
+    {'step': 3}
+    >>> try:
+    ...     with atomic_open(folder / "notes.txt") as f:
+    ...         _ = f.write("half a file")
+    ...         raise KeyboardInterrupt
+    ... except KeyboardInterrupt:
+    ...     pass
+    >>> sorted(os.listdir(folder))  # the interrupted write left nothing behind
+    ['sub']
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
-__all__ = ["write_json", "write_text"]
+__all__ = [
+    "TEMP_SUFFIX",
+    "atomic_open",
+    "atomic_path",
+    "replace",
+    "stale_temp_files",
+    "temp_owner",
+    "temp_path",
+    "write_bytes",
+    "write_json",
+    "write_text",
+]
+
+TEMP_SUFFIX = ".partial"
+"""The ending of every temporary file (git-ignored)."""
+
+PathLike = str | os.PathLike[str]
 
 
-def write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (parent folders made as needed)."""
+def temp_path(path: PathLike, *, directory: bool = False) -> Path:
+    """Create and return a fresh, empty temporary file (or folder) for ``path``, beside it:
+    ``.<name>.<pid>.<random>.partial``. Parent folders are made as needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")  # *.partial is git-ignored
-    tmp.write_text(text)
+    prefix, where = f".{path.name}.{os.getpid()}.", path.parent
+    if directory:
+        return Path(tempfile.mkdtemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=where))
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=where)
+    os.close(fd)
+    return Path(tmp)
+
+
+def temp_owner(tmp: PathLike, path: PathLike) -> int | None:
+    """The process id in the name of ``tmp``, a temporary file of ``path``; ``None`` when it
+    has none (files named before names carried it)."""
+    name, target = Path(tmp).name, Path(path).name
+    if not (name.startswith(f".{target}.") and name.endswith(TEMP_SUFFIX)):
+        return None
+    pid = name[len(target) + 2 :].split(".", 1)[0]
+    return int(pid) if pid.isdigit() and int(pid) > 0 else None
+
+
+def _alive(pid: int | None) -> bool:
+    if pid is None:
+        return False
+    if pid == os.getpid():
+        return True  # maybe another writer of this process, still open
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's live process
+    return True
+
+
+def stale_temp_files(path: PathLike) -> list[Path]:
+    """The temporary files of ``path`` whose writers are gone (killed mid-write), oldest
+    first; a live writer's are left out."""
+    import glob
+
+    path = Path(path)
+    found = [
+        tmp
+        for tmp in path.parent.glob(f".{glob.escape(path.name)}.*{TEMP_SUFFIX}")
+        if not _alive(temp_owner(tmp, path))
+    ]
+    return sorted(found, key=lambda p: p.stat().st_mtime_ns)
+
+
+def replace(tmp: PathLike, path: PathLike) -> Path:
+    """Move the finished ``tmp`` over ``path`` (atomic on POSIX), giving a file the mode a
+    plain ``open()`` would (``mkstemp`` makes it private, 0600)."""
+    tmp, path = Path(tmp), Path(path)
+    if tmp.is_file():
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
     os.replace(tmp, path)
     return path
 
 
-def write_json(path: str | os.PathLike, data: Any) -> Path:
+def _discard(tmp: Path) -> None:
+    if tmp.is_dir():
+        shutil.rmtree(tmp, ignore_errors=True)
+    else:
+        tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_path(path: PathLike, *, copy_existing: bool = False) -> Iterator[Path]:
+    """Yield a temporary path to write ``path``'s new content to; on a clean exit it replaces
+    ``path``, on an exception it is deleted and ``path`` is left as it was.
+
+    The temporary name ends in ``.partial``, not ``path``'s suffix: tell libraries that pick
+    a format from the name which one to write (``savefig(..., format="png")``,
+    ``imageio.mimwrite(..., format="FFMPEG")``). With ``copy_existing`` the temporary file
+    starts as a copy of ``path`` (for in-place edits such as appending to an HDF5 file).
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> target = pathlib.Path(tempfile.mkdtemp()) / "a.bin"
+        >>> with atomic_path(target) as tmp:
+        ...     _ = tmp.write_bytes(b"abc")
+        >>> target.read_bytes()
+        b'abc'
+    """
+    path = Path(path)
+    tmp = temp_path(path)
+    try:
+        if copy_existing and path.exists():
+            shutil.copyfile(path, tmp)
+        yield tmp
+    except BaseException:
+        _discard(tmp)
+        raise
+    replace(tmp, path)
+
+
+@contextlib.contextmanager
+def atomic_open(path: PathLike, mode: str = "w", **kwargs: Any) -> Iterator[IO[Any]]:
+    """``open(path, mode)`` on a temporary file that replaces ``path`` once the block ends
+    cleanly (flushed and fsynced first, so the new content is on disk before it is visible).
+    ``mode`` is ``"w"`` or ``"wb"``; keyword arguments go to :func:`open`."""
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_open writes a whole file: mode must be 'w' or 'wb', got {mode!r}")
+    with atomic_path(path) as tmp, open(tmp, mode, **kwargs) as f:
+        yield f
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def write_text(path: PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (parent folders made as needed)."""
+    with atomic_open(path, "w") as f:
+        f.write(text)
+    return Path(path)
+
+
+def write_bytes(path: PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    with atomic_open(path, "wb") as f:
+        f.write(data)
+    return Path(path)
+
+
+def write_json(path: PathLike, data: Any) -> Path:
     """Write ``data`` as indented JSON to ``path`` atomically."""
     return write_text(path, json.dumps(data, indent=2))

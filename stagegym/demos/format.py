@@ -9,6 +9,8 @@ and the problem) and :class:`AtomicH5` (write to a temporary file in the same fo
 
 Example:
     >>> from gymnasium import spaces
+
+from stagegym import atomic
     >>> import numpy as np
     >>> box = spaces.Box(0, 255, (4, 4, 3), np.uint8)
     >>> space_from_json(space_to_json(spaces.Dict({"rgb_top": box}))) == spaces.Dict(
@@ -21,13 +23,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+
+from stagegym import atomic
 
 __all__ = [
     "FORMAT_NAME",
@@ -47,7 +50,6 @@ __all__ = [
     "check_seed",
     "is_image_key",
     "open_demo_file",
-    "replace_private",
     "space_from_json",
     "space_to_json",
 ]
@@ -279,15 +281,6 @@ def _plain_attr(value: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- writing
-def replace_private(tmp: Path, path: Path) -> None:
-    """``os.replace(tmp, path)`` after giving ``tmp`` the mode a plain ``open()`` would
-    (``mkstemp`` creates files private, 0600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
-
-
 class AtomicH5:
     """An ``h5py.File`` that is written to a temporary file beside ``path`` and only replaces
     ``path`` on :meth:`commit`.
@@ -309,14 +302,9 @@ class AtomicH5:
         import h5py
 
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         # The writer's pid in the name tells a later writer whether a leftover temporary file
         # belongs to a live process (leave it) or to one that was killed (recover or remove it).
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.name}.{os.getpid()}.", suffix=".partial", dir=self.path.parent
-        )
-        os.close(fd)
-        self.tmp_path = Path(tmp)
+        self.tmp_path = atomic.temp_path(self.path)
         if keep_existing and self.path.exists():
             shutil.copyfile(self.path, self.tmp_path)
             self.file = h5py.File(self.tmp_path, "a", libver=LIBVER)
@@ -329,7 +317,7 @@ class AtomicH5:
         if self.closed:
             raise RuntimeError(f"{self.path}: already committed or aborted")
         self.file.close()
-        replace_private(self.tmp_path, self.path)
+        atomic.replace(self.tmp_path, self.path)
         self.closed = True
         return self.path
 

@@ -6,7 +6,6 @@ generation) goes through this class, so the layout is defined in one place.
 
 from __future__ import annotations
 
-import glob
 import json
 import os
 import warnings
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from stagegym import atomic
 from stagegym.demos.episode import Episode
 from stagegym.demos.format import (
     FORMAT_NAME,
@@ -30,7 +30,6 @@ from stagegym.demos.format import (
     check_seed,
     is_image_key,
     open_demo_file,
-    replace_private,
     space_to_json,
 )
 
@@ -314,13 +313,8 @@ def recover_partials(path: str | os.PathLike[str]) -> list[str]:
         []
     """
     path = Path(path)
-    leftovers = [
-        tmp
-        for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.partial")
-        if not _writer_alive(tmp, path)
-    ]
     done = []
-    for tmp in sorted(leftovers, key=lambda p: p.stat().st_mtime_ns):
+    for tmp in atomic.stale_temp_files(path):
         what = "the temporary file of an interrupted write"
         try:
             line = _recover(tmp, path, what)
@@ -330,21 +324,6 @@ def recover_partials(path: str | os.PathLike[str]) -> list[str]:
         warnings.warn(line, RuntimeWarning, stacklevel=2)
         done.append(line)
     return done
-
-
-def _writer_alive(tmp: Path, path: Path) -> bool:
-    pid = tmp.name[len(path.name) + 2 :].split(".", 1)[0]
-    if not pid.isdigit() or int(pid) <= 0:
-        return False  # named before names held the writer's pid: an old leftover
-    if int(pid) == os.getpid():
-        return True  # maybe another writer of this process, still open
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # another user's live process
-    return True
 
 
 def _identity(path: Path) -> list[int] | None:
@@ -385,13 +364,13 @@ def _recover(tmp: Path, path: Path, what: str) -> str:
         while keep.exists():
             count += 1
             keep = path.with_name(f"{path.stem}.recovered-{count}{path.suffix}")
-        replace_private(tmp, keep)
+        atomic.replace(tmp, keep)
         return (
             f"{path}: kept {tmp.name}, {what} with {new} finished episode(s) that the file "
             f"lacks, as {keep.name}: the file changed since that write began, so the two "
             "cannot be merged safely"
         )
-    replace_private(tmp, path)
+    atomic.replace(tmp, path)
     return f"{path}: recovered {new} episode(s) from {tmp.name}, {what}"
 
 
