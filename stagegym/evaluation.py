@@ -19,6 +19,7 @@ it reached its ``budget`` of environment interactions.
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -27,7 +28,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from stagegym.atomic import write_json
+from stagegym.atomic import atomic_path, write_json
+from stagegym.episodes import run_episode
+from stagegym.video import write_mp4
 
 __all__ = [
     "RESULTS_FILE",
@@ -64,9 +67,9 @@ def evaluate_policy(
     """Run ``episodes`` episodes seeded ``seed, seed + 1, ...`` and summarise them.
 
     Returns ``success_rate``, ``max_stage`` and ``return`` (means over the episodes) and
-    ``successes`` (0/1 per episode: success at the episode's end, as the paper counts it).
-    With ``video_path``, the first episode's camera frames (stage bar underneath) are
-    written there as an mp4.
+    ``successes`` (0/1 per episode: :attr:`~stagegym.episodes.EpisodeResult.success`, at the
+    episode's end, as the paper counts it). With ``video_path``, the first episode's camera
+    frames (stage bar underneath) are written there as an mp4.
 
     Example:
         >>> import gymnasium as gym, stagegym
@@ -75,36 +78,30 @@ def evaluate_policy(
         >>> sorted(result), len(result["successes"])
         (['max_stage', 'return', 'success_rate', 'successes'], 2)
     """
-    from stagegym.rollout import compose_frame
-
-    successes, stages, returns = [], [], []
-    frames: list[np.ndarray] = []
-    num_stages = env.unwrapped.num_stages
-    for episode in range(episodes):
-        obs, info = env.reset(seed=seed + episode)
-        record = video_path is not None and episode == 0 and any(k.startswith("rgb_") for k in obs)
-        done, total, t = False, 0.0, 0
-        while not done:
-            if record:
-                frames.append(compose_frame(obs, info["stage"], num_stages))
-            obs, reward, terminated, truncated, info = env.step(act(obs, t))
-            total += float(reward)
-            t += 1
-            done = terminated or truncated
-        successes.append(int(bool(info["success"])))
-        stages.append(float(info["max_stage"]))
-        returns.append(total)
-    if frames and video_path is not None:
-        import imageio.v2 as imageio
-
-        Path(video_path).parent.mkdir(parents=True, exist_ok=True)
-        imageio.mimwrite(video_path, frames, fps=20, macro_block_size=1)
+    results = [
+        run_episode(
+            env,
+            _numbering_steps(act),
+            seed=seed + episode,
+            frames=video_path is not None and episode == 0,
+        )
+        for episode in range(episodes)
+    ]
+    if video_path is not None and results and results[0].frames:
+        write_mp4(video_path, results[0].frames)
+    successes = [int(r.success) for r in results]
     return {
         "success_rate": float(np.mean(successes)),
-        "max_stage": float(np.mean(stages)),
-        "return": float(np.mean(returns)),
+        "max_stage": float(np.mean([float(r.max_stage) for r in results])),
+        "return": float(np.mean([r.episode_return for r in results])),
         "successes": successes,
     }
+
+
+def _numbering_steps(act: Policy) -> Callable[[dict[str, np.ndarray]], np.ndarray]:
+    """``act`` as an ``obs -> action`` policy for one episode, given the step ``t`` too."""
+    steps = itertools.count()
+    return lambda obs: act(obs, next(steps))
 
 
 def scalar_metrics(result: Mapping[str, Any], prefix: str) -> dict[str, float]:
@@ -194,5 +191,6 @@ def plot_success(
         a.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

@@ -1,7 +1,9 @@
 """``stagegym rollout``: run a policy (scripted expert or random) on a task and write a video.
 
 Each video frame puts the task's cameras side by side with the stage reward drawn as a bar
-underneath, so a person can watch the stages being reached.
+underneath (:func:`stagegym.video.compose_frame`, re-exported here for code that imported it
+from this module), so a person can watch the stages being reached. The episodes run through
+:func:`stagegym.episodes.run_episode`.
 """
 
 from __future__ import annotations
@@ -14,22 +16,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from stagegym.episodes import run_episode
 from stagegym.specs import get_spec
+from stagegym.video import compose_frame, write_mp4
 
 __all__ = ["add_parser", "compose_frame", "rollout"]
-
-
-def compose_frame(obs: dict[str, np.ndarray], stage: int, num_stages: int) -> np.ndarray:
-    """Cameras side by side (same height) over a stage bar: green up to ``stage`` of N."""
-    images = [obs[k] for k in sorted(obs) if k.startswith("rgb_")]
-    height = max(img.shape[0] for img in images)
-    row = np.concatenate(
-        [np.pad(img, ((0, height - img.shape[0]), (0, 0), (0, 0))) for img in images], axis=1
-    )
-    bar = np.full((max(6, height // 16), row.shape[1], 3), 40, np.uint8)
-    filled = round(row.shape[1] * stage / max(num_stages, 1))
-    bar[:, :filled] = (60, 200, 90)
-    return np.concatenate([row, bar], axis=0)
 
 
 def rollout(
@@ -42,8 +33,10 @@ def rollout(
     image_size: int | None = None,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
-    """Run ``episodes`` episodes; returns one summary dict per episode and writes an mp4 if
-    ``out`` is given. ``policy`` is ``"expert"`` (the task's scripted expert) or ``"random"``."""
+    """Run ``episodes`` episodes; returns one summary dict per episode (``episode``, ``seed``,
+    ``success`` and ``max_stage`` as :class:`~stagegym.episodes.EpisodeResult` defines them,
+    ``stages``) and writes an mp4 if ``out`` is given. ``policy`` is ``"expert"`` (the task's
+    scripted expert) or ``"random"``."""
     from tqdm.auto import tqdm
 
     spec = get_spec(task)
@@ -63,50 +56,36 @@ def rollout(
     summaries = []
     bar = tqdm(total=episodes * spec.horizon, desc=f"{spec.name} ({policy})", disable=not progress)
     for episode in range(episodes):
-        obs, info = env.reset(seed=seed + episode)
-        if expert is not None:
-            expert.reset(env.unwrapped)
-        frames.append(compose_frame(obs, info["stage"], spec.num_stages))
-        stages = [info["stage"]]
-        done = False
-        while not done:
-            action = expert.act(env.unwrapped, obs) if expert else env.action_space.sample()
-            obs, _, terminated, truncated, info = env.step(action)
-            frames.append(compose_frame(obs, info["stage"], spec.num_stages))
-            stages.append(info["stage"])
-            done = terminated or truncated
-            bar.update(1)
+        result = run_episode(
+            env,
+            expert,
+            seed=seed + episode,
+            frames=out is not None,
+            on_step=lambda *_: bar.update(1),
+        )
+        frames.extend(result.frames or [])
         summaries.append(
             {
                 "episode": episode,
-                "seed": seed + episode,
-                "success": info["success"],
-                "max_stage": info["max_stage"],
-                "stages": stages,
+                "seed": result.seed,
+                "success": result.success,
+                "max_stage": result.max_stage,
+                "stages": result.stages,
             }
         )
     bar.close()
     env.close()
     if out is not None:
-        import imageio.v2 as imageio
-
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(out.stem + ".partial" + out.suffix)
-        imageio.mimwrite(tmp, frames, fps=20, macro_block_size=1)
-        tmp.replace(out)
+        write_mp4(out, frames)
     return summaries
 
 
+#: flags of ``stagegym rollout`` passed on to :func:`rollout` as they are
+_FORWARDED_FLAGS = ("policy", "episodes", "seed", "out", "image_size")
+
+
 def _cmd_rollout(args: argparse.Namespace) -> int:
-    summaries = rollout(
-        args.task,
-        policy=args.policy,
-        episodes=args.episodes,
-        seed=args.seed,
-        out=args.out,
-        image_size=args.image_size,
-    )
+    summaries = rollout(args.task, **{name: getattr(args, name) for name in _FORWARDED_FLAGS})
     for s in summaries:
         first = {k: s["stages"].index(k) for k in sorted(set(s["stages"]))}
         print(
@@ -119,6 +98,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Attach ``stagegym rollout`` to the main CLI."""
     p = subparsers.add_parser("rollout", help="run an expert or random policy and write a video")
     p.add_argument("task", help="task id or name")
     p.add_argument("--policy", choices=("expert", "random"), default="expert")

@@ -22,6 +22,7 @@ import gymnasium as gym
 
 from stagegym.demos.format import FORMAT_VERSION
 from stagegym.demos.recorder import RecordDemos
+from stagegym.episodes import EpisodeResult, run_episode
 from stagegym.specs import get_spec
 
 __all__ = [
@@ -44,7 +45,8 @@ _DEFAULT_SHIP_COUNT = 10
 
 @dataclass
 class GenerateResult:
-    """One task's generation (or evaluation) run."""
+    """One task's generation (or evaluation) run; ``successes`` counts the episodes that
+    reached success (successful demos, see :func:`generate`)."""
 
     task: str
     expert: str
@@ -81,17 +83,13 @@ def _expert_env(task: str, images: bool) -> tuple[Any, dict[str, Any]]:
     return expert, kwargs
 
 
-def _run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[bool, int]:
-    obs, info = env.reset(seed=seed)
-    expert.reset(env.unwrapped)
-    success = bool(info["success"])
-    steps = 0
-    while True:
-        obs, _, terminated, truncated, info = env.step(expert.act(env.unwrapped, obs))
-        steps += 1
-        success = success or bool(info["success"])
-        if terminated or truncated:
-            return success, steps
+def _demo_success(episode: EpisodeResult, num_stages: int) -> bool:
+    """Whether an expert episode is a successful demo: it reached success at some step
+    (``max_stage == N``; the demo format's ``success`` attribute, by which
+    :class:`RecordDemos` keeps episodes), even where the expert disturbed the finished task
+    before the horizon, so its :attr:`~EpisodeResult.success` (at the end) is False: a demo
+    still shows every stage being reached."""
+    return episode.max_stage == num_stages
 
 
 def generate(
@@ -152,12 +150,13 @@ def generate(
     try:
         while env.episodes_kept < n and result.attempts < limit:
             episode_seed = seed + result.attempts
-            success, steps = _run_episode(env, expert, episode_seed)
+            episode = run_episode(env, expert, seed=episode_seed)
+            success = _demo_success(episode, spec.num_stages)
             result.attempts += 1
             result.successes += success
             if success or not successful_only:
                 result.kept_seeds.append(episode_seed)
-                result.lengths.append(steps)
+                result.lengths.append(episode.length)
                 bar.update(1)
             bar.set_postfix(success=f"{result.successes}/{result.attempts}")
     finally:
@@ -175,7 +174,8 @@ def generate(
 def evaluate_expert(
     task: str, n: int = 50, *, seed: int = 0, progress: bool = True
 ) -> GenerateResult:
-    """Run ``task``'s expert for ``n`` seeded episodes (compact env, nothing recorded)."""
+    """Run ``task``'s expert for ``n`` seeded episodes (compact env, nothing recorded); its
+    success rate is that of demo generation: episodes that reached success at some step."""
     from tqdm.auto import tqdm
 
     spec = get_spec(task)
@@ -185,10 +185,10 @@ def evaluate_expert(
     start = time.perf_counter()
     try:
         for k in tqdm(range(n), desc=f"{spec.name} ({expert.name})", disable=not progress):
-            success, steps = _run_episode(env, expert, seed + k)
+            episode = run_episode(env, expert, seed=seed + k)
             result.attempts += 1
-            result.successes += success
-            result.lengths.append(steps)
+            result.successes += _demo_success(episode, spec.num_stages)
+            result.lengths.append(episode.length)
     finally:
         env.close()
     result.seconds = time.perf_counter() - start

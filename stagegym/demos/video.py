@@ -1,14 +1,16 @@
-"""Videos of demonstrations: every camera side by side over a stage bar, one mp4 per call."""
+"""Videos of demonstrations: every camera side by side over a stage bar, one mp4 per call
+(frames by :func:`stagegym.video.compose_frame`, written by :func:`stagegym.video.write_mp4`)."""
 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from stagegym.demos.episode import Episode
+from stagegym.video import compose_frame, write_mp4
 
 __all__ = ["episode_frames", "write_video"]
 
@@ -22,8 +24,6 @@ def episode_frames(
 
     The stage shown with observation ``t`` is the stage reward of the step that led to it.
     """
-    from stagegym.rollout import compose_frame
-
     keys = sorted(k for k in episode.observations if k.startswith("rgb_"))
     if not keys:
         raise ValueError("the episode has no camera images (render it first)")
@@ -50,8 +50,6 @@ def write_video(
 ) -> Path:
     """Write ``episodes`` (default: the first three) of a demo file or a task's shipped demos
     to ``out`` (mp4). Files without images are rendered first (and cached)."""
-    import imageio.v2 as imageio
-
     from stagegym.demos.dataset import load
 
     ds = load(source, image_size=image_size, progress=True)
@@ -59,16 +57,10 @@ def write_video(
         ds = load(ds.path, render=True, image_size=image_size, progress=True)
     indices = list(range(min(3, len(ds)))) if episodes is None else list(episodes)
     stage_bar = ds.env_kwargs.get("reward_mode", "stages") == "stages"
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    writer = imageio.get_writer(
-        out, fps=fps, codec="libx264", macro_block_size=1, quality=8, pixelformat="yuv420p"
-    )
-    try:
+
+    def frames() -> Iterator[np.ndarray]:
         for index in indices:
-            frames = episode_frames(ds[index], ds.num_stages, stage_bar=stage_bar)
-            for frame in frames + [frames[-1]] * (fps // 2):  # hold the end for half a second
-                writer.append_data(frame)
-    finally:
-        writer.close()
-    return out
+            shown = episode_frames(ds[index], ds.num_stages, stage_bar=stage_bar)
+            yield from shown + [shown[-1]] * (fps // 2)  # hold the end for half a second
+
+    return write_mp4(out, frames(), fps=fps, quality=8)

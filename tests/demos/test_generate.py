@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 from stagegym.demos import DemoFormatError, DemoNotFoundError, load
@@ -35,6 +36,32 @@ def test_generate_fails_loudly_when_expert_fails(tmp_path, monkeypatch):
     monkeypatch.setattr(toy.ToyExpert, "act", lambda self, env, obs: env.action_space.sample())
     with pytest.raises(RuntimeError, match=r"only 0 of 2 episodes succeeded in 3 attempts"):
         generate(TOY, 2, out=tmp_path / "g.hdf5", max_attempts=3, progress=False)
+
+
+def test_a_demo_succeeds_when_it_reaches_success(tmp_path, monkeypatch):
+    """Generation counts and keeps the episodes that reached success at some step (the file's
+    ``success``), also those the expert lost before the horizon (``final_success`` False)."""
+    from stagegym.experts import toy
+
+    expert_act = toy.ToyExpert.act
+
+    def reset(self, env):
+        self.placed = False
+
+    def carry_away_once_placed(self, env, obs):
+        self.placed = self.placed or env._sim_evaluate()["success"]
+        if not self.placed:
+            return expert_act(self, env, obs)
+        away = -np.sign(env._goal)
+        return np.array([away[0], away[1], 1.0], np.float32)
+
+    monkeypatch.setattr(toy.ToyExpert, "reset", reset)
+    monkeypatch.setattr(toy.ToyExpert, "act", carry_away_once_placed)
+    result = generate(TOY, 2, out=tmp_path / "g.hdf5", seed=3, progress=False)
+    ds = load(tmp_path / "g.hdf5")
+    assert result.kept_seeds == ds.seeds == [3, 4] and result.success_rate == 1.0
+    assert ds.successes.all() and not any(ep.attrs["final_success"] for ep in ds)
+    assert evaluate_expert(TOY, 2, seed=3, progress=False).success_rate == 1.0
 
 
 def test_evaluate_expert():
