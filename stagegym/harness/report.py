@@ -36,7 +36,6 @@ import csv
 import io
 import json
 import math
-import os
 import sys
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
@@ -45,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from stagegym.atomic import write_text
+from stagegym.atomic import atomic_path, write_text
 from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
 from stagegym.harness.methods import METHODS
 from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
@@ -304,10 +303,9 @@ def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
         a.set_xlabel("interactions")
         a.legend(fontsize=7)
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".partial")
-    fig.savefig(tmp, dpi=110, format="png")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def print_table(summary: Summary, *, title: str = "sweep summary", width: int | None = None):
