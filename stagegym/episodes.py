@@ -6,11 +6,11 @@ in. The step contract defines ``success`` per step (the task's success condition
 and ends an episode at the horizon (``truncated``), or at success with
 ``terminate_on_success=True``, where the last step is the success step; so the episode's
 verdict is the last step's. It is what Gymnasium and SB3 tools read from an episode's last
-``info`` (``is_success``, which StageGym sets beside ``success``), what TD-MPC2 and DEMO3
-count in evaluation, and so what every learner's ``results.json`` reports, comparably.
-Having reached success at some step and lost it again (an object knocked off its target) is
-not success; that is ``max_stage == num_stages`` (``r_t = N`` exactly at success), which a
-result also carries, and what the demo format's ``success`` attribute records.
+``info`` (``is_success``, which StageGym sets beside ``success``), what TD-MPC2's evaluation
+(on which DEMO3's is built) counts, and so what every learner's ``results.json`` reports,
+comparably. Having reached success at some step and lost it again (an object knocked off its
+target) is not success; it shows as ``max_stage == num_stages`` (``r_t = N`` exactly at
+success) in a result, and is what the demo format's ``success`` attribute records.
 
 Example:
     >>> import gymnasium as gym, stagegym
@@ -57,7 +57,14 @@ class EnvPolicy(Protocol):
 
 @dataclass(frozen=True)
 class EpisodeResult:
-    """What :func:`run_episode` saw in one episode of ``length`` steps."""
+    """What :func:`run_episode` saw in one episode of ``length`` steps.
+
+    Example:
+        >>> result = EpisodeResult(seed=0, success=False, max_stage=2, stages=[0, 1, 2, 1],
+        ...                        rewards=[1.0, 2.0, 1.0])
+        >>> result.length, result.episode_return  # success reached at step 2, lost at 3
+        (3, 4.0)
+    """
 
     #: the seed of ``env.reset(seed=...)``
     seed: int
