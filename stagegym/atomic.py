@@ -136,8 +136,8 @@ def atomic_path(path: PathLike, *, copy_existing: bool = False) -> Iterator[Path
     ``path``, on an exception it is deleted and ``path`` is left as it was.
 
     The temporary name ends in ``.partial``, not ``path``'s suffix: tell libraries that pick
-    a format from the name which one to write (``savefig(..., format="png")``,
-    ``imageio.mimwrite(..., format="FFMPEG")``). With ``copy_existing`` the temporary file
+    a format from the name which one to write (``savefig(..., format="png")``; for mp4,
+    :func:`stagegym.video.write_mp4`, which sets the container itself). With ``copy_existing`` the temporary file
     starts as a copy of ``path`` (for in-place edits such as appending to an HDF5 file).
 
     Example:
