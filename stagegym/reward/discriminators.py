@@ -1,24 +1,23 @@
-"""Stage-reward learning: the maths of DEMO3's learned dense reward, written once.
+"""The stage discriminators and the dense reward they give, DEMO3's learned reward.
 
 A multi-stage task gives a sparse stage reward ``r_t in {0..N}`` (``N`` = number of stages
 counting success). DEMO3 (after DrS) densifies it with one binary classifier per stage:
 
 - the *maximum stage label* of step ``t`` is ``s_t = max_{t' >= t} r_{t'}``: the highest stage
-  the trajectory still reaches (:func:`max_stage_labels`);
+  the trajectory still reaches (:func:`~stagegym.reward.stages.max_stage_labels`);
 - the discriminator ``delta_k`` of stage ``k < N`` sees only samples with ``r_t = k`` and
   learns whether the trajectory goes on to leave stage ``k``: BCE against ``1[s_t > k]``
   (:class:`StageDiscriminators`);
 - the dense reward is ``r_t + beta * tanh(delta_{r_t}(z_t))`` for ``r_t < N`` and exactly ``N``
   at success (:func:`dense_reward`); ``beta <= 1/3`` keeps the stage bands
-  ``[k - beta, k + beta]`` apart, so a later stage always pays more.
+  ``[k - beta, k + beta]`` apart, so a later stage always pays more
+  (:func:`~stagegym.reward.stages.check_beta`).
 
-This module is pure (numpy + torch, no Gymnasium): the reward wrapper
-(:mod:`stagegym.wrappers.discriminator`) and the DEMO3 agent both build on it.
+This module is pure (numpy + torch, no Gymnasium): the reward learner
+(:mod:`stagegym.reward.learner`) and the DEMO3 agent both build on it.
 
 Example:
     >>> import numpy as np
-    >>> max_stage_labels(np.array([0, 1, 0, 0, 2, 1]))
-    array([2, 2, 2, 2, 2, 1])
     >>> dense_reward(np.array([0, 1, 2]), np.array([0.0, 20.0, -5.0]), num_stages=2).round(3)
     array([0.   , 1.333, 2.   ])
 """
@@ -32,65 +31,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = [
-    "MAX_BETA",
-    "StageDiscriminators",
-    "check_beta",
-    "dense_reward",
-    "max_stage_labels",
-]
+from stagegym.reward.stages import MAX_BETA, check_beta
 
-#: the largest ``beta`` for which the stage bands ``[k - beta, k + beta]`` cannot overlap
-MAX_BETA = 1.0 / 3.0
+__all__ = ["StageDiscriminators", "dense_reward"]
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
-
-
-def check_beta(beta: float) -> float:
-    """Return ``beta`` as a float, or raise ``ValueError`` if it is outside ``[0, 1/3]``.
-
-    Example:
-        >>> check_beta(0.25)
-        0.25
-        >>> check_beta(0.5)
-        Traceback (most recent call last):
-        ...
-        ValueError: beta must be in [0, 1/3] so that stage rewards never overlap (stage k's band is [k - beta, k + beta]); got beta=0.5
-    """  # noqa: E501
-    beta = float(beta)
-    # a little slack so that beta=1/3 computed in another precision is still accepted
-    if not (0.0 <= beta <= MAX_BETA + 1e-9):
-        raise ValueError(
-            "beta must be in [0, 1/3] so that stage rewards never overlap "
-            f"(stage k's band is [k - beta, k + beta]); got beta={beta:g}"
-        )
-    return beta
-
-
-def max_stage_labels(rewards: ArrayT) -> ArrayT:
-    """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` along the last axis.
-
-    ``rewards`` is one trajectory's stage rewards, shape ``(T,)``, or a batch ``(B, T)`` (any
-    leading dims), as a numpy array or a torch tensor; the result has the same type, shape and
-    dtype. A batch of trajectories of different lengths may be right-padded with ``0`` (or any
-    value no larger than the smallest stage): padding after the end never raises a label.
-
-    Example:
-        >>> max_stage_labels(np.array([[0, 2, 1], [1, 0, 0]]))
-        array([[2, 2, 1],
-               [1, 0, 0]])
-        >>> max_stage_labels(torch.tensor([0, 1, 0]))
-        tensor([1, 1, 0])
-    """
-    if isinstance(rewards, torch.Tensor):
-        if rewards.ndim == 0:
-            raise ValueError("max_stage_labels needs at least one time axis, got a scalar")
-        flipped = torch.flip(rewards, dims=(-1,))
-        return torch.flip(torch.cummax(flipped, dim=-1).values, dims=(-1,))
-    arr = np.asarray(rewards)
-    if arr.ndim == 0:
-        raise ValueError("max_stage_labels needs at least one time axis, got a scalar")
-    return np.flip(np.maximum.accumulate(np.flip(arr, -1), axis=-1), -1).copy()
 
 
 def dense_reward(stage: ArrayT, logits: ArrayT, num_stages: int, beta: float = MAX_BETA) -> ArrayT:
@@ -214,9 +159,9 @@ class StageDiscriminators(nn.Module):
 
         ``delta_k`` is scored on the samples with ``stage == k`` against the target
         ``label > k``, where ``label`` is the maximum stage label ``s_t``
-        (:func:`max_stage_labels`); a boolean ``label`` is taken as the target itself. A
-        stage with no samples in the batch is skipped; a batch with none below ``N`` gives a
-        zero loss (still attached to the graph, so ``backward()`` works).
+        (:func:`~stagegym.reward.stages.max_stage_labels`); a boolean ``label`` is taken as
+        the target itself. A stage with no samples in the batch is skipped; a batch with none
+        below ``N`` gives a zero loss (still attached to the graph, so ``backward()`` works).
         """
         stage = torch.as_tensor(stage, device=z.device).long()
         label = torch.as_tensor(label, device=z.device)

@@ -1,0 +1,79 @@
+"""Stage labels and the stage-band bound of the learned reward, without importing torch.
+
+The demo tools label episodes with :func:`max_stage_labels` and configs check ``beta`` with
+:func:`check_beta`; both stay importable without torch (a torch tensor is still accepted
+once torch is loaded, since only then can one exist).
+
+Example:
+    >>> import numpy as np
+    >>> max_stage_labels(np.array([0, 1, 0, 0, 2, 1]))
+    array([2, 2, 2, 2, 2, 1])
+    >>> check_beta(MAX_BETA) == 1 / 3
+    True
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING, TypeVar
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import torch
+
+__all__ = ["MAX_BETA", "check_beta", "max_stage_labels"]
+
+#: the largest ``beta`` for which the stage bands ``[k - beta, k + beta]`` cannot overlap
+MAX_BETA = 1.0 / 3.0
+
+ArrayT = TypeVar("ArrayT", "np.ndarray", "torch.Tensor")
+
+
+def check_beta(beta: float) -> float:
+    """Return ``beta`` as a float, or raise ``ValueError`` if it is outside ``[0, 1/3]``.
+
+    Example:
+        >>> check_beta(0.25)
+        0.25
+        >>> check_beta(0.5)
+        Traceback (most recent call last):
+        ...
+        ValueError: beta must be in [0, 1/3] so that stage rewards never overlap (stage k's band is [k - beta, k + beta]); got beta=0.5
+    """  # noqa: E501
+    beta = float(beta)
+    # a little slack so that beta=1/3 computed in another precision is still accepted
+    if not (0.0 <= beta <= MAX_BETA + 1e-9):
+        raise ValueError(
+            "beta must be in [0, 1/3] so that stage rewards never overlap "
+            f"(stage k's band is [k - beta, k + beta]); got beta={beta:g}"
+        )
+    return beta
+
+
+def max_stage_labels(rewards: ArrayT) -> ArrayT:
+    """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` along the last axis.
+
+    ``rewards`` is one trajectory's stage rewards, shape ``(T,)``, or a batch ``(B, T)`` (any
+    leading dims), as a numpy array or a torch tensor; the result has the same type, shape and
+    dtype. A batch of trajectories of different lengths may be right-padded with ``0`` (or any
+    value no larger than the smallest stage): padding after the end never raises a label.
+
+    Example:
+        >>> max_stage_labels(np.array([[0, 2, 1], [1, 0, 0]]))
+        array([[2, 2, 1],
+               [1, 0, 0]])
+        >>> import torch
+        >>> max_stage_labels(torch.tensor([0, 1, 0]))
+        tensor([1, 1, 0])
+    """
+    torch = sys.modules.get("torch")  # without torch loaded, no tensor can be passed
+    if torch is not None and isinstance(rewards, torch.Tensor):
+        if rewards.ndim == 0:
+            raise ValueError("max_stage_labels needs at least one time axis, got a scalar")
+        flipped = torch.flip(rewards, dims=(-1,))
+        return torch.flip(torch.cummax(flipped, dim=-1).values, dims=(-1,))
+    arr = np.asarray(rewards)
+    if arr.ndim == 0:
+        raise ValueError("max_stage_labels needs at least one time axis, got a scalar")
+    return np.flip(np.maximum.accumulate(np.flip(arr, -1), axis=-1), -1).copy()
