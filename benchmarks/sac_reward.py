@@ -44,15 +44,10 @@ class _Episodes(BaseCallback):
 
 
 def _demos(task: str, env: gym.Env, n: int) -> Any:
-    from stagegym.reward_cli import _auto_demos, _expert_policy
+    from stagegym.reward.cli import auto_demos, expert_policy
 
-    expert, act = _expert_policy(task)
-
-    class _Quiet:
-        def update(self) -> None:
-            pass
-
-    demos = _auto_demos(task, env, expert, act, seed=0, bar=_Quiet())
+    expert, act = expert_policy(task)
+    demos = auto_demos(task, env, expert, act, seed=0)
     return [demos[i] for i in range(min(n, len(demos)))]
 
 

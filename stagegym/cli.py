@@ -25,7 +25,7 @@ __all__ = ["main"]
 _SUBCOMMAND_MODULES = (
     "stagegym.rollout",
     "stagegym.demos.cli",
-    "stagegym.reward_cli",
+    "stagegym.reward.cli",
     "stagegym.harness.cli",
 )
 
