@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stagegym.dataclass_cli import dataclass_from_dict
+from stagegym.reward.stages import check_beta
 
 __all__ = ["MODEL_SIZES", "SCHEDULES", "Demo3Config"]
 
@@ -324,10 +325,7 @@ class Demo3Config:
         for key, value in MODEL_SIZES[self.model_size].items():
             if not getattr(self, key):
                 setattr(self, key, value)
-        if not 0.0 <= self.beta <= 1 / 3 + 1e-9:
-            raise ValueError(
-                f"beta must be in [0, 1/3] so that stages never overlap, got {self.beta}"
-            )
+        check_beta(self.beta)
         if self.obs not in ("rgb", "state"):
             raise ValueError(f"obs must be 'rgb' or 'state', got {self.obs!r}")
 

@@ -6,16 +6,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stagegym.reward.stages import max_stage_labels
+
 __all__ = ["Episode", "stage_labels"]
 
 
 def stage_labels(rewards: np.ndarray) -> np.ndarray:
-    """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` of one trajectory (numpy).
-
-    The torch/batched version is :func:`stagegym.reward.max_stage_labels`; this one keeps the
-    demo tools free of torch.
-    """
-    return np.maximum.accumulate(np.asarray(rewards)[::-1])[::-1].copy()
+    """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` of one trajectory (numpy):
+    :func:`stagegym.reward.max_stage_labels`, which imports no torch."""
+    return max_stage_labels(np.asarray(rewards))
 
 
 @dataclass
