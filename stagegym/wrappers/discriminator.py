@@ -114,24 +114,6 @@ class _RewardFeed:
         return dense, learned
 
 
-def _learner_for(
-    observation_space: spaces.Dict,
-    num_stages: int,
-    demo_match: Mapping[str, Any],
-    learner: StageRewardLearner | None,
-    **settings: Any,
-) -> StageRewardLearner:
-    """The shared ``learner`` (checked against the env) or a new one built from
-    ``settings`` (``demos``, ``encoder``, ``config`` and config fields)."""
-    if learner is None:
-        return StageRewardLearner(observation_space, num_stages, demo_match=demo_match, **settings)
-    if learner.num_stages != num_stages:
-        raise ValueError(
-            f"the shared learner has num_stages={learner.num_stages}, this env {num_stages}"
-        )
-    return learner
-
-
 def _env_config(env: Any) -> dict[str, Any]:
     """The settings a task id's shipped demos must be rendered with to match ``env``."""
     names = ("image_size", "cameras", "obs_mode")
@@ -150,10 +132,44 @@ def _check_reward_mode(mode: Any) -> None:
         )
 
 
-class _SavesLearner:
-    """``save``/``load`` of a wrapper's learner."""
+class _LearnedRewardBase:
+    """What both wrappers share: building (or sharing) the learner, its step feed, and
+    ``save``/``load``. A subclass reads the env in :meth:`_describe_env`."""
 
-    learner: StageRewardLearner
+    def __init__(
+        self,
+        env: Any,
+        demos: Any = None,
+        encoder: str | Encoder = "default",
+        *,
+        config: RewardConfig | None = None,
+        learner: StageRewardLearner | None = None,
+        **overrides: Any,
+    ) -> None:
+        super().__init__(env)  # the Gymnasium wrapper class next in the MRO
+        observation_space, num_stages, demo_match = self._describe_env(env)
+        if learner is None:
+            learner = StageRewardLearner(
+                observation_space,
+                num_stages,
+                config,
+                demos=demos,
+                encoder=encoder,
+                demo_match=demo_match,
+                **overrides,
+            )
+        elif learner.num_stages != num_stages:
+            raise ValueError(
+                f"the shared learner has num_stages={learner.num_stages}, this env {num_stages}"
+            )
+        self.learner = learner
+        num_envs = self.num_envs if isinstance(self, gym.vector.VectorWrapper) else 1
+        self._feed = _RewardFeed(learner, num_envs)
+
+    def _describe_env(self, env: Any) -> tuple[spaces.Dict, int, dict[str, Any]]:
+        """Check ``env`` and return its observation space (of one env), its stage count and
+        the settings its task's demos are rendered with (:func:`_env_config`)."""
+        raise NotImplementedError
 
     def save(self, path: str | os.PathLike, *, buffers: bool = False) -> Path:
         """Save the learner (see :meth:`StageRewardLearner.save`)."""
@@ -164,7 +180,7 @@ class _SavesLearner:
         self.learner.load(path)
 
 
-class DiscriminatorRewardWrapper(_SavesLearner, gym.Wrapper):
+class DiscriminatorRewardWrapper(_LearnedRewardBase, gym.Wrapper):
     """Return DEMO3's learned dense stage reward, learning it online (module docstring).
 
     Args:
@@ -197,17 +213,7 @@ class DiscriminatorRewardWrapper(_SavesLearner, gym.Wrapper):
         (True, ['learned_reward', 'stage_reward'])
     """
 
-    def __init__(
-        self,
-        env: gym.Env,
-        demos: Any = None,
-        encoder: str | Encoder = "default",
-        *,
-        config: RewardConfig | None = None,
-        learner: StageRewardLearner | None = None,
-        **overrides: Any,
-    ) -> None:
-        super().__init__(env)
+    def _describe_env(self, env: gym.Env) -> tuple[spaces.Dict, int, dict[str, Any]]:
         _check_reward_mode(getattr(env.unwrapped, "reward_mode", None))
         num_stages = getattr(env.unwrapped, "num_stages", None)
         if num_stages is None:
@@ -215,17 +221,7 @@ class DiscriminatorRewardWrapper(_SavesLearner, gym.Wrapper):
                 f"DiscriminatorRewardWrapper needs a StageGym env (env.unwrapped.num_stages); "
                 f"got {env.unwrapped}"
             )
-        self.learner = _learner_for(
-            env.observation_space,
-            int(num_stages),
-            _env_config(env.unwrapped),
-            learner,
-            demos=demos,
-            encoder=encoder,
-            config=config,
-            **overrides,
-        )
-        self._feed = _RewardFeed(self.learner, num_envs=1)
+        return env.observation_space, int(num_stages), _env_config(env.unwrapped)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -247,7 +243,7 @@ class DiscriminatorRewardWrapper(_SavesLearner, gym.Wrapper):
         return obs, float(dense[0]), terminated, truncated, info
 
 
-class DiscriminatorRewardVectorWrapper(_SavesLearner, gym.vector.VectorWrapper):
+class DiscriminatorRewardVectorWrapper(_LearnedRewardBase, gym.vector.VectorWrapper):
     """The learned dense stage reward for a vector env: one learner for all sub-envs.
 
     Takes the same arguments as :class:`DiscriminatorRewardWrapper`; ``info`` gets
@@ -265,17 +261,7 @@ class DiscriminatorRewardVectorWrapper(_SavesLearner, gym.vector.VectorWrapper):
         ((2,), 200)
     """
 
-    def __init__(
-        self,
-        env: gym.vector.VectorEnv,
-        demos: Any = None,
-        encoder: str | Encoder = "default",
-        *,
-        config: RewardConfig | None = None,
-        learner: StageRewardLearner | None = None,
-        **overrides: Any,
-    ) -> None:
-        super().__init__(env)
+    def _describe_env(self, env: gym.vector.VectorEnv) -> tuple[spaces.Dict, int, dict[str, Any]]:
         _check_reward_mode(env.get_attr("reward_mode")[0])
         num_stages = int(env.get_attr("num_stages")[0])
         self.autoreset_mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
@@ -284,22 +270,12 @@ class DiscriminatorRewardVectorWrapper(_SavesLearner, gym.vector.VectorWrapper):
                 "DiscriminatorRewardVectorWrapper supports the NextStep and SameStep autoreset "
                 f"modes, got {self.autoreset_mode}"
             )
+        self._autoreset = np.zeros(self.num_envs, bool)
         demo_match = {
             **{n: env.get_attr(n)[0] for n in ("image_size", "cameras", "obs_mode")},
             "env_id": env.get_attr("task")[0].id,
         }
-        self.learner = _learner_for(
-            env.single_observation_space,
-            num_stages,
-            demo_match,
-            learner,
-            demos=demos,
-            encoder=encoder,
-            config=config,
-            **overrides,
-        )
-        self._feed = _RewardFeed(self.learner, self.num_envs)
-        self._autoreset = np.zeros(self.num_envs, bool)
+        return env.single_observation_space, num_stages, demo_match
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None

@@ -18,6 +18,7 @@ import torch
 import stagegym
 from stagegym.demos import Episode, load
 from stagegym.envs.toy import toy_expert_action
+from stagegym.reward import RewardConfig
 from stagegym.wrappers import (
     DiscriminatorRewardVectorWrapper,
     DiscriminatorRewardWrapper,
@@ -343,6 +344,23 @@ def test_demos_as_mappings_and_shared_learner(toy_demos) -> None:
     _run(a, 0, 100)
     _run(b, 1, 100)
     assert learner.online.size == 200 and a.learner is b.learner
+
+
+def test_a_config_and_its_keywords_give_the_same_learner(tmp_path) -> None:
+    kwargs = {"update_every": 25, "gradient_steps": 3, "seed": 5}
+    by_keywords = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), **kwargs)
+    config = RewardConfig(**kwargs)
+    by_config = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), config=config)
+    overridden = DiscriminatorRewardWrapper(
+        gym.make(TOY, **STATE), config=RewardConfig(update_every=25, seed=5), gradient_steps=3
+    )
+    a, b, c = _run(by_keywords, 2, 80), _run(by_config, 2, 80), _run(overridden, 2, 80)
+    assert a == b == c and by_config.learner.config == config
+    with pytest.raises(TypeError, match="update_evry"):
+        DiscriminatorRewardWrapper(gym.make(TOY, **STATE), update_evry=5)
+    path = by_config.save(tmp_path / "reward.pt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reward.pt"]  # no temporary left
+    assert path == tmp_path / "reward.pt"
 
 
 @pytest.mark.gpu
