@@ -138,7 +138,7 @@ class _LearnedRewardBase:
 
     def __init__(
         self,
-        env: Any,
+        env: gym.Env | gym.vector.VectorEnv,
         demos: Any = None,
         encoder: str | Encoder = "default",
         *,
@@ -166,7 +166,9 @@ class _LearnedRewardBase:
         num_envs = self.num_envs if isinstance(self, gym.vector.VectorWrapper) else 1
         self._feed = _RewardFeed(learner, num_envs)
 
-    def _describe_env(self, env: Any) -> tuple[spaces.Dict, int, dict[str, Any]]:
+    def _describe_env(
+        self, env: gym.Env | gym.vector.VectorEnv
+    ) -> tuple[spaces.Dict, int, dict[str, Any]]:
         """Check ``env`` and return its observation space (of one env), its stage count and
         the settings its task's demos are rendered with (:func:`_env_config`)."""
         raise NotImplementedError
