@@ -25,6 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from stagegym.episodes import run_episode
 from stagegym.reward.plot import plot_learned_reward
 from stagegym.specs import get_spec
 
@@ -65,25 +66,37 @@ def _noisy(policy: Policy, p: float, rng: np.random.Generator, space: gym.Space)
     return act
 
 
+class _Driven:
+    """An :class:`~stagegym.episodes.EnvPolicy`: ``expert`` is reset at each episode's start
+    (its phase state), ``policy`` (the expert's action, maybe made noisy) acts."""
+
+    def __init__(self, expert: Any, policy: Policy) -> None:
+        self.expert, self.policy = expert, policy
+
+    def reset(self, env: Any) -> None:
+        self.expert.reset(env)
+
+    def act(self, env: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.policy(env, obs)
+
+
 def _episode(env: gym.Env, expert: Any, policy: Policy, seed: int) -> dict[str, Any]:
-    obs, info = env.reset(seed=seed)
-    expert.reset(env.unwrapped)
-    rows, stages, dense, learned = [obs], [], [], []
-    for _ in range(env.unwrapped.horizon):
-        obs, reward, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
-        rows.append(obs)
-        stages.append(int(info["stage"]))
-        dense.append(float(reward))
-        learned.append(float(info.get("learned_reward", 0.0)))
-        if terminated or truncated:
-            break
+    learned: list[float] = []
+    result = run_episode(
+        env,
+        _Driven(expert, policy),
+        seed=seed,
+        observations=True,
+        on_step=lambda obs, reward, info: learned.append(float(info.get("learned_reward", 0.0))),
+    )
+    rows, stages = result.observations, np.asarray(result.stages[1:])
     return {
         "observations": {k: np.stack([r[k] for r in rows]) for k in rows[0]},
-        "rewards": np.asarray(stages, np.float32),
-        "stage": np.asarray(stages),
-        "dense": np.asarray(dense),
+        "rewards": stages.astype(np.float32),
+        "stage": stages,
+        "dense": np.asarray(result.rewards),
         "learned": np.asarray(learned),
-        "success": bool(info["max_stage"] == env.unwrapped.num_stages),
+        "success": result.success,
         "seed": seed,
     }
 
