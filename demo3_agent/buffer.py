@@ -18,15 +18,16 @@ Example:
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from stagegym.atomic import atomic_open
 from stagegym.checkpoints import reading
 from stagegym.reward import max_stage_labels
+from stagegym.sampling import draw_from_pools, sample_slices
 
 __all__ = ["EpisodeBuffer", "sample_stage_states"]
 
@@ -85,14 +86,7 @@ class EpisodeBuffer:
     def sample(self, batch_size: int, horizon: int) -> dict[str, np.ndarray]:
         """``batch_size`` slices of ``horizon`` steps, uniform over all valid slices."""
         lengths = np.array([len(e["action"]) for e in self._episodes])
-        starts_per = np.maximum(lengths - horizon + 1, 0)
-        total = int(starts_per.sum())
-        if total == 0:
-            raise ValueError(f"no episode in the buffer has {horizon} steps")
-        flat = self._rng.integers(0, total, size=batch_size)
-        bounds = np.cumsum(starts_per)
-        which = np.searchsorted(bounds, flat, side="right")
-        starts = flat - (bounds[which] - starts_per[which])
+        which, starts = sample_slices(lengths, batch_size, horizon, self._rng)
         first = self._episodes[0]
         out: dict[str, np.ndarray] = {}
         for key in first["obs"]:
@@ -128,14 +122,12 @@ class EpisodeBuffer:
     # ------------------------------------------------------------------ persistence
     @staticmethod
     def save_episode(folder: str | Path, index: int, episode: Mapping[str, Any]) -> Path:
-        """Write one episode to ``folder/episode_<index>.npz`` atomically."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"episode_{index:06d}.npz"
-        tmp = folder / f".episode_{index:06d}.tmp.npz"
+        """Write one episode to ``folder/episode_<index>.npz`` atomically (a kill mid-write
+        leaves a hidden ``.episode_*`` temporary file, see :mod:`stagegym.atomic`)."""
+        path = Path(folder) / f"episode_{index:06d}.npz"
         arrays = {f"obs/{k}": v for k, v in episode["obs"].items()}
-        np.savez_compressed(tmp, action=episode["action"], reward=episode["reward"], **arrays)
-        os.replace(tmp, path)
+        with atomic_open(path, "wb") as f:  # a file object: savez adds no ".npz" to its name
+            np.savez_compressed(f, action=episode["action"], reward=episode["reward"], **arrays)
         return path
 
     @staticmethod
@@ -186,9 +178,7 @@ def sample_stage_states(
             if not pools:
                 continue
             sizes = np.array([len(rows) for _, rows in pools])
-            flat = rng.integers(0, sizes.sum(), size=per_class)
-            which = np.searchsorted(np.cumsum(sizes), flat, side="right")
-            offsets = flat - (np.cumsum(sizes) - sizes)[which]
+            which, offsets = draw_from_pools(sizes, per_class, rng)
             picks.extend(
                 (pools[w][0], *pools[w][1][o]) for w, o in zip(which, offsets, strict=True)
             )

@@ -29,6 +29,7 @@ from stagegym.demos.format import (
     open_demo_file,
     space_from_json,
 )
+from stagegym.sampling import sample_slices
 
 __all__ = ["DemoDataset", "load"]
 
@@ -496,18 +497,10 @@ class DemoDataset:
         if batch_size < 1 or horizon < 1:
             raise ValueError(f"batch_size and horizon must be >= 1, got {batch_size}, {horizon}")
         generator = self._rng if rng is None else np.random.default_rng(rng)
-        lengths = self.lengths
-        starts_per_episode = np.maximum(lengths - horizon + 1, 0)
-        total = int(starts_per_episode.sum())
-        if total == 0:
-            raise ValueError(
-                f"{self.path}: no episode has {horizon} steps (longest: "
-                f"{int(lengths.max(initial=0))})"
-            )
-        flat = generator.integers(0, total, size=batch_size)
-        bounds = np.cumsum(starts_per_episode)
-        episodes = np.searchsorted(bounds, flat, side="right")
-        starts = flat - (bounds[episodes] - starts_per_episode[episodes])
+        try:
+            episodes, starts = sample_slices(self.lengths, batch_size, horizon, generator)
+        except ValueError as exc:
+            raise ValueError(f"{self.path}: {exc}") from None
         if self.compact and keys is None:
             raise DemoFormatError(
                 f"{self.path}: a compact file stores no observations; load it with "
