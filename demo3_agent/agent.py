@@ -76,7 +76,7 @@ class Demo3Agent:
         self.action_dim = action_dim
         self.num_stages = num_stages
         self.model = WorldModel(cfg, obs_shapes, action_dim, num_stages).to(self.device)
-        self.discount = cfg.discount or float(np.clip((100 / 5 - 1) / (100 / 5), 0.95, 0.995))
+        self.discount = cfg.effective_discount
         self.autocast = cfg.bf16 and _bf16_supported(self.device)
         if self.autocast and self.device.type == "cpu":
             self.model.encoders.to(memory_format=torch.channels_last)

@@ -26,7 +26,7 @@ from typing import Any
 
 from stagegym.dataclass_cli import dataclass_from_dict
 
-__all__ = ["MODEL_SIZES", "SCHEDULES", "Demo3Config"]
+__all__ = ["MODEL_SIZES", "SCHEDULES", "Demo3Config", "horizon_discount"]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
 MODEL_SIZES: dict[str, dict[str, int]] = {
@@ -56,8 +56,23 @@ SCHEDULES: dict[str, dict[str, Any]] = {
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "bc_loss", "bc_noise",
              "mppi_prior_init", "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
+#: TD-MPC2's discount rule (its ``config.yaml``: discount_denom, discount_min, discount_max)
+DISCOUNT_DENOM, DISCOUNT_MIN, DISCOUNT_MAX = 5, 0.95, 0.995
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
 RANDOM_SEED_STEPS = 1000
+
+
+def horizon_discount(episode_length: int) -> float:
+    """TD-MPC2's discount for episodes of ``episode_length`` steps: longer episodes look
+    further ahead, ``(T / 5 - 1) / (T / 5)`` clipped to [0.95, 0.995].
+
+    Example:
+        >>> horizon_discount(100), round(horizon_discount(280), 4), horizon_discount(10_000)
+        (0.95, 0.9821, 0.995)
+    """
+    frac = episode_length / DISCOUNT_DENOM
+    return min(max((frac - 1) / frac, DISCOUNT_MIN), DISCOUNT_MAX)
+
 
 _MODES = {
     "demo3": (True, True, True),
@@ -183,7 +198,9 @@ class Demo3Config:
     tau: float = 0.01
     """Target-Q polyak rate (momentum 0.99)."""
     discount: float = 0.0
-    """Discount (0: TD-MPC2's heuristic from the episode length, 0.95 for 100 steps)."""
+    """Discount; 0: TD-MPC2's rule from the task's episode length T (its horizon),
+    ``clip((T / 5 - 1) / (T / 5), 0.95, 0.995)``: 0.95 for 100 steps, 0.982 for 280 (see
+    ``horizon_discount``)."""
     utd: float = 1.0
     """Updates per environment step."""
     schedule: str = "stagegym"
@@ -330,6 +347,16 @@ class Demo3Config:
             )
         if self.obs not in ("rgb", "state"):
             raise ValueError(f"obs must be 'rgb' or 'state', got {self.obs!r}")
+
+    @property
+    def effective_discount(self) -> float:
+        """The discount the agent uses: ``discount``, or when it is 0 :func:`horizon_discount`
+        of the task's horizon."""
+        if self.discount:
+            return self.discount
+        from stagegym.specs import get_spec
+
+        return horizon_discount(get_spec(self.task).horizon)
 
     @property
     def name(self) -> str:

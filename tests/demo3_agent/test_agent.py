@@ -11,7 +11,7 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.config import Demo3Config
+from demo3_agent.config import Demo3Config, horizon_discount
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
 from demo3_agent.train import main, train
 
@@ -124,3 +124,16 @@ def test_modes_set_the_ablation_switches() -> None:
     with pytest.raises(ValueError, match="mode"):
         Demo3Config(mode="sac")
     assert train is not None
+
+
+def test_discount_follows_the_task_horizon() -> None:
+    """TD-MPC2's rule clip((T/5 - 1) / (T/5), 0.95, 0.995) of the task's episode length T."""
+    assert Demo3Config(**TINY).effective_discount == 0.95  # ToyPickPlace: 100 steps
+    kitchen = Demo3Config(**{**TINY, "task": "StageGym/FrankaKitchen-v0"})  # 280 steps
+    assert kitchen.effective_discount == pytest.approx(55 / 56)
+    assert (
+        Demo3Agent(kitchen, {"state": (10,)}, 3, num_stages=4).discount
+        == kitchen.effective_discount
+    )
+    assert horizon_discount(10) == 0.95 and horizon_discount(10**6) == 0.995
+    assert Demo3Config(**{**TINY, "discount": 0.9}).effective_discount == 0.9  # explicit
