@@ -6,7 +6,7 @@ One env step at update-to-data 1 costs one update and one MPPI planning step. Fo
 the agent and its buffers the way ``demo3_agent.train`` does for that mode, on random data of
 the config's shapes (no simulator: model compute only), and times per env step:
 
-- **update**: ``train._sample_batch`` (replay only for ``tdmpc2``; half demos, half replay
+- **update**: ``trainer.sample_batch`` (replay only for ``tdmpc2``; half demos, half replay
   for ``modem``/``demo3``, with ``num_demo`` so that the policy prior's BC term runs), for
   ``demo3`` the class-balanced discriminator batch (``sample_stage_states``, batch/2 per
   class), then ``agent.update(batch, num_demo=..., disc_batch=...)``. The learned reward is
@@ -67,7 +67,7 @@ import torch
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
-from demo3_agent.train import _sample_batch
+from demo3_agent.trainer import sample_batch
 
 EPISODE_LEN, NUM_STAGES, NUM_DEMOS, WARMUP = 100, 2, 25, 2
 TARGET_RATIO = 0.6  # ours (tdmpc2 mode) / public TD-MPC2 per env step (PLATFORM.md)
@@ -201,7 +201,7 @@ class ModeBench:
         """One env step's compute: ms of (update incl. sampling, sampling, planning)."""
         cfg = self.cfg
         start = _clock()
-        batch, num_demo = _sample_batch(cfg, self.replay, self.demos)  # train.py's update()
+        batch, num_demo = sample_batch(cfg, self.replay, self.demos)  # Trainer.update()
         disc_batch = None
         if self.balanced:
             buffers = [b for b in (self.demos, self.replay) if len(b)]

@@ -45,6 +45,7 @@ __all__ = [
     "TEMP_SUFFIX",
     "atomic_open",
     "atomic_path",
+    "discard",
     "replace",
     "stale_temp_files",
     "temp_owner",
@@ -123,7 +124,9 @@ def replace(tmp: PathLike, path: PathLike) -> Path:
     return path
 
 
-def _discard(tmp: Path) -> None:
+def discard(tmp: PathLike) -> None:
+    """Delete the temporary file or folder ``tmp`` (gone already is fine)."""
+    tmp = Path(tmp)
     if tmp.is_dir():
         shutil.rmtree(tmp, ignore_errors=True)
     else:
@@ -155,7 +158,7 @@ def atomic_path(path: PathLike, *, copy_existing: bool = False) -> Iterator[Path
             shutil.copyfile(path, tmp)
         yield tmp
     except BaseException:
-        _discard(tmp)
+        discard(tmp)
         raise
     replace(tmp, path)
 

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import time
 from pathlib import Path
 from typing import Any
 
@@ -75,9 +74,9 @@ import stagegym
 from stagegym.atomic import write_json
 from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
-from stagegym.checkpoints import commit, load_latest, read_json, reading
+from stagegym.checkpoints import load_latest, read_json, reading
 from stagegym.csvlog import CSVLog
-from stagegym.dataclass_cli import parse_config, training_errors, training_parser
+from stagegym.dataclass_cli import training_parser
 from stagegym.evaluation import (
     RESULTS_FILE,
     evaluate_policy,
@@ -87,6 +86,17 @@ from stagegym.evaluation import (
     write_results,
 )
 from stagegym.runlock import RunLock
+from stagegym.training import (
+    RunClock,
+    check_same_run,
+    checkpoint_path,
+    eval_seed,
+    refuse_earlier_run,
+    run_results,
+    training_main,
+)
+from stagegym.training import load_demos as _load_demos
+from stagegym.training import make_env as _make_env
 from stagegym.wrappers import DiscriminatorRewardWrapper, describe_device, resolve_device
 
 __all__ = [
@@ -114,20 +124,10 @@ _IDENTITY = (
 )
 
 
-def eval_seed(cfg: BaselineConfig) -> int:
-    """The first evaluation episode's seed: fixed per run seed, apart from training seeds."""
-    return 10**6 + cfg.seed * 1000
-
-
 def make_env(cfg: BaselineConfig, **overrides: Any) -> gym.Env:
-    """The task as the policy sees it (``obs="state"`` drops the cameras)."""
-    kwargs: dict[str, Any] = {}
-    if cfg.obs == "state":
-        kwargs.update(obs_mode="state", cameras=())
-    elif cfg.image_size is not None:
-        kwargs["image_size"] = cfg.image_size
-    kwargs.update(overrides)
-    env = gym.make(cfg.task, **kwargs)
+    """The task as the policy sees it (:func:`stagegym.training.make_env`), refused when its
+    images are too small for SB3's NatureCNN."""
+    env = _make_env(cfg, **overrides)
     for key, space in env.observation_space.spaces.items():
         if key.startswith("rgb_") and min(space.shape[:2]) < MIN_IMAGE_SIZE:
             raise ValueError(
@@ -139,25 +139,9 @@ def make_env(cfg: BaselineConfig, **overrides: Any) -> gym.Env:
 
 def load_demos(cfg: BaselineConfig, env: gym.Env, progress: bool = False) -> list[Any]:
     """The demos for the learned reward and ``demos_in_buffer``, rendered with the env's
-    cameras and image size."""
-    from stagegym.demos import load
-
-    spec = stagegym.get_spec(cfg.task)
+    cameras and image size (:func:`stagegym.training.load_demos`)."""
     base = env.unwrapped
-    if cfg.obs == "state":
-        ds = load(cfg.demos or spec.id, obs_mode="state", cameras=[], progress=progress)
-    else:
-        ds = load(
-            cfg.demos or spec.id,
-            image_size=base.image_size,
-            cameras=list(base.cameras),
-            progress=progress,
-        )
-    count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
-    episodes = [ds[i] for i in range(min(count, len(ds)))]
-    if not episodes:
-        raise ValueError(f"{ds.path}: no demonstrations (for {cfg.method})")
-    return episodes
+    return _load_demos(cfg, image_size=base.image_size, cameras=base.cameras, progress=progress)
 
 
 def build_model(cfg: BaselineConfig, vec_env: DummyVecEnv) -> BaseAlgorithm:
@@ -311,8 +295,7 @@ class EvalCheckpointCallback(BaseCallback):
         self.reward_wrapper = reward_wrapper
         self.progress = progress
         self.spec = stagegym.get_spec(cfg.task)
-        self.started = time.perf_counter()
-        self.first_step = int(state["step"])
+        self.clock = RunClock(first_step=state["step"])
         self._pending = False
         self._bar: tqdm | None = None
 
@@ -383,8 +366,7 @@ class EvalCheckpointCallback(BaseCallback):
 
     def hours_per_100k(self) -> float:
         """Wall-clock hours per 100k env steps of this process (evaluations included)."""
-        steps_run = max(self.state["step"] - self.first_step, 1)
-        return (time.perf_counter() - self.started) / 3600 / steps_run * 100_000
+        return self.clock.hours_per_100k(self.state["step"])
 
     def _commit(self) -> None:
         self._pending = False
@@ -404,59 +386,30 @@ class EvalCheckpointCallback(BaseCallback):
     def _save_checkpoint(self) -> None:
         """Write a full checkpoint folder, then swap it in; the one it replaces becomes
         ``checkpoint.prev`` (a crash, or a file found corrupt later, falls back to it)."""
-        tmp = self.run_dir / (CHECKPOINT_DIR + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        self.model.save(tmp / "model.zip")
-        if self.cfg.algo == "sac" and self.cfg.save_replay_buffer:
-            self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        if self.reward_wrapper is not None:
-            self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
-        write_json(tmp / "state.json", self.state)
-        commit(tmp, self.run_dir / CHECKPOINT_DIR)
-        shutil.rmtree(self.run_dir / (CHECKPOINT_DIR + ".old"), ignore_errors=True)  # legacy
+        with checkpoint_path(self.run_dir / CHECKPOINT_DIR, directory=True) as tmp:
+            self.model.save(tmp / "model.zip")
+            if self.cfg.algo == "sac" and self.cfg.save_replay_buffer:
+                self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
+            if self.reward_wrapper is not None:
+                self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
+            write_json(tmp / "state.json", self.state)
+        for legacy in (".old", ".tmp"):  # what earlier versions of this trainer left
+            shutil.rmtree(self.run_dir / (CHECKPOINT_DIR + legacy), ignore_errors=True)
 
 
 def build_results(
     cfg: BaselineConfig, state: dict[str, Any], device: torch.device
 ) -> dict[str, Any]:
-    """The ``results.json`` content (``stagegym.evaluation``'s fields + ``config``)."""
+    """The ``results.json`` content (:func:`stagegym.training.run_results` + the switches
+    and ``config``)."""
+    hours = state.get("hours_per_100k")
     return {
-        "task": cfg.task,
-        "method": cfg.method,
+        **run_results(cfg, cfg.method, state, hours, describe_device(device)),
         "algo": cfg.algo,
         "learned_reward": cfg.learned_reward,
         "demos_in_buffer": cfg.demos_in_buffer,
-        "seed": cfg.seed,
-        "steps": state["step"],
-        "budget": cfg.steps,
-        "complete": state["step"] >= cfg.steps,
-        "final": state["curve"][-1] if state["curve"] else None,
-        "curve": state["curve"],
-        "hours_per_100k": state.get("hours_per_100k"),
-        "device": describe_device(device),
         "config": cfg.to_dict(),
     }
-
-
-def _check_resumable(cfg: BaselineConfig, run_dir: Path) -> None:
-    path = run_dir / "config.json"
-    if not path.exists():
-        return
-    earlier = read_json(path)
-    # a field newer than the run's config.json had its default there
-    defaults = BaselineConfig.__dataclass_fields__
-    earlier = {k: earlier.get(k, defaults[k].default) for k in _IDENTITY}
-    diff = {
-        k: (earlier.get(k), v)
-        for k, v in cfg.to_dict().items()
-        if k in _IDENTITY and earlier.get(k) != v
-    }
-    if diff:
-        raise ValueError(
-            f"--resume: {run_dir} holds a different run: "
-            + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
-        )
 
 
 def _training_env(
@@ -538,12 +491,9 @@ def _train(cfg: BaselineConfig, run_dir: Path, *, resume: bool, progress: bool) 
     # checkpoint.old: where the trainer before checkpoint.prev kept one during its swap
     folders = [latest, run_dir / (CHECKPOINT_DIR + ".prev"), run_dir / (CHECKPOINT_DIR + ".old")]
     has_checkpoint = any(f.exists() for f in folders)
-    if not resume and (has_checkpoint or (run_dir / RESULTS_FILE).exists()):
-        raise FileExistsError(
-            f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
-        )
+    refuse_earlier_run(run_dir, [*folders, run_dir / RESULTS_FILE], resume)
     if resume:
-        _check_resumable(cfg, run_dir)
+        check_same_run(cfg, run_dir, _IDENTITY)
     if resume and not has_checkpoint and (run_dir / RESULTS_FILE).exists():
         raise FileNotFoundError(
             f"--resume: {run_dir} has {RESULTS_FILE} but no checkpoint (checkpoint=false?)"
@@ -603,24 +553,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The command line; prints a one-line summary of the run."""
-    parser = build_parser()
-    cfg, args = parse_config(parser, BaselineConfig, argv)
-    with training_errors(parser) as failed:
-        results = train(cfg, resume=args.resume, progress=not args.no_progress)
-    if failed:
-        return failed.code
-    final = results["final"] or {}
-    hours = results.get("hours_per_100k")
-    print(
-        f"{results['task']} {results['method']} seed {cfg.seed}: {results['steps']} steps, "
-        f"final success rate {final.get('success_rate', float('nan')):.2f}, max stage "
-        f"{final.get('max_stage', float('nan')):.2f}; "
-        f"{float('nan') if hours is None else hours:.1f} h per 100k steps on {results['device']}"
-    )
-    run_dir = Path(cfg.run_dir) / cfg.name
-    print(f"results in {run_dir}: results.json, success.png, progress.csv, tb/, checkpoint/")
-    return 0
+    """The command line; prints a summary of the run (exit status 1 for a run-folder problem)."""
+    outputs = "results.json, success.png, progress.csv, tb/, checkpoint/"
+    return training_main(build_parser(), BaselineConfig, train, outputs, argv=argv)
 
 
 if __name__ == "__main__":

@@ -8,17 +8,13 @@ import json
 from pathlib import Path
 
 import pytest
+from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from demo3_agent.train import build_parser, main, train
 from stagegym.checkpoints import CheckpointError
 from stagegym.dataclass_cli import parse_config
-
-# test_agent's tiny model
-TINY = dict(task="StageGym/ToyPickPlace-v0", model_size="1M", latent_dim=32, mlp_dim=64,
-            enc_dim=32, num_q=2, num_samples=16, num_elites=4, num_pi_trajs=4, iterations=2,
-            batch_size=16, device="cpu")  # fmt: skip
 
 # random seeding to step 150 then a quarter update per step: the cheapest run with updates
 FAST = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()] + [

@@ -1,0 +1,266 @@
+"""What every trainer on the suite shares: DEMO3's (``python -m demo3_agent.train``) and the
+SB3 baselines' (``python -m stagegym.baselines.train``).
+
+- :func:`make_env`, :func:`load_demos`: the task and its demos as a config asks for them
+  (``obs="state"`` drops the cameras; the demos rendered at the agent's cameras and size).
+- :func:`eval_seed`: the seed of a run's evaluation episodes.
+- :class:`RunClock`: wall-clock hours per 100k environment steps.
+- :func:`refuse_earlier_run`, :func:`check_same_run`, :func:`checkpoint_path`: a run folder
+  is continued only with ``--resume``, and only by the run it holds; a checkpoint is written
+  beside its target and committed with :func:`stagegym.checkpoints.commit` (the one it
+  replaces kept as the fallback).
+- :func:`run_results`: the ``results.json`` fields every trainer writes
+  (:mod:`stagegym.evaluation`).
+- :func:`training_main`: the body of a trainer's ``main()`` (flags, errors, the
+  :func:`run_summary` line).
+
+A config is any object with the fields of :class:`TrainingConfig` (both trainers' dataclasses
+have them).
+
+Example:
+    >>> from stagegym.baselines.config import BaselineConfig
+    >>> cfg = BaselineConfig(task="ToyPickPlace", obs="state", seed=2)
+    >>> env = make_env(cfg)
+    >>> sorted(env.observation_space.spaces), eval_seed(cfg)
+    (['proprio', 'state'], 1002000)
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import gymnasium as gym
+
+import stagegym
+from stagegym.atomic import discard, stale_temp_files, temp_path
+from stagegym.checkpoints import commit, read_json
+from stagegym.dataclass_cli import parse_config, training_errors
+
+__all__ = [
+    "RunClock",
+    "TrainingConfig",
+    "check_same_run",
+    "checkpoint_path",
+    "eval_seed",
+    "load_demos",
+    "make_env",
+    "refuse_earlier_run",
+    "run_results",
+    "run_summary",
+    "training_main",
+]
+
+
+class TrainingConfig(Protocol):
+    """The config fields this module reads."""
+
+    task: str
+    seed: int
+    steps: int
+    obs: str
+    image_size: int | None
+    demos: str | None
+    num_demos: int | None
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+def make_env(cfg: TrainingConfig, **overrides: Any) -> gym.Env:
+    """The task as the learner sees it: ``obs="state"`` makes it without cameras, otherwise
+    ``image_size`` (if set) overrides the task's; ``overrides`` go to ``gym.make``."""
+    kwargs: dict[str, Any] = {}
+    if cfg.obs == "state":
+        kwargs.update(obs_mode="state", cameras=())
+    elif cfg.image_size is not None:
+        kwargs["image_size"] = cfg.image_size
+    kwargs.update(overrides)
+    return gym.make(stagegym.get_spec(cfg.task).id, **kwargs)
+
+
+def load_demos(
+    cfg: TrainingConfig,
+    *,
+    image_size: int | None = None,
+    cameras: Sequence[str] | None = None,
+    progress: bool = False,
+) -> list[Any]:
+    """The first ``cfg.num_demos`` episodes (``None``: the paper's count, else all) of
+    ``cfg.demos`` (``None``: the task's shipped demos) as :class:`stagegym.demos.Episode`
+    objects, rendered at ``image_size`` and ``cameras`` (``None``: the task's), or state
+    vectors only with ``obs="state"``. No episode is a ``ValueError``."""
+    from stagegym.demos import load
+
+    spec = stagegym.get_spec(cfg.task)
+    source = cfg.demos or spec.id
+    if cfg.obs == "state":
+        ds = load(source, obs_mode="state", cameras=[], progress=progress)
+    else:
+        cameras = None if cameras is None else list(cameras)
+        ds = load(source, image_size=image_size, cameras=cameras, progress=progress)
+    count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
+    episodes = [ds[i] for i in range(min(count, len(ds)))]
+    if not episodes:
+        raise ValueError(f"{ds.path}: no demonstrations to train on")
+    return episodes
+
+
+def eval_seed(cfg: TrainingConfig) -> int:
+    """The seed of a run's first evaluation episode (episode ``i`` gets ``+ i``, see
+    :func:`stagegym.evaluation.evaluate_policy`): ``10**6 + 1000 * seed``.
+
+    Every evaluation of a run, and of every method with the same seed, faces the same
+    episodes, so curves differ by the policy alone; the offset keeps them apart from the
+    training episodes' seeds (counted up from small numbers) and 1000 apart per run seed."""
+    return 10**6 + cfg.seed * 1000
+
+
+class RunClock:
+    """The wall-clock speed of this process's part of a run (a resumed run counts from the
+    step it resumed at), evaluations and checkpoints included.
+
+    Example:
+        >>> clock = RunClock(first_step=500)
+        >>> 0 <= clock.hours_per_100k(1500) < 1
+        True
+    """
+
+    def __init__(self, first_step: int = 0) -> None:
+        self.first_step = int(first_step)
+        self.started = time.perf_counter()
+
+    def hours_per_100k(self, step: int) -> float:
+        """Hours per 100k environment steps at the rate since the clock started."""
+        steps_run = max(int(step) - self.first_step, 1)
+        return (time.perf_counter() - self.started) / 3600 / steps_run * 100_000
+
+
+def refuse_earlier_run(run_dir: Path, traces: Iterable[Path], resume: bool) -> None:
+    """Without ``resume``, a ``FileExistsError`` if any of ``traces`` (a checkpoint, saved
+    episodes, ``results.json``: what an earlier run leaves) exists."""
+    if not resume and any(Path(p).exists() for p in traces):
+        raise FileExistsError(
+            f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
+        )
+
+
+def check_same_run(cfg: TrainingConfig, run_dir: Path, identity: Sequence[str]) -> None:
+    """On ``--resume``: a ``ValueError`` naming each ``identity`` field in which ``cfg``
+    differs from the run's ``config.json`` (a field newer than that file counts as its
+    default). No ``config.json`` (the run never started) passes."""
+    path = run_dir / "config.json"
+    if not path.exists():
+        return
+    earlier = read_json(path)
+    defaults = {f.name: f.default for f in dataclasses.fields(cfg)}  # type: ignore[arg-type]
+    now = cfg.to_dict()
+    diff = {
+        k: (earlier.get(k, defaults[k]), v)
+        for k, v in now.items()
+        if k in identity and earlier.get(k, defaults[k]) != v
+    }
+    if diff:
+        raise ValueError(
+            f"--resume: {run_dir} holds a different run: "
+            + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
+        )
+
+
+@contextlib.contextmanager
+def checkpoint_path(path: Path, *, directory: bool = False) -> Iterator[Path]:
+    """A fresh temporary file (or folder) beside ``path`` to write a checkpoint to
+    (:func:`stagegym.atomic.temp_path`); on a clean exit it becomes ``path`` through
+    :func:`stagegym.checkpoints.commit`, which keeps the checkpoint it replaces as the
+    fallback; on an exception it is deleted. Temporaries of killed writers go first.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> run = pathlib.Path(tempfile.mkdtemp())
+        >>> for step in (1, 2):
+        ...     with checkpoint_path(run / "checkpoint", directory=True) as tmp:
+        ...         _ = (tmp / "state.txt").write_text(str(step))
+        >>> sorted(p.name for p in run.iterdir())
+        ['checkpoint', 'checkpoint.prev']
+    """
+    path = Path(path)
+    for stale in stale_temp_files(path):
+        discard(stale)
+    tmp = temp_path(path, directory=directory)
+    try:
+        yield tmp
+    except BaseException:
+        discard(tmp)
+        raise
+    commit(tmp, path)
+
+
+def run_results(
+    cfg: TrainingConfig,
+    method: str,
+    state: Mapping[str, Any],
+    hours_per_100k: float | None,
+    device: str,
+) -> dict[str, Any]:
+    """The fields of ``results.json`` every trainer writes (:mod:`stagegym.evaluation`),
+    from the run's ``state``: its ``step`` and evaluation ``curve``."""
+    curve = state["curve"]
+    return {
+        "task": stagegym.get_spec(cfg.task).id,
+        "method": method,
+        "seed": cfg.seed,
+        "steps": state["step"],
+        "budget": cfg.steps,
+        "complete": state["step"] >= cfg.steps,
+        "final": curve[-1] if curve else None,
+        "curve": curve,
+        "hours_per_100k": hours_per_100k,
+        "device": device,
+    }
+
+
+def run_summary(results: Mapping[str, Any], detail: str = "") -> str:
+    """The line a trainer prints at the end: task, method, seed, steps, the final success
+    rate and max stage (then ``detail``), and the speed on the device.
+
+    Example:
+        >>> run_summary({"task": "StageGym/ToyPickPlace-v0", "method": "sac", "seed": 1,
+        ...              "steps": 400, "final": {"success_rate": 0.5, "max_stage": 1.5},
+        ...              "hours_per_100k": 0.7, "device": "cpu (1 threads)"})
+        'StageGym/ToyPickPlace-v0 sac seed 1: 400 steps, final success rate 0.50, max stage 1.50; 0.7 h per 100k steps on cpu (1 threads)'
+    """  # noqa: E501
+    final = results["final"] or {}
+    hours = results.get("hours_per_100k")
+    nan = float("nan")
+    return (
+        f"{results['task']} {results['method']} seed {results['seed']}: {results['steps']} "
+        f"steps, final success rate {final.get('success_rate', nan):.2f}, max stage "
+        f"{final.get('max_stage', nan):.2f}{detail}; "
+        f"{nan if hours is None else hours:.1f} h per 100k steps on {results['device']}"
+    )
+
+
+def training_main(
+    parser: argparse.ArgumentParser,
+    config_class: type,
+    train: Callable[..., dict[str, Any]],
+    outputs: str,
+    detail: Callable[[dict[str, Any]], str] | None = None,
+    argv: list[str] | None = None,
+) -> int:
+    """A trainer's command line: parse ``argv`` into ``config_class`` (a bad value is a usage
+    error), ``train(cfg, resume=..., progress=...)``, print :func:`run_summary` (with
+    ``detail(results)``) and where the ``outputs`` are; the exit status (1, with the message,
+    for the run-folder problems of :func:`stagegym.dataclass_cli.training_errors`)."""
+    cfg, args = parse_config(parser, config_class, argv)
+    with training_errors(parser) as failed:
+        results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    if failed:
+        return failed.code
+    print(run_summary(results, detail(results) if detail else ""))
+    print(f"results in {Path(cfg.run_dir) / cfg.name}: {outputs}")
+    return 0
