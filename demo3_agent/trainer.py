@@ -207,8 +207,14 @@ class Trainer:
         self.rng = np.random.default_rng(cfg.seed + 3)  # who acts, the BC policy's noise
         self.disc_rng = np.random.default_rng(cfg.seed + 4)  # the discriminators' batches
 
-        self.state: dict[str, Any] = {"phase1_done": not cfg.pretrain, "step": 0, "episode": 0,
-                                      "curve": [], "bc_best": None, "bc_eval": None}  # fmt: skip
+        self.state: dict[str, Any] = {
+            "phase1_done": not cfg.pretrain,
+            "step": 0,
+            "episode": 0,
+            "curve": [],
+            "bc_best": None,
+            "bc_eval": None,
+        }
         loaded = resume and any(p.exists() for p in checkpoints)
         if loaded:
             self.state.update(load_latest(self.checkpoint_file, self._load_checkpoint)[0])
