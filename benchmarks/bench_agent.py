@@ -181,7 +181,7 @@ class ModeBench:
         keys = list(config.shapes)
         self.demos = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=keys)
         self.replay = EpisodeBuffer(10**9, seed=cfg.seed + 2, keys=keys)
-        if cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward:  # as train.py
+        if cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward:  # as the Trainer does
             demos = [_episode(pool, config.action_dim, NUM_STAGES, rng) for _ in range(NUM_DEMOS)]
             self.demos.extend(demos)
             if not cfg.demo_oversampling:
