@@ -39,9 +39,10 @@ from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym import training
-from stagegym.atomic import atomic_path, write_json
+from stagegym.atomic import write_json
 from stagegym.checkpoints import CheckpointError, load_latest, reading
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
+from stagegym.reward.plot import plot_stage_rewards
 
 __all__ = ["Trainer", "agent_obs_shapes", "evaluate", "load_demos", "sample_batch"]
 
@@ -141,24 +142,15 @@ def _restore_episodes(folder: Path, state: Mapping[str, Any]) -> list[dict[str, 
 
 
 def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+    curves = []
     for i, ep in enumerate(episodes):
         obs = {k: v[1:] for k, v in ep["obs"].items()}  # the states each reward was earned in
-        dense = agent.learned_reward(obs, ep["reward"])
         label = ep.get("label", f"episode {i}")
-        ax.plot(dense, label=label)
-    ax.set_xlabel("step")
-    ax.set_ylabel("stage reward + learned term")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
+        curves.append({"dense": agent.learned_reward(obs, ep["reward"]), "stage": ep["reward"],
+                       "label": label})  # fmt: skip
+    plot_stage_rewards(curves, path, num_stages=agent.num_stages, beta=agent.cfg.beta,
+                       xlabel="step", ylabel="stage reward + learned term",
+                       figsize=(6, 3.2), dpi=110, legend_size=7)  # fmt: skip
 
 
 class Trainer:
