@@ -9,11 +9,8 @@ hand targets computed from the object poses (read from the simulator, never from
   plus the direction of one or two palm axes) into joint targets, and
 - :func:`joint_action` turns joint targets into the ``pd_joint_delta_pos`` action.
 
-The controller sets each control step's drive target to the *current* joint position plus
-the (scaled) action, so it behaves like a velocity command: measured from rest, one agent
-step (2 control steps) moves a free body joint by ~0.79 x 0.2 rad and a finger joint by
-~0.78 x 0.5 rad per unit action. :func:`joint_action` divides the wanted joint motion by
-these rates.
+The robot's kinematics and joint tables live in :mod:`stagegym.experts.g1_kinematics`;
+``G1Kinematics`` and ``joint_action`` are re-exported here.
 
 Measured success over seeds 0..49 (``stagegym demos generate HumanoidPlaceApple
 HumanoidTransportBox -n 50 --report``): PlaceApple 50/50, TransportBox 44/50.
@@ -21,13 +18,24 @@ HumanoidTransportBox -n 50 --report``): PlaceApple 50/50, TransportBox 44/50.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
 from stagegym.core import StageEnv
 from stagegym.experts import register_expert
+from stagegym.experts.g1_kinematics import (
+    LEFT_ARM,
+    N_BODY,
+    N_JOINTS,
+    RIGHT_ARM,
+    RIGHT_HAND_CLOSED,
+    TORSO,
+    G1Kinematics,
+    axis_task,
+    joint_action,
+    pos_task,
+)
 
 __all__ = [
     "G1Kinematics",
@@ -35,138 +43,6 @@ __all__ = [
     "HumanoidTransportBoxExpert",
     "joint_action",
 ]
-
-#: joint motion (rad) in one agent step per unit action, measured from rest (see module doc)
-BODY_RATE = 0.158
-FINGER_RATE = 0.39
-#: the 25 controlled joints: torso, arms (11 "body" joints), then the 14 finger joints
-N_BODY, N_JOINTS = 11, 25
-
-TORSO = 0
-RIGHT_ARM = (2, 4, 6, 8, 10)  # shoulder pitch, roll, yaw, elbow pitch, roll
-LEFT_ARM = (1, 3, 5, 7, 9)
-# finger joint -> closed position (sign: the closing direction of each joint)
-RIGHT_HAND_CLOSED = {15: 1.0, 16: 1.0, 21: 1.0, 22: 1.0, 20: -0.6, 24: -1.0}
-LEFT_HAND_CLOSED = {12: -1.0, 13: -1.0, 18: -1.0, 19: -1.0, 17: 0.6, 23: 1.0}
-
-
-def joint_action(q: np.ndarray, target: np.ndarray, gain: float = 1.0) -> np.ndarray:
-    """The normalised ``pd_joint_delta_pos`` action that moves the joints from ``q`` towards
-    ``target`` in one agent step, clipped to [-1, 1]."""
-    rate = np.full(N_JOINTS, FINGER_RATE)
-    rate[:N_BODY] = BODY_RATE
-    return np.clip(gain * (target - q) / rate, -1.0, 1.0).astype(np.float32)
-
-
-@dataclass
-class Task:
-    """One row block of the IK: ``kind`` "pos" pulls a point of ``link`` (``offset`` in the
-    link frame) to ``target`` (world); "axis" turns the link's local ``offset`` axis to the
-    world direction ``target``."""
-
-    kind: str
-    link: str
-    target: np.ndarray
-    offset: np.ndarray
-    weight: Any = 1.0  # "pos": a scalar or one weight per world axis
-
-
-def pos_task(link: str, target: Any, weight: Any = 1.0, offset: Any = (0, 0, 0)) -> Task:
-    return Task("pos", link, np.asarray(target, float), np.asarray(offset, float), weight)
-
-
-def axis_task(link: str, local: Any, target: Any, weight: float = 0.3) -> Task:
-    direction = np.asarray(target, float)
-    return Task("axis", link, direction / np.linalg.norm(direction), np.asarray(local, float),
-                weight)  # fmt: skip
-
-
-class G1Kinematics:
-    """Forward kinematics, Jacobians and damped least-squares IK of the G1 (world frame)."""
-
-    def __init__(self, ms: Any) -> None:
-        robot = ms.agent.robot
-        self.model = robot.create_pinocchio_model()
-        self.links = {link.name: i for i, link in enumerate(robot.links)}
-        base = robot.pose.sp
-        self.base_p = np.asarray(base.p, float)
-        self.base_r = base.to_transformation_matrix()[:3, :3]
-        limits = robot.get_qlimits()[0].cpu().numpy().astype(float)
-        self.lower, self.upper = limits[:, 0], limits[:, 1]
-        # the upper arms hit the torso when the shoulders roll inwards (their collision is
-        # not filtered, measured: 13 N s of impulse at roll 0.1): keep them rolled outwards
-        self.upper[4] = min(self.upper[4], -0.05)
-        self.lower[3] = max(self.lower[3], 0.05)
-
-    def frame(self, q: np.ndarray, link: str) -> tuple[np.ndarray, np.ndarray]:
-        """World position and rotation matrix of ``link`` at joint positions ``q``."""
-        self.model.compute_forward_kinematics(q)
-        pose = self.model.get_link_pose(self.links[link]).to_transformation_matrix()
-        return self.base_p + self.base_r @ pose[:3, 3], self.base_r @ pose[:3, :3]
-
-    def solve(
-        self,
-        q: np.ndarray,
-        tasks: list[Task],
-        joints: tuple[int, ...],
-        *,
-        iters: int = 12,
-        damping: float = 0.05,
-        max_step: float = 0.3,
-        posture: np.ndarray | None = None,
-        posture_weight: float = 0.02,
-        inward_roll: float = 0.0,
-    ) -> np.ndarray:
-        """Joint positions near ``q`` (only ``joints`` move) that best meet ``tasks``;
-        ``posture``: joint positions the solution is weakly pulled towards (keeps the
-        redundant arm away from odd elbow-up solutions at the joint limits); ``inward_roll``
-        (rad) lets the shoulders roll that far past the torso-collision guard (when a held
-        object keeps the hands out)."""
-        q = np.asarray(q, float).copy()
-        cols = list(joints)
-        lower, upper = self.lower.copy(), self.upper.copy()
-        upper[4] += inward_roll
-        lower[3] -= inward_roll
-        for _ in range(iters):
-            rows, errs = [], []
-            if posture is not None:  # the torso is free: it is what centres the hands
-                arm = [c for c in cols if c != TORSO]
-                pull = np.zeros((len(arm), len(cols)))
-                pull[np.arange(len(arm)), [cols.index(c) for c in arm]] = posture_weight
-                rows.append(pull)
-                errs.append(posture_weight * (posture[arm] - q[arm]))
-            for task in tasks:
-                p, rot = self.frame(q, task.link)
-                jac = self.model.compute_single_link_local_jacobian(q, self.links[task.link])
-                # body-frame Jacobian -> world-aligned linear / angular parts at the link origin
-                jv = self.base_r @ rot @ jac[:3, cols]
-                jw = self.base_r @ rot @ jac[3:, cols]
-                if task.kind == "pos":
-                    arm = rot @ task.offset
-                    point = p + arm
-                    jp = jv - _skew(arm) @ jw
-                    weight = np.broadcast_to(task.weight, (3,))[:, None]
-                    rows.append(weight * jp)
-                    errs.append(weight[:, 0] * (task.target - point))
-                else:
-                    axis = rot @ task.offset
-                    rows.append(task.weight * (-_skew(axis) @ jw))
-                    errs.append(task.weight * (task.target - axis))
-            jac_all = np.concatenate(rows)
-            err = np.concatenate(errs)
-            lhs = jac_all @ jac_all.T + damping**2 * np.eye(len(err))
-            dq = jac_all.T @ np.linalg.solve(lhs, err)
-            norm = np.abs(dq).max()
-            if norm > max_step:
-                dq *= max_step / norm
-            q[cols] = np.clip(q[cols] + dq, lower[cols], upper[cols])
-            if np.abs(err).max() < 1e-3:
-                break
-        return q
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def _p(pose: Any) -> np.ndarray:
