@@ -38,6 +38,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+from stagegym.errors import CheckpointError  # re-exported for existing imports
 from stagegym.runlock import RunWarning
 
 __all__ = [
@@ -66,10 +67,6 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
     pickle.UnpicklingError,
     zipfile.BadZipFile,
 )
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint or run file that cannot be read; the message names the file."""
 
 
 @contextlib.contextmanager

@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from stagegym.errors import RendererForkError, SimulatorNotInstalledError  # re-exported
 from stagegym.specs import BACKENDS, TaskSpec
 
 __all__ = [
@@ -33,18 +34,6 @@ __all__ = [
 
 REWARD_MODES = ("stages", "success", "dense")
 OBS_MODES = ("rgb", "state")
-
-
-class SimulatorNotInstalledError(ImportError):
-    """The simulator behind a task is not installed; the message names the pip extra."""
-
-
-class RendererForkError(RuntimeError):
-    """A rendering env was asked for in a process forked after its parent had rendered.
-
-    Neither SAPIEN's Vulkan renderer nor MuJoCo's OpenGL contexts survive ``fork()``: the
-    child would crash or wait forever on its first frame. The message names the fix (the
-    ``spawn`` start method)."""
 
 
 def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:

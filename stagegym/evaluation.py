@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from stagegym.atomic import write_json
+from stagegym.errors import ResultsError  # re-exported for existing imports
 
 __all__ = [
     "RESULTS_FILE",
@@ -47,10 +48,6 @@ _POINT_KEYS = ("step", "success_rate", "max_stage", "return")
 
 #: ``act(obs, t)``: the action for observation ``obs`` at step ``t`` of the episode
 Policy = Callable[[dict[str, np.ndarray], int], np.ndarray]
-
-
-class ResultsError(ValueError):
-    """A ``results.json`` that is missing, unreadable or lacks the fields above."""
 
 
 def evaluate_policy(

@@ -34,27 +34,11 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from stagegym.errors import RunLockedError, RunWarning  # re-exported for existing imports
+
 __all__ = ["LOCK_FILE", "RunLock", "RunLockedError", "RunWarning"]
 
 LOCK_FILE = "run.lock"
-
-
-class RunWarning(UserWarning):
-    """Something a resume works around and reports (a stale lock, a corrupt checkpoint)."""
-
-
-class RunLockedError(RuntimeError):
-    """The run folder is held by another live process (``pid`` on ``host``)."""
-
-    def __init__(self, run_dir: Path, holder: dict[str, Any]) -> None:
-        self.run_dir, self.pid, self.host = run_dir, holder.get("pid"), holder.get("host")
-        since = holder.get("started")
-        when = f" since {time.strftime('%H:%M:%S %d %b', time.localtime(since))}" if since else ""
-        super().__init__(
-            f"{run_dir} is in use by pid {self.pid} on host {self.host}{when} (lock file "
-            f"{run_dir / LOCK_FILE}); wait for that run to end or stop it, or use another "
-            "--run-name"
-        )
 
 
 def _pid_alive(pid: int) -> bool:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass, field
 
+from stagegym.errors import UnknownTaskError  # re-exported for existing imports
+
 __all__ = [
     "BACKENDS",
     "NAMESPACE",
@@ -39,13 +41,6 @@ BACKENDS: dict[str, tuple[str | None, str | None, str]] = {
     "robosuite": ("robosuite", "robosuite", "robosuite"),
     "robotics": ("gymnasium_robotics", "robotics", "Gymnasium-Robotics"),
 }
-
-
-class UnknownTaskError(KeyError, LookupError):
-    """A task id that is not in the table; the message names the closest known ids."""
-
-    def __str__(self) -> str:  # KeyError would print the message in quotes
-        return str(self.args[0]) if self.args else ""
 
 
 @dataclass(frozen=True)

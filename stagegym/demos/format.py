@@ -2,15 +2,14 @@
 
 A demo file is HDF5 in robomimic's layout with Minari's vocabulary (``datasets/README.md``
 writes every group, dataset and attribute down). This module holds what readers and writers
-share: the format version, the exception classes, JSON (de)serialisation of Gymnasium spaces,
-:func:`open_demo_file` (which turns h5py's low-level failures into errors that name the file
-and the problem) and :class:`AtomicH5` (write to a temporary file in the same folder, then
-``os.replace`` it over the target, so a reader never sees a half-written file).
+share: the format version, the exception classes (defined in :mod:`stagegym.errors`), JSON
+(de)serialisation of Gymnasium spaces, :func:`open_demo_file` (which turns h5py's low-level
+failures into errors that name the file and the problem) and :class:`AtomicH5` (write to a
+temporary file in the same folder, then ``os.replace`` it over the target, so a reader never
+sees a half-written file).
 
 Example:
     >>> from gymnasium import spaces
-
-from stagegym import atomic
     >>> import numpy as np
     >>> box = spaces.Box(0, 255, (4, 4, 3), np.uint8)
     >>> space_from_json(space_to_json(spaces.Dict({"rgb_top": box}))) == spaces.Dict(
@@ -31,6 +30,13 @@ import numpy as np
 from gymnasium import spaces
 
 from stagegym import atomic
+from stagegym.errors import (  # re-exported for existing imports
+    DemoError,
+    DemoFormatError,
+    DemoMismatchError,
+    DemoNotFoundError,
+    DemoReplayError,
+)
 
 __all__ = [
     "FORMAT_NAME",
@@ -81,28 +87,6 @@ REQUIRED_EPISODE_ATTRS = ("seed", "num_samples", "success", "max_stage")
 SEED_MAX = 2**63 - 1
 #: the ``seed`` attribute of an episode whose seed is unknown
 UNKNOWN_SEED = -1
-
-
-class DemoError(Exception):
-    """Base class of every error raised by :mod:`stagegym.demos`."""
-
-
-class DemoNotFoundError(DemoError, FileNotFoundError):
-    """The demo file (or the shipped dataset of a task) does not exist."""
-
-
-class DemoFormatError(DemoError, ValueError):
-    """A file that is not a readable StageGym demo file: truncated, corrupt, another format,
-    a newer format version or inconsistent contents. The message names the file."""
-
-
-class DemoMismatchError(DemoError, ValueError):
-    """A demo file that does not fit an env (id, spaces, image size, stage count)."""
-
-
-class DemoReplayError(DemoError, RuntimeError):
-    """Replaying (re-rendering) an episode failed in the env; the message names the file,
-    the episode and its seed, and the original error is the ``__cause__``."""
 
 
 def is_image_key(key: str) -> bool:

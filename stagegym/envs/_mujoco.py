@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from stagegym.core import RendererForkError, StageEnv, renderer_fork_message
+from stagegym.errors import MujocoGLError  # re-exported for existing imports
 
 __all__ = [
     "FAST_SCENE_FLAGS_OFF",
@@ -97,10 +98,6 @@ _PROBE = (
     "ctx.make_current()\n"
     "ctx.free()\n"
 )
-
-
-class MujocoGLError(RuntimeError):
-    """No headless OpenGL backend works for MuJoCo rendering."""
 
 
 def _probe(backend: str) -> str | None:

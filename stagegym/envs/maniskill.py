@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 from stagegym.core import RendererForkError, StageEnv, renderer_fork_message, stage_reward
+from stagegym.errors import VulkanUnavailableError  # re-exported for existing imports
 from stagegym.specs import TASKS
 
 __all__ = [
@@ -68,10 +69,6 @@ _VULKAN_HINTS = (
     "ErrorInitializationFailed",
     "rendering device",
 )
-
-
-class VulkanUnavailableError(RuntimeError):
-    """SAPIEN found no usable Vulkan device; the message says what to install."""
 
 
 class _DropUnsupportedRobotWarning(logging.Filter):

@@ -26,14 +26,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from stagegym.errors import UnknownMethodError  # re-exported for existing imports
+
 __all__ = ["METHODS", "Method", "UnknownMethodError", "get_method", "register_method", "run_name"]
-
-
-class UnknownMethodError(KeyError, LookupError):
-    """A method name that is not in :data:`METHODS`; the message lists the known ones."""
-
-    def __str__(self) -> str:  # KeyError would print the message in quotes
-        return str(self.args[0]) if self.args else ""
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stagegym.atomic import write_json
+from stagegym.errors import HarnessError  # re-exported for existing imports
 from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
 from stagegym.harness.spec import PlannedRun, SweepSpec
 
@@ -53,10 +54,6 @@ RUN_FILE = "harness.json"
 #: the resolved spec, written into the sweep folder (the report reads the seed count from it)
 SWEEP_FILE = "sweep.json"
 _TAIL_LINES = 20
-
-
-class HarnessError(RuntimeError):
-    """A sweep that cannot be run as asked (missing Ray, unknown backend ...)."""
 
 
 @dataclass

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from stagegym.errors import SpecError  # re-exported for existing imports
 from stagegym.harness.methods import get_method, run_name
 from stagegym.specs import BACKENDS, TASKS, TaskSpec, UnknownTaskError, get_spec
 
@@ -62,10 +63,6 @@ PAPER_BUDGETS: dict[str, int] = {
 HUMANOID_BUDGET = 100_000
 #: evaluations per run when ``eval_every`` is left to the harness
 EVALS_PER_RUN = 20
-
-
-class SpecError(ValueError):
-    """A sweep spec (file or flags) with a missing, unknown or malformed field."""
 
 
 def paper_budget(spec: TaskSpec) -> int:
