@@ -68,6 +68,7 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
 from demo3_agent.train import _sample_batch
+from stagegym.core import is_image_key
 
 EPISODE_LEN, NUM_STAGES, NUM_DEMOS, WARMUP = 100, 2, 25, 2
 TARGET_RATIO = 0.6  # ours (tdmpc2 mode) / public TD-MPC2 per env step (PLATFORM.md)
@@ -139,7 +140,7 @@ def _obs_pool(shapes: dict[str, tuple[int, ...]], rng: np.random.Generator) -> l
     return [
         {
             k: rng.integers(0, 255, (EPISODE_LEN + 1, *s), dtype=np.uint8)
-            if k.startswith("rgb_")
+            if is_image_key(k)
             else rng.normal(size=(EPISODE_LEN + 1, *s)).astype(np.float32)
             for k, s in shapes.items()
         }

@@ -47,6 +47,7 @@ from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym.atomic import write_json
 from stagegym.checkpoints import CheckpointError, commit, load_latest, reading
+from stagegym.core import is_image_key
 from stagegym.dataclass_cli import parse_config, training_errors, training_parser
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.runlock import RunLock
@@ -229,7 +230,7 @@ def _train(cfg: Demo3Config, run_dir: Path, *, resume: bool, progress: bool) -> 
     spec = stagegym.get_spec(cfg.task)
     shapes = agent_obs_shapes(env, cfg)
     keys = list(shapes)
-    image_size = next((s[0] for k, s in shapes.items() if k.startswith("rgb_")), None)
+    image_size = next((s[0] for k, s in shapes.items() if is_image_key(k)), None)
     agent = Demo3Agent(cfg, shapes, env.action_space.shape[0], spec.num_stages)
 
     uses_demos = cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward

@@ -30,6 +30,7 @@ from torch import nn
 from demo3_agent.config import Demo3Config
 from demo3_agent.layers import Ensemble, SimNorm, conv_encoder, mlp
 from demo3_agent.math import gaussian_logprob, log_std, squash, two_hot_inv
+from stagegym.core import is_image_key
 from stagegym.reward import StageDiscriminators
 
 __all__ = ["WorldModel"]
@@ -54,7 +55,7 @@ class WorldModel(nn.Module):
         self.num_stages = num_stages
         encoders = {}
         for key, shape in obs_shapes.items():
-            if key.startswith("rgb_"):
+            if is_image_key(key):
                 if shape[0] != shape[1]:
                     raise ValueError(f"{key}: square images expected, got {tuple(shape)}")
                 encoders[key] = conv_encoder(
@@ -88,7 +89,7 @@ class WorldModel(nn.Module):
         embeddings = []
         for key, encoder in self.encoders.items():
             x = obs[key]
-            if key.startswith("rgb_"):
+            if is_image_key(key):
                 lead = x.shape[:-3]
                 x = x.reshape(-1, *x.shape[-3:]).permute(0, 3, 1, 2)
                 if self.cfg.bf16 and x.device.type == "cpu":

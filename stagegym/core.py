@@ -28,12 +28,24 @@ __all__ = [
     "RendererForkError",
     "SimulatorNotInstalledError",
     "StageEnv",
+    "is_image_key",
     "require_simulator",
     "stage_reward",
 ]
 
 REWARD_MODES = ("stages", "success", "dense")
 OBS_MODES = ("rgb", "state")
+
+
+def is_image_key(key: str) -> bool:
+    """Whether an observation key holds camera images (``rgb_<camera>``): the one test every
+    consumer of StageGym observations (encoders, demo files, videos) uses.
+
+    Example:
+        >>> [key for key in ("proprio", "rgb_top", "state", "rgb_hand") if is_image_key(key)]
+        ['rgb_top', 'rgb_hand']
+    """
+    return key.startswith("rgb_")
 
 
 def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:

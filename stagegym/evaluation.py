@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from stagegym.atomic import write_json
+from stagegym.core import is_image_key
 from stagegym.errors import ResultsError  # re-exported for existing imports
 
 __all__ = [
@@ -79,7 +80,7 @@ def evaluate_policy(
     num_stages = env.unwrapped.num_stages
     for episode in range(episodes):
         obs, info = env.reset(seed=seed + episode)
-        record = video_path is not None and episode == 0 and any(k.startswith("rgb_") for k in obs)
+        record = video_path is not None and episode == 0 and any(is_image_key(k) for k in obs)
         done, total, t = False, 0.0, 0
         while not done:
             if record:

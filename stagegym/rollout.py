@@ -14,6 +14,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from stagegym.core import is_image_key
 from stagegym.specs import get_spec
 
 __all__ = ["add_parser", "compose_frame", "rollout"]
@@ -21,7 +22,7 @@ __all__ = ["add_parser", "compose_frame", "rollout"]
 
 def compose_frame(obs: dict[str, np.ndarray], stage: int, num_stages: int) -> np.ndarray:
     """Cameras side by side (same height) over a stage bar: green up to ``stage`` of N."""
-    images = [obs[k] for k in sorted(obs) if k.startswith("rgb_")]
+    images = [obs[k] for k in sorted(obs) if is_image_key(k)]
     height = max(img.shape[0] for img in images)
     row = np.concatenate(
         [np.pad(img, ((0, height - img.shape[0]), (0, 0), (0, 0))) for img in images], axis=1

@@ -76,6 +76,7 @@ from stagegym.atomic import write_json
 from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
 from stagegym.checkpoints import commit, load_latest, read_json, reading
+from stagegym.core import is_image_key
 from stagegym.csvlog import CSVLog
 from stagegym.dataclass_cli import parse_config, training_errors, training_parser
 from stagegym.evaluation import (
@@ -129,7 +130,7 @@ def make_env(cfg: BaselineConfig, **overrides: Any) -> gym.Env:
     kwargs.update(overrides)
     env = gym.make(cfg.task, **kwargs)
     for key, space in env.observation_space.spaces.items():
-        if key.startswith("rgb_") and min(space.shape[:2]) < MIN_IMAGE_SIZE:
+        if is_image_key(key) and min(space.shape[:2]) < MIN_IMAGE_SIZE:
             raise ValueError(
                 f"{cfg.task}: observation {key!r} is {space.shape[0]}x{space.shape[1]} px; "
                 f"SB3's NatureCNN needs at least {MIN_IMAGE_SIZE} px (set image_size)"

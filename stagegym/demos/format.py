@@ -30,6 +30,7 @@ import numpy as np
 from gymnasium import spaces
 
 from stagegym import atomic
+from stagegym.core import is_image_key  # re-exported for existing imports
 from stagegym.errors import (  # re-exported for existing imports
     DemoError,
     DemoFormatError,
@@ -87,11 +88,6 @@ REQUIRED_EPISODE_ATTRS = ("seed", "num_samples", "success", "max_stage")
 SEED_MAX = 2**63 - 1
 #: the ``seed`` attribute of an episode whose seed is unknown
 UNKNOWN_SEED = -1
-
-
-def is_image_key(key: str) -> bool:
-    """Whether an observation key holds camera images (``rgb_<camera>``)."""
-    return key.startswith("rgb_")
 
 
 def check_seed(seed: Any, where: str, *, allow_unknown: bool = False) -> int:

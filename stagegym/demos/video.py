@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stagegym.core import is_image_key
 from stagegym.demos.episode import Episode
 
 __all__ = ["episode_frames", "write_video"]
@@ -24,7 +25,7 @@ def episode_frames(
     """
     from stagegym.rollout import compose_frame
 
-    keys = sorted(k for k in episode.observations if k.startswith("rgb_"))
+    keys = sorted(k for k in episode.observations if is_image_key(k))
     if not keys:
         raise ValueError("the episode has no camera images (render it first)")
     rewards = np.asarray(episode.rewards)

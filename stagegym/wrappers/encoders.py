@@ -17,6 +17,8 @@ from gymnasium import spaces
 from torch import nn
 from torch.nn import functional as F
 
+from stagegym.core import is_image_key
+
 __all__ = ["StageEncoder", "default_encoder_keys"]
 
 
@@ -40,7 +42,7 @@ def default_encoder_keys(observation_space: spaces.Dict) -> tuple[str, ...]:
 
 def _is_image(key: str, space: spaces.Space) -> bool:
     return (
-        key.startswith("rgb_")
+        is_image_key(key)
         and isinstance(space, spaces.Box)
         and len(space.shape) == 3
         and space.shape[-1] == 3
