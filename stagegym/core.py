@@ -12,7 +12,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import inspect
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -142,11 +142,7 @@ class StageEnv(gym.Env):
     def __new__(cls, *args: Any, **kwargs: Any) -> StageEnv:
         # Name a mistyped keyword (and the closest accepted one) instead of Python's terse
         # "unexpected keyword argument" deep inside gym.make.
-        accepted = [
-            p.name
-            for p in inspect.signature(cls.__init__).parameters.values()
-            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name != "self"
-        ]
+        accepted = _accepted_keywords(cls)
         for key in kwargs:
             if key not in accepted:
                 close = difflib.get_close_matches(key, accepted, n=1)
@@ -229,15 +225,7 @@ class StageEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
-        # Every episode gets an explicit seed (drawn from the env's generator when none is
-        # given) so that demos can record it and replay the episode exactly.
-        if seed is None:
-            seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._episode_seed = int(seed)
-        self._sim_reset(self._episode_seed, options or {})
-        self._elapsed = 0
-        self._needs_reset = False
+        self._begin_episode(seed, options)
         flags = self._flags()
         stage = stage_reward(flags, self.stage_names)
         self._max_stage = stage
@@ -246,22 +234,12 @@ class StageEnv(gym.Env):
     def step(
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        if self._needs_reset:
-            raise RuntimeError(f"{self.task.id}: call reset() before step()")
-        action = self._check_action(action)
-        for _ in range(self.action_repeat):
-            self._sim_step(action)
-        self._elapsed += 1
+        self._advance(action)
         flags = self._flags()
         stage = stage_reward(flags, self.stage_names)
         self._max_stage = max(self._max_stage, stage)
         success = bool(flags["success"])
-        if self.reward_mode == "stages":
-            reward = float(stage)
-        elif self.reward_mode == "success":
-            reward = float(success)
-        else:
-            reward = float(self._sim_dense_reward())
+        reward = float(self._select_reward(stage, success, self._sim_dense_reward))
         terminated = self.terminate_on_success and success
         truncated = self._elapsed >= self.horizon
         return self._observe(), reward, terminated, truncated, self._info(flags, stage)
@@ -299,6 +277,37 @@ class StageEnv(gym.Env):
         return self._flags()
 
     # ----------------------------------------------------------------- internals
+    # reset() and step() are written from the pieces below so that a batched adapter
+    # (ManiSkill's GPU simulation) can reuse them on arrays of envs.
+    def _begin_episode(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        """The part of ``reset`` before the first evaluation: seed, simulator reset, clock."""
+        super().reset(seed=seed)
+        # Every episode gets an explicit seed (drawn from the env's generator when none is
+        # given) so that demos can record it and replay the episode exactly.
+        if seed is None:
+            seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._episode_seed = int(seed)
+        self._sim_reset(self._episode_seed, options or {})
+        self._elapsed = 0
+        self._needs_reset = False
+
+    def _advance(self, action: Any) -> None:
+        """The part of ``step`` before the evaluation: the checked action, action repeat, clock."""
+        if self._needs_reset:
+            raise RuntimeError(f"{self.task.id}: call reset() before step()")
+        action = self._check_action(action)
+        for _ in range(self.action_repeat):
+            self._sim_step(action)
+        self._elapsed += 1
+
+    def _select_reward(self, stage: Any, success: Any, dense: Callable[[], Any]) -> Any:
+        """The reward of ``reward_mode`` (``dense`` is called only in the dense mode)."""
+        if self.reward_mode == "stages":
+            return stage
+        if self.reward_mode == "success":
+            return success
+        return dense()
+
     def _check_action(self, action: Any) -> np.ndarray:
         try:
             arr = np.asarray(action, dtype=np.float32)
@@ -319,16 +328,28 @@ class StageEnv(gym.Env):
         return {name: bool(raw[name]) for name in self.stage_names}
 
     def _observe(self) -> dict[str, np.ndarray]:
+        return self._assemble_obs(
+            self._sim_render_cameras, self._sim_proprio, self._sim_goal, self._sim_privileged_state
+        )
+
+    def _assemble_obs(
+        self,
+        images: Callable[[], Mapping[str, np.ndarray]],
+        proprio: Callable[[], np.ndarray],
+        goal: Callable[[], np.ndarray],
+        state: Callable[[], np.ndarray],
+    ) -> dict[str, np.ndarray]:
+        """The observation dict from its sources; each is called only if the dict holds it."""
         obs: dict[str, np.ndarray] = {}
         if self.cameras:
-            images = self._sim_render_cameras()
+            rendered = images()
             for cam in self.cameras:
-                obs[f"rgb_{cam}"] = np.ascontiguousarray(images[cam], dtype=np.uint8)
-        obs["proprio"] = np.asarray(self._sim_proprio(), dtype=np.float32)
+                obs[f"rgb_{cam}"] = np.ascontiguousarray(rendered[cam], dtype=np.uint8)
+        obs["proprio"] = np.asarray(proprio(), dtype=np.float32)
         if self.has_goal:
-            obs["goal"] = np.asarray(self._sim_goal(), dtype=np.float32)
+            obs["goal"] = np.asarray(goal(), dtype=np.float32)
         if self.obs_mode == "state":
-            obs["state"] = np.asarray(self._sim_privileged_state(), dtype=np.float32)
+            obs["state"] = np.asarray(state(), dtype=np.float32)
         return obs
 
     def _info(self, flags: dict[str, bool], stage: int) -> dict[str, Any]:
@@ -392,6 +413,26 @@ class StageEnv(gym.Env):
 
     def _sim_set_state(self, state: np.ndarray) -> None:
         raise NotImplementedError
+
+
+def _accepted_keywords(cls: type) -> list[str]:
+    """The keywords ``cls(...)`` accepts, base classes' first: an adapter's ``__init__`` names
+    only its own keywords and passes the rest on with ``**kwargs``."""
+    per_class = []
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(vars(klass)["__init__"]).parameters.values()
+        per_class.append(
+            [
+                p.name
+                for p in params
+                if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name != "self"
+            ]
+        )
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            break
+    return [name for names in reversed(per_class) for name in names]
 
 
 def _vector_box(dim: int) -> spaces.Box:

@@ -35,7 +35,7 @@ import atexit
 import os
 import subprocess
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -523,28 +523,14 @@ class MujocoStageEnv(StageEnv):
     or ``"default"`` (the model's own settings).
     """
 
-    def __init__(
-        self,
-        *,
-        obs_mode: str = "rgb",
-        image_size: int | None = None,
-        cameras: Sequence[str] | None = None,
-        reward_mode: str = "stages",
-        terminate_on_success: bool = False,
-        render_mode: str | None = None,
-        render_quality: str = "fast",
-    ) -> None:
-        prepare_rendering(self.task.id, render_quality, cameras, render_mode)
+    def __init__(self, *, render_quality: str = "fast", **kwargs: Any) -> None:
+        """``render_quality`` here; every other keyword is :class:`~stagegym.core.StageEnv`'s."""
+        prepare_rendering(
+            self.task.id, render_quality, kwargs.get("cameras"), kwargs.get("render_mode")
+        )
         self.render_quality = render_quality
         self._renderer: CameraRenderer | None = None
-        super().__init__(
-            obs_mode=obs_mode,
-            image_size=image_size,
-            cameras=cameras,
-            reward_mode=reward_mode,
-            terminate_on_success=terminate_on_success,
-            render_mode=render_mode,
-        )
+        super().__init__(**kwargs)
 
     @property
     def sim_env(self) -> Any:

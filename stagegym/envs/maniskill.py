@@ -30,10 +30,9 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 
 from stagegym.core import RendererForkError, StageEnv, renderer_fork_message, stage_reward
@@ -184,17 +183,13 @@ class ManiSkillTask(StageEnv):
     def __init__(
         self,
         *,
-        obs_mode: str = "rgb",
-        image_size: int | None = None,
-        cameras: Sequence[str] | None = None,
-        reward_mode: str = "stages",
-        terminate_on_success: bool = False,
-        render_mode: str | None = None,
         num_envs: int = 1,
         sim_backend: str = "auto",
         render_backend: str | None = None,
         shader: str = "minimal",
+        **kwargs: Any,
     ) -> None:
+        """The ManiSkill keywords above; every other keyword is :class:`StageEnv`'s."""
         num_envs = int(num_envs)
         if num_envs < 1:
             raise ValueError(f"{self.task.id}: num_envs must be >= 1, got {num_envs}")
@@ -220,14 +215,7 @@ class ManiSkillTask(StageEnv):
         self._render_backend = render_backend
         self._shader = shader
         self._ms: Any = None
-        super().__init__(
-            obs_mode=obs_mode,
-            image_size=image_size,
-            cameras=cameras,
-            reward_mode=reward_mode,
-            terminate_on_success=terminate_on_success,
-            render_mode=render_mode,
-        )
+        super().__init__(**kwargs)
         if num_envs > 1:
             from gymnasium.vector.utils import batch_space
 
@@ -473,13 +461,7 @@ class ManiSkillTask(StageEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         if self.num_envs == 1:
             return super().reset(seed=seed, options=options)
-        gym.Env.reset(self, seed=seed)
-        if seed is None:
-            seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._episode_seed = int(seed)
-        self._sim_reset(self._episode_seed, options or {})
-        self._elapsed = 0
-        self._needs_reset = False
+        self._begin_episode(seed, options)
         flags = self._flags_batch()
         stages = self._stages(flags)
         self._max_stages = stages.copy()
@@ -488,30 +470,12 @@ class ManiSkillTask(StageEnv):
     def step(self, action: np.ndarray) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         if self.num_envs == 1:
             return super().step(action)
-        if self._needs_reset:
-            raise RuntimeError(f"{self.task.id}: call reset() before step()")
-        arr = np.asarray(action, dtype=np.float32)
-        expected = (self.num_envs, self.task.action_dim)
-        if arr.shape != expected:
-            raise ValueError(f"{self.task.id}: action has shape {arr.shape}, expected {expected}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{self.task.id}: action contains NaN or inf")
-        import torch
-
-        batch = torch.as_tensor(np.clip(arr, -1.0, 1.0), device=self._ms.device)
-        for _ in range(self.action_repeat):
-            self._sim_step(batch)
-        self._elapsed += 1
+        self._advance(action)
         flags = self._flags_batch()
         stages = self._stages(flags)
         self._max_stages = np.maximum(self._max_stages, stages)
         success = flags["success"]
-        if self.reward_mode == "stages":
-            reward = stages.astype(np.float32)
-        elif self.reward_mode == "success":
-            reward = success.astype(np.float32)
-        else:
-            reward = self._dense_batch().astype(np.float32)
+        reward = np.asarray(self._select_reward(stages, success, self._dense_batch), np.float32)
         terminated = success & self.terminate_on_success
         truncated = np.full(self.num_envs, self._elapsed >= self.horizon)
         return self._observe_batch(), reward, terminated, truncated, self._info_batch(flags, stages)
@@ -525,17 +489,18 @@ class ManiSkillTask(StageEnv):
             dtype=np.int64,
         )
 
+    def _check_action(self, action: Any) -> Any:
+        checked = super()._check_action(action)  # action_space is batched when num_envs > 1
+        if self.num_envs == 1:
+            return checked
+        import torch
+
+        return torch.as_tensor(checked, device=self._ms.device)
+
     def _observe_batch(self) -> dict[str, np.ndarray]:
-        obs: dict[str, np.ndarray] = {}
-        if self.cameras:
-            for cam, img in self._render_batch().items():
-                obs[f"rgb_{cam}"] = np.ascontiguousarray(img, dtype=np.uint8)
-        obs["proprio"] = self._proprio_batch().astype(np.float32)
-        if self.has_goal:
-            obs["goal"] = self._goal_batch().astype(np.float32)
-        if self.obs_mode == "state":
-            obs["state"] = self._state_batch().astype(np.float32)
-        return obs
+        return self._assemble_obs(
+            self._render_batch, self._proprio_batch, self._goal_batch, self._state_batch
+        )
 
     def _info_batch(self, flags: dict[str, np.ndarray], stages: np.ndarray) -> dict[str, Any]:
         return {
