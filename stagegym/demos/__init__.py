@@ -13,7 +13,7 @@ Example:
     (True, (101, 64, 64, 3))
 """
 
-from stagegym.demos.dataset import DemoDataset, load
+from stagegym.demos.dataset import DemoDataset
 from stagegym.demos.episode import Episode
 from stagegym.demos.format import (
     FORMAT_VERSION,
@@ -23,6 +23,7 @@ from stagegym.demos.format import (
     DemoNotFoundError,
     DemoReplayError,
 )
+from stagegym.demos.loading import load
 from stagegym.demos.recorder import RecordDemos
 from stagegym.demos.replay import ReplayResult, cached_render, render_file, replay_episode
 from stagegym.demos.writer import DemoWriter

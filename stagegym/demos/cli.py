@@ -18,7 +18,7 @@ __all__ = ["add_parser"]
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from stagegym.demos.dataset import load
+    from stagegym.demos.loading import load
 
     ds = load(args.file, render=False)
     out = Console(width=args.width)

@@ -1,5 +1,6 @@
-"""Reading demo files: :func:`load` -> :class:`DemoDataset` of :class:`Episode` objects,
-validation against an env and seeded sampling of fixed-length slices for training.
+"""Reading demo files: :class:`DemoDataset` of :class:`Episode` objects, validation against
+an env and seeded sampling of fixed-length slices for training. :func:`load` (in
+:mod:`stagegym.demos.loading`, still importable from here) opens one from a path or a task id.
 
 Low-dimensional arrays (actions, rewards, proprio, states) are read into memory when first
 needed; images stay in the file and are read per slice, so a dataset of many camera frames
@@ -24,101 +25,24 @@ from stagegym.demos.format import (
     REQUIRED_EPISODE_ATTRS,
     DemoFormatError,
     DemoMismatchError,
-    DemoNotFoundError,
     is_image_key,
     open_demo_file,
     space_from_json,
 )
 
-__all__ = ["DemoDataset", "load"]
+__all__ = ["DemoDataset"]
 
 _EPISODE_DATASETS = ("actions", "rewards", "terminations", "truncations")
 
 
-def load(
-    source: str | os.PathLike[str],
-    *,
-    image_size: int | None = None,
-    cameras: Sequence[str] | None = None,
-    obs_mode: str | None = None,
-    render: bool | None = None,
-    in_memory: bool = False,
-    seed: int | None = None,
-    progress: bool = False,
-) -> DemoDataset:
-    """Open demonstrations from a file path or a task id.
+def __getattr__(name: str) -> Any:
+    # load() renders compact files through stagegym.demos.replay, which reads them with
+    # DemoDataset: it lives in stagegym.demos.loading, imported on first use to avoid a cycle
+    if name == "load":
+        from stagegym.demos.loading import load
 
-    A task id (``"StageGym/PickPlace-v0"`` or ``"PickPlace"``) loads the dataset shipped in
-    ``datasets/`` for that task, found through ``datasets/manifest.json``. Shipped files are
-    compact (states, actions and rewards, no images); their observations are rendered by
-    :mod:`~stagegym.demos.replay` on first use, at the task's default cameras and image size
-    unless ``image_size``/``cameras``/``obs_mode`` say otherwise, and cached in
-    ``$STAGEGYM_CACHE`` (default ``~/.cache/stagegym``). ``render=False`` returns the compact
-    file as it is. A path is rendered the same way when it is a compact file (no
-    observations stored) or when ``image_size``, ``cameras`` or ``obs_mode`` are given (or
-    ``render=True``); otherwise it is read as it is.
-
-    ``seed`` seeds :meth:`DemoDataset.sample`'s generator.
-
-    Example:
-        >>> from stagegym.demos import load
-        >>> ds = load("ToyPickPlace", render=False)
-        >>> len(ds) >= 10, ds.env_id, ds.compact, ds.has_states
-        (True, 'StageGym/ToyPickPlace-v0', True, True)
-    """
-    overrides = {
-        k: v
-        for k, v in (("image_size", image_size), ("cameras", cameras), ("obs_mode", obs_mode))
-        if v is not None
-    }
-    if not str(source).strip():
-        # Path("") is "." (the working directory): say what was actually passed
-        raise DemoNotFoundError(
-            f"{str(source)!r}: empty path, expected a demo file (.hdf5) or a task id"
-        )
-    path = Path(source)
-    if not path.exists():
-        from stagegym.demos.manifest import shipped_path
-        from stagegym.specs import UnknownTaskError, get_spec
-
-        try:
-            get_spec(str(source))
-        except UnknownTaskError as exc:
-            if path.suffix in (".hdf5", ".h5") or os.sep in str(source):
-                raise DemoNotFoundError(f"{source}: no such demo file") from exc
-            raise DemoNotFoundError(
-                f"{source}: no such demo file, and not a task id ({exc})"
-            ) from exc
-        return _load_shipped(
-            shipped_path(str(source)), overrides, render, in_memory, seed, progress
-        )
-    if render is None and not overrides:
-        with DemoDataset(path) as ds:
-            render = ds.compact
-    if render or overrides:
-        from stagegym.demos.replay import cached_render
-
-        path = cached_render(path, overrides, progress=progress)
-    return DemoDataset(path, in_memory=in_memory, seed=seed)
-
-
-def _load_shipped(
-    path: Path,
-    overrides: dict[str, Any],
-    render: bool | None,
-    in_memory: bool,
-    seed: int | None,
-    progress: bool,
-) -> DemoDataset:
-    if render is not False:
-        ds = DemoDataset(path)
-        needs = not ds.has_images or bool(overrides)
-        ds.close()
-        if needs:
-            from stagegym.demos.replay import cached_render
-
-            path = cached_render(path, {"obs_mode": "rgb", **overrides}, progress=progress)
-    return DemoDataset(path, in_memory=in_memory, seed=seed)
+        return load
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class DemoDataset:
@@ -487,8 +411,8 @@ class DemoDataset:
         Returns a dict with one entry per observation key (``(B, horizon + 1, ...)``: the
         observations before and after each step), ``action`` ``(B, horizon, A)`` float32,
         ``reward`` ``(B, horizon)`` float32, ``stage_label`` ``(B, horizon)`` (the maximum
-        stage labels ``s_t`` of DESIGN.md), and ``episode``/``start`` ``(B,)`` int64 (where
-        each slice came from). Only the needed image frames are read from the file.
+        stage labels ``s_t = max_{t' >= t} r_{t'}``), and ``episode``/``start`` ``(B,)`` int64
+        (where each slice came from). Only the needed image frames are read from the file.
 
         ``keys`` limits the observation keys; ``as_torch=True`` returns tensors (on
         ``device``); ``channels_first=True`` turns images into ``(..., 3, H, W)``.

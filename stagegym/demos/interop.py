@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from stagegym.demos.dataset import load
 from stagegym.demos.format import DemoFormatError, DemoNotFoundError
+from stagegym.demos.loading import load
 
 __all__ = ["export_minari", "import_maniskill"]
 

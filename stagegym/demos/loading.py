@@ -1,0 +1,102 @@
+"""Opening demonstrations: :func:`load` from a demo file path or a task id, rendering compact
+files (states and actions, no images) on first use and caching the result.
+
+Example:
+    >>> ds = load("ToyPickPlace", render=False)
+    >>> ds.compact, ds.env_id
+    (True, 'StageGym/ToyPickPlace-v0')
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from stagegym.demos.dataset import DemoDataset
+from stagegym.demos.format import DemoNotFoundError
+from stagegym.demos.manifest import shipped_path
+from stagegym.demos.replay import cached_render
+from stagegym.specs import UnknownTaskError, get_spec
+
+__all__ = ["load"]
+
+
+def load(
+    source: str | os.PathLike[str],
+    *,
+    image_size: int | None = None,
+    cameras: Sequence[str] | None = None,
+    obs_mode: str | None = None,
+    render: bool | None = None,
+    in_memory: bool = False,
+    seed: int | None = None,
+    progress: bool = False,
+) -> DemoDataset:
+    """Open demonstrations from a file path or a task id.
+
+    A task id (``"StageGym/PickPlace-v0"`` or ``"PickPlace"``) loads the dataset shipped in
+    ``datasets/`` for that task, found through ``datasets/manifest.json``. Shipped files are
+    compact (states, actions and rewards, no images); their observations are rendered by
+    :mod:`~stagegym.demos.replay` on first use, at the task's default cameras and image size
+    unless ``image_size``/``cameras``/``obs_mode`` say otherwise, and cached in
+    ``$STAGEGYM_CACHE`` (default ``~/.cache/stagegym``). ``render=False`` returns the compact
+    file as it is. A path is rendered the same way when it is a compact file (no
+    observations stored) or when ``image_size``, ``cameras`` or ``obs_mode`` are given (or
+    ``render=True``); otherwise it is read as it is.
+
+    ``seed`` seeds :meth:`DemoDataset.sample`'s generator.
+
+    Example:
+        >>> from stagegym.demos import load
+        >>> ds = load("ToyPickPlace", render=False)
+        >>> len(ds) >= 10, ds.env_id, ds.compact, ds.has_states
+        (True, 'StageGym/ToyPickPlace-v0', True, True)
+    """
+    overrides = {
+        k: v
+        for k, v in (("image_size", image_size), ("cameras", cameras), ("obs_mode", obs_mode))
+        if v is not None
+    }
+    if not str(source).strip():
+        # Path("") is "." (the working directory): say what was actually passed
+        raise DemoNotFoundError(
+            f"{str(source)!r}: empty path, expected a demo file (.hdf5) or a task id"
+        )
+    path = Path(source)
+    if not path.exists():
+        try:
+            get_spec(str(source))
+        except UnknownTaskError as exc:
+            if path.suffix in (".hdf5", ".h5") or os.sep in str(source):
+                raise DemoNotFoundError(f"{source}: no such demo file") from exc
+            raise DemoNotFoundError(
+                f"{source}: no such demo file, and not a task id ({exc})"
+            ) from exc
+        return _load_shipped(
+            shipped_path(str(source)), overrides, render, in_memory, seed, progress
+        )
+    if render is None and not overrides:
+        with DemoDataset(path) as ds:
+            render = ds.compact
+    if render or overrides:
+        path = cached_render(path, overrides, progress=progress)
+    return DemoDataset(path, in_memory=in_memory, seed=seed)
+
+
+def _load_shipped(
+    path: Path,
+    overrides: dict[str, Any],
+    render: bool | None,
+    in_memory: bool,
+    seed: int | None,
+    progress: bool,
+) -> DemoDataset:
+    if render is not False:
+        ds = DemoDataset(path)
+        needs = not ds.has_images or bool(overrides)
+        ds.close()
+        if needs:
+            path = cached_render(path, {"obs_mode": "rgb", **overrides}, progress=progress)
+    return DemoDataset(path, in_memory=in_memory, seed=seed)
