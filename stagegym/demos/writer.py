@@ -401,60 +401,45 @@ def _clear_write_flag(path: Path) -> None:
 
 
 def _lookup3(data: bytes, initval: int = 0) -> int:
-    """Bob Jenkins' lookup3 ``hashlittle``, HDF5's metadata checksum."""
+    """Bob Jenkins' lookup3 ``hashlittle``, HDF5's metadata checksum.
+
+    Example (test vectors from lookup3.c):
+        >>> hex(_lookup3(b"")), hex(_lookup3(b"Four score and seven years ago"))
+        ('0xdeadbeef', '0x17770551')
+        >>> hex(_lookup3(b"Four score and seven years ago", 1))
+        '0xcd628161'
+    """
     mask = 0xFFFFFFFF
 
     def rot(x: int, k: int) -> int:
         return ((x << k) | (x >> (32 - k))) & mask
 
+    def add_words(a: int, b: int, c: int, chunk: bytes) -> tuple[int, int, int]:
+        words = [int.from_bytes(chunk[i : i + 4], "little") for i in (0, 4, 8)]
+        return (a + words[0]) & mask, (b + words[1]) & mask, (c + words[2]) & mask
+
     a = b = c = (0xDEADBEEF + len(data) + initval) & mask
     rest = len(data)
     pos = 0
     while rest > 12:
-        a = (a + int.from_bytes(data[pos : pos + 4], "little")) & mask
-        b = (b + int.from_bytes(data[pos + 4 : pos + 8], "little")) & mask
-        c = (c + int.from_bytes(data[pos + 8 : pos + 12], "little")) & mask
-        a = (a - c) & mask
-        a ^= rot(c, 4)
-        c = (c + b) & mask
-        b = (b - a) & mask
-        b ^= rot(a, 6)
-        a = (a + c) & mask
-        c = (c - b) & mask
-        c ^= rot(b, 8)
-        b = (b + a) & mask
-        a = (a - c) & mask
-        a ^= rot(c, 16)
-        c = (c + b) & mask
-        b = (b - a) & mask
-        b ^= rot(a, 19)
-        a = (a + c) & mask
-        c = (c - b) & mask
-        c ^= rot(b, 4)
-        b = (b + a) & mask
+        a, b, c = add_words(a, b, c, data[pos : pos + 12])
+        # lookup3's mix(): one step six times, each on (a, b, c) rotated one place further
+        for k in (4, 6, 8, 16, 19, 4):
+            a = (a - c) & mask
+            a ^= rot(c, k)
+            c = (c + b) & mask
+            a, b, c = b, c, a
         rest -= 12
         pos += 12
     if rest == 0:
         return c
-    tail = data[pos:] + bytes(12 - rest)  # missing bytes add nothing
-    a = (a + int.from_bytes(tail[0:4], "little")) & mask
-    b = (b + int.from_bytes(tail[4:8], "little")) & mask
-    c = (c + int.from_bytes(tail[8:12], "little")) & mask
-    c ^= b
-    c = (c - rot(b, 14)) & mask
-    a ^= c
-    a = (a - rot(c, 11)) & mask
-    b ^= a
-    b = (b - rot(a, 25)) & mask
-    c ^= b
-    c = (c - rot(b, 16)) & mask
-    a ^= c
-    a = (a - rot(c, 4)) & mask
-    b ^= a
-    b = (b - rot(a, 14)) & mask
-    c ^= b
-    c = (c - rot(b, 24)) & mask
-    return c
+    a, b, c = add_words(a, b, c, data[pos:] + bytes(12 - rest))  # missing bytes add nothing
+    # lookup3's final(): one step seven times, each on (a, b, c) rotated one place further
+    for k in (14, 11, 25, 16, 4, 14, 24):
+        c ^= b
+        c = (c - rot(b, k)) & mask
+        a, b, c = b, c, a
+    return b  # after seven rotations, lookup3's c is in b
 
 
 def _write(group: Any, name: str, data: np.ndarray, *, image: bool = False) -> None:
