@@ -191,7 +191,7 @@ _ALL: tuple[TaskSpec, ...] = (
     _rs("RobosuiteDoor", "Door", 10),
     _rs("RobosuitePickPlaceCan", "PickPlaceCan", 10),
     _rs("RobosuiteStack", "Stack", 20),
-    # Beyond the paper: Gymnasium-Robotics (DESIGN.md's second table)
+    # Beyond the paper: Gymnasium-Robotics
     TaskSpec(
         name="FrankaKitchen",
         backend="robotics",

@@ -84,7 +84,7 @@ class Episode:
         )
 
     def stage_labels(self) -> np.ndarray:
-        """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` (DESIGN.md, reward learning)."""
+        """Maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` of this episode."""
         return stage_labels(self.rewards)
 
     def check(self, where: str = "episode") -> None:

@@ -316,10 +316,8 @@ class SweepSpec:
         except OSError as exc:
             raise SpecError(f"cannot read sweep spec {path}: {exc}") from exc
         if path.suffix in (".yaml", ".yml"):
-            try:
-                import yaml
-            except ModuleNotFoundError:
-                raise SpecError(f"{path}: YAML specs need PyYAML (pip install pyyaml)") from None
+            import yaml
+
             try:
                 data = yaml.safe_load(text) or {}
             except yaml.YAMLError as exc:
