@@ -150,8 +150,8 @@ class ManiSkillTask(StageEnv):
       CPU (lavapipe) one; or any ManiSkill ``render_backend`` string.
     - ``shader``: ManiSkill shader pack for the cameras: ``"minimal"`` (ManiSkill's own
       default, 8-bit colour) or ``"default"`` (float colour, other lighting: mean pixel
-      difference 34/255). On lavapipe both cost the same (~139 ms CPU per 128 px capture,
-      ``benchmarks/bench_maniskill.py``); the saving is in rendering once per agent step.
+      difference 34/255). On lavapipe both cost the same (``benchmarks/bench_maniskill.py``);
+      the saving is in rendering once per agent step.
 
     ``proprio`` = robot joint positions and velocities (gripper/finger joints included) and
     the end-effector pose(s) (position + wxyz quaternion). ``state`` (``obs_mode="state"``) =
