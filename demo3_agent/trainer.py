@@ -41,6 +41,7 @@ from demo3_agent.logger import Logger
 from stagegym import training
 from stagegym.atomic import write_json
 from stagegym.checkpoints import CheckpointError, load_latest, reading
+from stagegym.core import is_image_key
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.reward.plot import plot_stage_rewards
 
@@ -193,7 +194,7 @@ class Trainer:
         self.keys = list(shapes)
         action_dim = self.env.action_space.shape[0]
         self.agent = Demo3Agent(cfg, shapes, action_dim, self.spec.num_stages)
-        self._build_buffers(next((s[0] for k, s in shapes.items() if k.startswith("rgb_")), None))
+        self._build_buffers(next((s[0] for k, s in shapes.items() if is_image_key(k)), None))
         self.eval_seed = training.eval_seed(cfg)
         self.seed_steps = int(cfg.seed_steps or 0)
         self.rng = np.random.default_rng(cfg.seed + 3)  # who acts, the BC policy's noise

@@ -140,8 +140,9 @@ def atomic_path(path: PathLike, *, copy_existing: bool = False) -> Iterator[Path
 
     The temporary name ends in ``.partial``, not ``path``'s suffix: tell libraries that pick
     a format from the name which one to write (``savefig(..., format="png")``; for mp4,
-    :func:`stagegym.video.write_mp4`, which sets the container itself). With ``copy_existing`` the temporary file
-    starts as a copy of ``path`` (for in-place edits such as appending to an HDF5 file).
+    :func:`stagegym.video.write_mp4`, which sets the container itself). With
+    ``copy_existing`` the temporary file starts as a copy of ``path`` (for in-place edits
+    such as appending to an HDF5 file).
 
     Example:
         >>> import tempfile, pathlib

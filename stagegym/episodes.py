@@ -32,6 +32,7 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium as gym
 import numpy as np
 
+from stagegym.core import is_image_key
 from stagegym.video import compose_frame
 
 __all__ = ["EnvPolicy", "EpisodeResult", "Policy", "StepCallback", "run_episode"]
@@ -116,7 +117,7 @@ def run_episode(
     if isinstance(policy, EnvPolicy):
         policy.reset(base)
     num_stages = base.num_stages
-    cameras = frames and any(key.startswith("rgb_") for key in obs)
+    cameras = frames and any(is_image_key(key) for key in obs)
     kept_frames = [compose_frame(obs, info["stage"], num_stages)] if cameras else []
     kept_obs = [obs] if observations else []
     stages, rewards = [int(info["stage"])], []

@@ -30,6 +30,7 @@ import numpy as np
 
 from stagegym.atomic import atomic_path, write_json
 from stagegym.episodes import run_episode
+from stagegym.errors import ResultsError  # re-exported for existing imports
 from stagegym.video import write_mp4
 
 __all__ = [
@@ -50,10 +51,6 @@ _POINT_KEYS = ("step", "success_rate", "max_stage", "return")
 
 #: ``act(obs, t)``: the action for observation ``obs`` at step ``t`` of the episode
 Policy = Callable[[dict[str, np.ndarray], int], np.ndarray]
-
-
-class ResultsError(ValueError):
-    """A ``results.json`` that is missing, unreadable or lacks the fields above."""
 
 
 def evaluate_policy(

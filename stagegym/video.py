@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from stagegym.atomic import atomic_path
+from stagegym.core import is_image_key
 
 __all__ = ["compose_frame", "write_mp4"]
 
@@ -36,7 +37,7 @@ _BAR_FILLED = (60, 200, 90)
 def compose_frame(obs: Mapping[str, np.ndarray], stage: int, num_stages: int) -> np.ndarray:
     """The ``rgb_*`` images of ``obs`` side by side (padded to the same height) over a stage
     bar filled green up to ``stage`` of ``num_stages``; uint8 HxWx3."""
-    images = [obs[k] for k in sorted(obs) if k.startswith("rgb_")]
+    images = [obs[k] for k in sorted(obs) if is_image_key(k)]
     if not images:
         raise ValueError("compose_frame: the observation has no camera images (rgb_* keys)")
     height = max(img.shape[0] for img in images)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stagegym.core import is_image_key
 from stagegym.demos.episode import Episode
 from stagegym.video import compose_frame, write_mp4
 
@@ -24,7 +25,7 @@ def episode_frames(
 
     The stage shown with observation ``t`` is the stage reward of the step that led to it.
     """
-    keys = sorted(k for k in episode.observations if k.startswith("rgb_"))
+    keys = sorted(k for k in episode.observations if is_image_key(k))
     if not keys:
         raise ValueError("the episode has no camera images (render it first)")
     rewards = np.asarray(episode.rewards)
