@@ -11,11 +11,11 @@ loads, with a :class:`~stagegym.runlock.RunWarning` when it had to fall back.
 
 Example:
     >>> import tempfile, pathlib
-    >>> from stagegym.atomic import write_json
+    >>> from stagegym.atomic import temp_path, write_json
     >>> run = pathlib.Path(tempfile.mkdtemp())
     >>> for step in (1, 2):
-    ...     _ = write_json(run / "state.json.partial", {"step": step})
-    ...     _ = commit(run / "state.json.partial", run / "state.json")
+    ...     tmp = write_json(temp_path(run / "state.json"), {"step": step})
+    ...     _ = commit(tmp, run / "state.json")
     >>> _ = (run / "state.json").write_text('{"step": ')  # a torn write
     >>> import warnings
     >>> with warnings.catch_warnings(record=True) as caught:
@@ -38,6 +38,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+from stagegym.atomic import temp_path
 from stagegym.errors import CheckpointError  # re-exported for existing imports
 from stagegym.runlock import RunWarning
 
@@ -115,9 +116,8 @@ def commit(new: str | os.PathLike, path: str | os.PathLike) -> Path:
         if path.exists():
             os.replace(path, prev)
     elif path.exists():
-        link = prev.with_name(prev.name + ".partial")
-        with contextlib.suppress(FileNotFoundError):
-            link.unlink()
+        link = temp_path(prev)
+        link.unlink()  # os.link makes the name itself
         try:
             os.link(path, link)
         except OSError:  # no hard links here (some network/FUSE file systems): copy
