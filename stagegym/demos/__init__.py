@@ -15,18 +15,18 @@ Example:
 
 from stagegym.demos.dataset import DemoDataset
 from stagegym.demos.episode import Episode
-from stagegym.demos.format import (
-    FORMAT_VERSION,
+from stagegym.demos.format import FORMAT_VERSION
+from stagegym.demos.loading import load
+from stagegym.demos.recorder import RecordDemos
+from stagegym.demos.replay import ReplayResult, cached_render, render_file, replay_episode
+from stagegym.demos.writer import DemoWriter
+from stagegym.errors import (
     DemoError,
     DemoFormatError,
     DemoMismatchError,
     DemoNotFoundError,
     DemoReplayError,
 )
-from stagegym.demos.loading import load
-from stagegym.demos.recorder import RecordDemos
-from stagegym.demos.replay import ReplayResult, cached_render, render_file, replay_episode
-from stagegym.demos.writer import DemoWriter
 
 __all__ = [
     "FORMAT_VERSION",
