@@ -70,7 +70,7 @@ def _prior_and_bc(results: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; prints a summary of the run (exit status 1 for a run-folder problem)."""
-    outputs = "success.png, results.json, videos/, train.csv, eval.csv, tb/"
+    outputs = ("success.png", "results.json", "videos/", "train.csv", "eval.csv", "bc.csv", "tb/")
     return training_main(build_parser(), Demo3Config, train, outputs, _prior_and_bc, argv)
 
 

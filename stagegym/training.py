@@ -248,13 +248,14 @@ def training_main(
     parser: argparse.ArgumentParser,
     config_class: type,
     train: Callable[..., dict[str, Any]],
-    outputs: str,
+    outputs: Sequence[str],
     detail: Callable[[dict[str, Any]], str] | None = None,
     argv: list[str] | None = None,
 ) -> int:
     """A trainer's command line: parse ``argv`` into ``config_class`` (a bad value is a usage
     error), ``train(cfg, resume=..., progress=...)``, print :func:`run_summary` (with
-    ``detail(results)``) and where the ``outputs`` are; the exit status (1, with the message,
+    ``detail(results)``) and which of the ``outputs`` (names in the run folder, folders
+    ending in ``/``) the run wrote; the exit status (1, with the message,
     for the run-folder problems of :func:`stagegym.dataclass_cli.training_errors`)."""
     cfg, args = parse_config(parser, config_class, argv)
     with training_errors(parser) as failed:
@@ -262,5 +263,7 @@ def training_main(
     if failed:
         return failed.code
     print(run_summary(results, detail(results) if detail else ""))
-    print(f"results in {Path(cfg.run_dir) / cfg.name}: {outputs}")
+    run_dir = Path(cfg.run_dir) / cfg.name
+    written = [name for name in outputs if (run_dir / name).exists()]
+    print(f"results in {run_dir}: {', '.join(written)}")
     return 0

@@ -555,7 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; prints a summary of the run (exit status 1 for a run-folder problem)."""
-    outputs = "results.json, success.png, progress.csv, tb/, checkpoint/"
+    outputs = ("results.json", "success.png", "progress.csv", "videos/", "tb/", "checkpoint/")
     return training_main(build_parser(), BaselineConfig, train, outputs, argv=argv)
 
 

@@ -103,7 +103,9 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     assert (run / "eval.csv").exists() and (run / "train.csv").exists()
     assert (run / "learned_reward_100.png").exists() and (run / "success.png").exists()
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 1
-    capsys.readouterr()
+    listed = capsys.readouterr().out.splitlines()[-1]  # only what the run wrote: no videos/
+    written = "success.png, results.json, train.csv, eval.csv, bc.csv, tb/"
+    assert listed == f"results in {run}: {written}"
     assert main([*common, "--steps=200"]) == 1  # the CLI's error, not a traceback
     assert f"error: {run} holds an earlier run: pass --resume" in capsys.readouterr().err
     with pytest.raises(FileExistsError, match="--resume"):
