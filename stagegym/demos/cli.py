@@ -1,4 +1,5 @@
-"""``stagegym demos ...``: inspect, render, video, generate, ship, import-maniskill, export-minari.
+"""``stagegym demos ...``: inspect, render, video, generate, ship, import-maniskill, export-minari,
+export-robomimic.
 
 Each command is a thin layer over the library functions of :mod:`stagegym.demos`; errors of
 the :class:`~stagegym.demos.format.DemoError` family print as one line and exit with 2.
@@ -218,8 +219,31 @@ def _cmd_import_maniskill(args: argparse.Namespace) -> int:
 def _cmd_export_minari(args: argparse.Namespace) -> int:
     from stagegym.demos.interop import export_minari
 
-    dataset = export_minari(args.file, args.dataset_id)
+    dataset = export_minari(
+        args.file,
+        args.dataset_id,
+        description=args.description,
+        author=args.author,
+        author_email=args.author_email,
+        code_permalink=args.code_permalink,
+        progress=not args.quiet,
+    )
     print(f"wrote Minari dataset {args.dataset_id!r} with {dataset.total_episodes} episodes")
+    return 0
+
+
+def _cmd_export_robomimic(args: argparse.Namespace) -> int:
+    from stagegym.demos.interop import export_robomimic
+
+    path = export_robomimic(
+        args.file,
+        args.out,
+        cameras=args.cameras,
+        image_size=args.image_size,
+        valid_fraction=args.valid_fraction,
+        progress=not args.quiet,
+    )
+    print(f"wrote robomimic dataset {path}")
     return 0
 
 
@@ -299,7 +323,25 @@ def add_parser(subparsers: Any) -> None:
     p = sub.add_parser("export-minari", help="write a local Minari dataset (needs minari)")
     p.add_argument("file", help="demo file or task id")
     p.add_argument("dataset_id", help="e.g. stagegym/ToyPickPlace/expert-v0")
+    p.add_argument("--author", default=None, help="default: StageGym")
+    p.add_argument("--author-email", default=None)
+    p.add_argument("--code-permalink", default=None)
+    p.add_argument(
+        "--description", default=None, help="default: the task, source and recording time"
+    )
+    p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_export_minari))
+
+    p = sub.add_parser(
+        "export-robomimic", help="write a file robomimic's SequenceDataset reads (obs/next_obs)"
+    )
+    p.add_argument("file", help="demo file or task id")
+    p.add_argument("out", help="output .hdf5")
+    p.add_argument("--cameras", nargs="+", default=None, help="default: the recorded ones")
+    p.add_argument("--image-size", type=int, default=None, help="default: the recorded one")
+    p.add_argument("--valid-fraction", type=float, default=0.1, help="share of demos in mask/valid")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_guard(_cmd_export_robomimic))
 
 
 def _guard(func: Any) -> Any:

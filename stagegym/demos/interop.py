@@ -1,4 +1,4 @@
-"""Interoperability: import ManiSkill trajectory files, export to a local Minari dataset.
+"""Interoperability: import ManiSkill trajectory files, export to Minari and robomimic.
 
 - :func:`import_maniskill` reads the ``.h5`` + ``.json`` pair that ManiSkill's motion
   planners and ``RecordEpisode`` write (``traj_<i>/{actions, env_states, ...}``, a JSON
@@ -7,8 +7,13 @@
   putting each recorded ManiSkill env state into our env; one StageGym step spans
   ``action_repeat`` ManiSkill steps.
 - :func:`export_minari` writes a dataset into Minari's local store (``$MINARI_DATASETS_PATH``
-  or ``~/.minari/datasets``) so that ``minari.load_dataset(id)`` reads it. Minari is optional:
+  or ``~/.minari/datasets``) so that ``minari.load_dataset(id)`` reads it, with the env's
+  ``info`` of every step (stage, stage flags, success) from a replay. Minari is optional:
   ``pip install 'stagegym[minari]'``. Minari's HDF5 storage encodes images as JPEG.
+- :func:`export_robomimic` writes a file that robomimic's ``SequenceDataset`` and
+  ``get_env_metadata_from_dataset`` read: rendered observations split into ``obs`` and
+  ``next_obs`` (``T`` rows each), ``dones``, ``data.attrs["env_args"]`` and ``mask/train``,
+  ``mask/valid``.
 """
 
 from __future__ import annotations
@@ -17,18 +22,30 @@ import dataclasses
 import json
 import os
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stagegym.demos.format import DemoFormatError, DemoNotFoundError
+from stagegym.demos.format import AtomicH5, DemoFormatError, DemoNotFoundError, is_image_key
 from stagegym.demos.loading import load
 
-__all__ = ["export_minari", "import_maniskill"]
+__all__ = [
+    "MINARI_INFO_KEYS",
+    "ROBOMIMIC_GYM_TYPE",
+    "export_minari",
+    "export_robomimic",
+    "import_maniskill",
+]
 
 
 # ----------------------------------------------------------------------------- Minari
+#: the ``info`` entries the Minari export keeps (``is_success`` repeats ``success``, ``seed``
+#: is the episode's own attribute)
+MINARI_INFO_KEYS = ("stage", "success", "max_stage", "stage_flags")
+
+
 def export_minari(
     source: str | os.PathLike[str],
     dataset_id: str,
@@ -37,6 +54,7 @@ def export_minari(
     author: str | None = None,
     author_email: str | None = None,
     code_permalink: str | None = None,
+    progress: bool = False,
 ) -> Any:
     """Export the demo file (or task id) ``source`` as the Minari dataset ``dataset_id``
     (e.g. ``"stagegym/ToyPickPlace/expert-v0"``); returns the ``MinariDataset``.
@@ -44,6 +62,12 @@ def export_minari(
     Episodes keep their seeds, observations (a dict per key), actions, rewards, terminations
     and truncations; the env spec carries the recording kwargs, so
     ``dataset.recover_environment()`` makes the same env (after ``import stagegym``).
+    ``infos`` hold, for the reset and every step (``T + 1`` rows, as Minari's
+    ``DataCollector`` records them), the env's ``stage``, ``success``, ``max_stage`` and
+    ``stage_flags/<name>``: a demo file stores only the stage rewards, so the flags come
+    from replaying each episode (states restored where the simulator drifts, without
+    cameras). ``author`` defaults to ``"StageGym"``, ``description`` to a line naming the
+    task and the file's ``source`` and ``created`` time.
     """
     try:
         import minari
@@ -57,7 +81,9 @@ def export_minari(
 
     import stagegym  # noqa: F401 - registers the ids
 
-    ds = load(source)
+    with load(source, render=False) as recorded:  # the recording's own time, not the render's
+        created = recorded.created
+    ds = load(source, progress=progress)
     spec = dataclasses.replace(gym.spec(ds.env_id), kwargs=dict(ds.env_kwargs))
     buffers = [
         EpisodeBuffer(
@@ -68,11 +94,12 @@ def export_minari(
             rewards=np.asarray(episode.rewards, np.float64),
             terminations=episode.terminations,
             truncations=episode.truncations,
+            infos=infos,
         )
-        for i, episode in enumerate(ds)
+        for i, (episode, infos) in enumerate(zip(ds, _replayed_infos(ds), strict=True))
     ]
     with warnings.catch_warnings():
-        # Minari recommends author/email/permalink for published datasets; a local export
+        # Minari recommends an email and a permalink for published datasets; a local export
         # need not have them, and the advice would repeat on every call.
         warnings.filterwarnings("ignore", message=r".* is set to None", category=UserWarning)
         return minari.create_dataset_from_buffers(
@@ -80,14 +107,126 @@ def export_minari(
             buffer=buffers,
             env=spec,
             algorithm_name=ds.source,
-            author=author,
+            author=author or "StageGym",
             author_email=author_email,
             code_permalink=code_permalink,
             description=description
-            or f"{len(ds)} StageGym demonstrations of {ds.env_id} from {ds.source}",
+            or (
+                f"{len(ds)} StageGym demonstrations of {ds.env_id} from {ds.source}, "
+                f"recorded {created}"
+            ),
             observation_space=ds.observation_space,
             action_space=ds.action_space,
         )
+
+
+def _replayed_infos(ds: Any) -> list[dict[str, Any]]:
+    """Per episode of ``ds``: :data:`MINARI_INFO_KEYS` of the env's ``info`` as arrays of
+    ``T + 1`` rows (``stage_flags`` a dict of them), from a camera-less replay."""
+    import gymnasium as gym
+
+    from stagegym.demos.generate import COMPACT_KWARGS
+    from stagegym.demos.replay import replay_in_file
+
+    env = gym.make(ds.env_id, **{**ds.env_kwargs, **COMPACT_KWARGS})
+    try:
+        out = []
+        for episode in ds:
+            infos = replay_in_file(env, episode, ds.path).infos
+            row = {k: np.asarray([info[k] for info in infos]) for k in MINARI_INFO_KEYS[:3]}
+            names = infos[0]["stage_flags"]
+            row["stage_flags"] = {
+                name: np.asarray([info["stage_flags"][name] for info in infos], bool)
+                for name in names
+            }
+            out.append(row)
+        return out
+    finally:
+        env.close()
+
+
+# ----------------------------------------------------------------------------- robomimic
+#: ``robomimic.envs.env_base.EnvType.GYM_TYPE``: robomimic's env type for a Gymnasium env
+#: (1 is robosuite, 3 iGibson); ``env_name`` is then the Gymnasium id
+ROBOMIMIC_GYM_TYPE = 2
+
+
+def export_robomimic(
+    source: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    cameras: Sequence[str] | None = None,
+    image_size: int | None = None,
+    valid_fraction: float = 0.1,
+    split_seed: int = 0,
+    progress: bool = False,
+) -> Path:
+    """Write the demo file (or task id) ``source`` as a robomimic dataset at ``out``.
+
+    Observations are rendered as :func:`~stagegym.demos.loading.load` renders them (a
+    compact file at the task's cameras and image size, or ``cameras``/``image_size``). Per
+    episode ``data/demo_<i>`` holds ``obs/<key>`` (our rows ``0 .. T-1``) and
+    ``next_obs/<key>`` (rows ``1 .. T``), ``actions``, ``rewards`` (the stage rewards),
+    ``dones`` (1 where the episode terminated or was truncated, always at its last step),
+    ``states`` (the simulator state before each action) when recorded, and attributes
+    ``num_samples``, ``seed``, ``success``, ``max_stage``. ``data`` carries ``total`` and
+    ``env_args`` (JSON ``{"env_name": <Gymnasium id>, "type": 2, "env_kwargs": ...}``,
+    robomimic's gym type); ``mask/train`` and ``mask/valid`` split the demos
+    (``valid_fraction`` of them, drawn with ``split_seed``). Written atomically.
+
+    Example:
+        >>> import h5py, tempfile, pathlib
+        >>> out = pathlib.Path(tempfile.mkdtemp()) / "toy_robomimic.hdf5"
+        >>> _ = export_robomimic("ToyPickPlace", out, image_size=16)
+        >>> with h5py.File(out) as f:
+        ...     demo = f["data/demo_0"]
+        ...     T = demo.attrs["num_samples"]
+        ...     (demo["obs/rgb_top"].shape == (T, 16, 16, 3), demo["next_obs/proprio"].shape[0]
+        ...      == T, int(demo["dones"][-1]), sorted(f["mask"]))
+        (True, True, 1, ['train', 'valid'])
+    """
+    if not 0.0 <= valid_fraction < 1.0:
+        raise ValueError(f"valid_fraction must be in [0, 1), got {valid_fraction}")
+    ds = load(source, cameras=cameras, image_size=image_size, progress=progress)
+    names = [f"demo_{i}" for i in range(len(ds))]
+    order = np.random.default_rng(split_seed).permutation(len(names))
+    valid = {names[i] for i in order[: round(valid_fraction * len(names))]}
+    env_args = {"env_name": ds.env_id, "type": ROBOMIMIC_GYM_TYPE, "env_kwargs": ds.env_kwargs}
+    with AtomicH5(out) as f:
+        f.attrs["exported_from"] = str(ds.path.name)
+        data = f.create_group("data")
+        data.attrs["env_args"] = json.dumps(env_args)
+        data.attrs["total"] = int(ds.total_steps)
+        for name, episode in zip(names, ds, strict=True):
+            _write_robomimic_demo(data.create_group(name), episode)
+        for split, members in (
+            ("train", [n for n in names if n not in valid]),
+            ("valid", [n for n in names if n in valid]),
+        ):
+            f.create_dataset(f"mask/{split}", data=np.array(members, dtype="S"))
+    ds.close()
+    return Path(out)
+
+
+def _write_robomimic_demo(group: Any, episode: Any) -> None:
+    # the demo writer's dataset layout (image chunks, compression) for the same arrays
+    from stagegym.demos.writer import _write as write_dataset
+
+    for key, values in episode.observations.items():
+        image = is_image_key(key)
+        write_dataset(group, f"obs/{key}", values[:-1], image=image)
+        write_dataset(group, f"next_obs/{key}", values[1:], image=image)
+    dones = np.asarray(episode.terminations) | np.asarray(episode.truncations)
+    dones[-1:] = True
+    write_dataset(group, "actions", np.asarray(episode.actions))
+    write_dataset(group, "rewards", np.asarray(episode.rewards))
+    write_dataset(group, "dones", dones.astype(np.int64))
+    if episode.states is not None:
+        write_dataset(group, "states", np.asarray(episode.states)[:-1])
+    group.attrs["num_samples"] = int(episode.num_samples)
+    group.attrs["seed"] = int(episode.seed)
+    group.attrs["success"] = bool(episode.success)
+    group.attrs["max_stage"] = int(episode.max_stage)
 
 
 # ----------------------------------------------------------------------------- ManiSkill

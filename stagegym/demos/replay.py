@@ -22,7 +22,7 @@ import json
 import os
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +61,8 @@ class ReplayResult:
     """Max abs difference between the reset state and the recorded first state."""
     max_state_error: float | None
     """Max abs state difference seen after a step, before any restore."""
+    infos: list[dict[str, Any]] = field(default_factory=list)
+    """The ``info`` of the reset and of every step (``T + 1``), as the env gave them."""
 
     @property
     def rewards_match(self) -> bool:
@@ -96,8 +98,8 @@ def replay_episode(
         raise ValueError("mode='states' needs an episode recorded with states")
     base = env.unwrapped
     can_state = hasattr(base, "get_sim_state") and episode.states is not None
-    obs, _ = env.reset(seed=int(episode.seed))
-    observations = [obs]
+    obs, info = env.reset(seed=int(episode.seed))
+    observations, infos = [obs], [info]
     initial_error = max_error = None
     resyncs = 0
     if can_state:
@@ -109,8 +111,9 @@ def replay_episode(
             resyncs += 1
     rewards = np.zeros(episode.num_samples, np.float32)
     for t, action in enumerate(episode.actions):
-        obs, reward, _, _, _ = env.step(action)
+        obs, reward, _, _, info = env.step(action)
         rewards[t] = reward
+        infos.append(info)
         if can_state:
             recorded = episode.states[t + 1]
             error = _state_error(base.get_sim_state(), recorded)
@@ -135,7 +138,7 @@ def replay_episode(
         attrs=dict(episode.attrs),
     )
     mismatches = int(np.sum(~np.isclose(rewards, np.asarray(episode.rewards, np.float32))))
-    return ReplayResult(replayed, rewards, mismatches, resyncs, initial_error, max_error)
+    return ReplayResult(replayed, rewards, mismatches, resyncs, initial_error, max_error, infos)
 
 
 def _state_error(a: np.ndarray, b: np.ndarray) -> float:

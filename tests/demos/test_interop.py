@@ -26,7 +26,24 @@ def test_export_minari_roundtrip(toy_file, minari_root):
     dataset = minari.load_dataset("stagegym/ToyPickPlace/test-v0")
     assert dataset.total_episodes == 3 and dataset.total_steps == 300
     ours = load(toy_file)
+    metadata = dataset.storage.metadata
+    assert metadata["author"] == {"StageGym"} and metadata["algorithm_name"] == ours.source
+    assert metadata["description"] == (
+        f"3 StageGym demonstrations of {ours.env_id} from {ours.source}, recorded {ours.created}"
+    )
     for theirs, mine in zip(dataset.iterate_episodes(), ours, strict=True):
+        # infos: the reset's and every step's, as Minari's DataCollector records them
+        infos = theirs.infos
+        assert sorted(infos) == ["max_stage", "stage", "stage_flags", "success"]
+        assert sorted(infos["stage_flags"]) == ["block_grasped", "success"]
+        columns = [infos[k] for k in ("stage", "success", "max_stage")]
+        columns += infos["stage_flags"].values()
+        assert {c.shape for c in columns} == {(mine.num_samples + 1,)}
+        np.testing.assert_array_equal(infos["stage"][1:], mine.rewards)
+        np.testing.assert_array_equal(infos["success"], infos["stage"] == ours.num_stages)
+        np.testing.assert_array_equal(infos["stage_flags"]["success"], infos["success"])
+        np.testing.assert_array_equal(infos["max_stage"], np.maximum.accumulate(infos["stage"]))
+        assert bool(infos["success"].any()) == mine.success
         np.testing.assert_array_equal(theirs.actions, mine.actions)
         np.testing.assert_array_equal(theirs.rewards, mine.rewards)
         np.testing.assert_array_equal(theirs.observations["proprio"], mine.observations["proprio"])
@@ -35,6 +52,21 @@ def test_export_minari_roundtrip(toy_file, minari_root):
         assert diff.mean() < 5
     env = dataset.recover_environment()
     ours.validate(env)
+
+
+def test_export_minari_metadata_flags(toy_compact, minari_root, capsys):
+    import minari
+
+    from stagegym.cli import main
+
+    args = ["demos", "export-minari", str(toy_compact), "stagegym/ToyPickPlace/flags-v0"]
+    flags = ["--author", "Ada", "--author-email", "ada@example.org", "--description", "two"]
+    assert main([*args, *flags, "--code-permalink", "https://example.org/x", "--quiet"]) == 0
+    assert "with 2 episodes" in capsys.readouterr().out
+    metadata = minari.load_dataset("stagegym/ToyPickPlace/flags-v0").storage.metadata
+    assert metadata["author"] == {"Ada"} and metadata["author_email"] == {"ada@example.org"}
+    assert metadata["description"] == "two"
+    assert metadata["code_permalink"] == "https://example.org/x"
 
 
 def test_import_maniskill_errors(tmp_path):
