@@ -219,15 +219,8 @@ def _cmd_import_maniskill(args: argparse.Namespace) -> int:
 def _cmd_export_minari(args: argparse.Namespace) -> int:
     from stagegym.demos.interop import export_minari
 
-    dataset = export_minari(
-        args.file,
-        args.dataset_id,
-        description=args.description,
-        author=args.author,
-        author_email=args.author_email,
-        code_permalink=args.code_permalink,
-        progress=not args.quiet,
-    )
+    metadata = _options(args, "description", "author", "author_email", "code_permalink")
+    dataset = export_minari(args.file, args.dataset_id, progress=not args.quiet, **metadata)
     print(f"wrote Minari dataset {args.dataset_id!r} with {dataset.total_episodes} episodes")
     return 0
 
@@ -235,16 +228,15 @@ def _cmd_export_minari(args: argparse.Namespace) -> int:
 def _cmd_export_robomimic(args: argparse.Namespace) -> int:
     from stagegym.demos.interop import export_robomimic
 
-    path = export_robomimic(
-        args.file,
-        args.out,
-        cameras=args.cameras,
-        image_size=args.image_size,
-        valid_fraction=args.valid_fraction,
-        progress=not args.quiet,
-    )
+    options = _options(args, "cameras", "image_size", "valid_fraction")
+    path = export_robomimic(args.file, args.out, progress=not args.quiet, **options)
     print(f"wrote robomimic dataset {path}")
     return 0
+
+
+def _options(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    """The flags ``names`` of ``args`` as keyword arguments of the same names."""
+    return {name: getattr(args, name) for name in names}
 
 
 def add_parser(subparsers: Any) -> None:

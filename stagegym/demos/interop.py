@@ -133,11 +133,14 @@ def _replayed_infos(ds: Any) -> list[dict[str, Any]]:
         out = []
         for episode in ds:
             infos = replay_in_file(env, episode, ds.path).infos
-            row = {k: np.asarray([info[k] for info in infos]) for k in MINARI_INFO_KEYS[:3]}
-            names = infos[0]["stage_flags"]
+            row: dict[str, Any] = {
+                k: np.asarray([info[k] for info in infos])
+                for k in MINARI_INFO_KEYS
+                if k != "stage_flags"
+            }
             row["stage_flags"] = {
                 name: np.asarray([info["stage_flags"][name] for info in infos], bool)
-                for name in names
+                for name in infos[0]["stage_flags"]
             }
             out.append(row)
         return out
@@ -177,23 +180,25 @@ def export_robomimic(
     Example:
         >>> import h5py, tempfile, pathlib
         >>> out = pathlib.Path(tempfile.mkdtemp()) / "toy_robomimic.hdf5"
-        >>> _ = export_robomimic("ToyPickPlace", out, image_size=16)
+        >>> _ = export_robomimic("ToyPickPlace", out)  # at the task's cameras and image size
         >>> with h5py.File(out) as f:
         ...     demo = f["data/demo_0"]
         ...     T = demo.attrs["num_samples"]
-        ...     (demo["obs/rgb_top"].shape == (T, 16, 16, 3), demo["next_obs/proprio"].shape[0]
+        ...     (demo["obs/rgb_top"].shape == (T, 64, 64, 3), demo["next_obs/proprio"].shape[0]
         ...      == T, int(demo["dones"][-1]), sorted(f["mask"]))
         (True, True, 1, ['train', 'valid'])
     """
     if not 0.0 <= valid_fraction < 1.0:
         raise ValueError(f"valid_fraction must be in [0, 1), got {valid_fraction}")
-    ds = load(source, cameras=cameras, image_size=image_size, progress=progress)
-    names = [f"demo_{i}" for i in range(len(ds))]
-    order = np.random.default_rng(split_seed).permutation(len(names))
-    valid = {names[i] for i in order[: round(valid_fraction * len(names))]}
-    env_args = {"env_name": ds.env_id, "type": ROBOMIMIC_GYM_TYPE, "env_kwargs": ds.env_kwargs}
-    with AtomicH5(out) as f:
-        f.attrs["exported_from"] = str(ds.path.name)
+    with (
+        load(source, cameras=cameras, image_size=image_size, progress=progress) as ds,
+        AtomicH5(out) as f,
+    ):
+        env_args = {"env_name": ds.env_id, "type": ROBOMIMIC_GYM_TYPE, "env_kwargs": ds.env_kwargs}
+        names = [f"demo_{i}" for i in range(len(ds))]
+        order = np.random.default_rng(split_seed).permutation(len(names))
+        valid = {names[i] for i in order[: round(valid_fraction * len(names))]}
+        f.attrs["exported_from"] = str(source)
         data = f.create_group("data")
         data.attrs["env_args"] = json.dumps(env_args)
         data.attrs["total"] = int(ds.total_steps)
@@ -204,7 +209,6 @@ def export_robomimic(
             ("valid", [n for n in names if n in valid]),
         ):
             f.create_dataset(f"mask/{split}", data=np.array(members, dtype="S"))
-    ds.close()
     return Path(out)
 
 
@@ -217,7 +221,7 @@ def _write_robomimic_demo(group: Any, episode: Any) -> None:
         write_dataset(group, f"obs/{key}", values[:-1], image=image)
         write_dataset(group, f"next_obs/{key}", values[1:], image=image)
     dones = np.asarray(episode.terminations) | np.asarray(episode.truncations)
-    dones[-1:] = True
+    dones[-1:] = True  # robomimic ends every demo on a done, also one cut short by hand
     write_dataset(group, "actions", np.asarray(episode.actions))
     write_dataset(group, "rewards", np.asarray(episode.rewards))
     write_dataset(group, "dones", dones.astype(np.int64))
