@@ -234,6 +234,14 @@ def _cmd_export_robomimic(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fraction(text: str) -> float:
+    """An argparse type: a number in ``[0, 1)``."""
+    value = float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text}")
+    return value
+
+
 def _options(args: argparse.Namespace, *names: str) -> dict[str, Any]:
     """The flags ``names`` of ``args`` as keyword arguments of the same names."""
     return {name: getattr(args, name) for name in names}
@@ -331,7 +339,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("out", help="output .hdf5")
     p.add_argument("--cameras", nargs="+", default=None, help="default: the recorded ones")
     p.add_argument("--image-size", type=int, default=None, help="default: the recorded one")
-    p.add_argument("--valid-fraction", type=float, default=0.1, help="share of demos in mask/valid")
+    p.add_argument(
+        "--valid-fraction", type=_fraction, default=0.1, help="share of demos in mask/valid"
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_export_robomimic))
 

@@ -128,7 +128,20 @@ def test_cli_export_robomimic(toy_compact, tmp_path, capsys):
         assert f["data/demo_0/obs/rgb_hand"].shape[1:] == (16, 16, 3)
 
 
-def test_export_robomimic_refuses_a_bad_fraction(toy_compact, tmp_path):
+def test_export_robomimic_refuses_a_bad_fraction(toy_compact, tmp_path, capsys):
     with pytest.raises(ValueError, match=r"valid_fraction must be in \[0, 1\), got 1.0"):
         export_robomimic(toy_compact, tmp_path / "x.hdf5", valid_fraction=1.0)
+    with pytest.raises(SystemExit) as exit_info:
+        main(
+            [
+                "demos",
+                "export-robomimic",
+                str(toy_compact),
+                str(tmp_path / "x.hdf5"),
+                "--valid-fraction",
+                "1",
+            ]
+        )
+    assert exit_info.value.code == 2
+    assert "--valid-fraction: must be in [0, 1), got 1" in capsys.readouterr().err
     assert not (tmp_path / "x.hdf5").exists()
