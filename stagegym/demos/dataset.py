@@ -2,6 +2,15 @@
 an env and seeded sampling of fixed-length slices for training. :func:`load` (in
 :mod:`stagegym.demos.loading`, still importable from here) opens one from a path or a task id.
 
+One vocabulary throughout, the file's (robomimic's and Minari's plural names): an
+:class:`Episode` has ``observations``, ``actions``, ``rewards``; a batch of slices
+(:meth:`DemoDataset.sample`, :meth:`DemoDataset.slices`, a DataLoader over
+:meth:`DemoDataset.torch_dataset`) has one entry per observation key, ``actions``,
+``rewards``, ``stage_labels``, ``episodes`` and ``starts``. Batches are
+:class:`SliceBatch` dicts, in which the singular keys of earlier releases (``action``,
+``reward``, ``stage_label``, ``episode``, ``start``) still read, with a ``DeprecationWarning``,
+for one release.
+
 Low-dimensional arrays (actions, rewards, proprio, states) are read into memory when first
 needed; images stay in the file and are read per slice, so a dataset of many camera frames
 never has to fit in memory (pass ``in_memory=True`` when it does and speed matters).
@@ -12,10 +21,11 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import warnings
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -31,9 +41,21 @@ from stagegym.demos.format import (
 )
 from stagegym.sampling import sample_slices
 
-__all__ = ["DemoDataset"]
+if TYPE_CHECKING:
+    from stagegym.demos.torch_dataset import SliceDataset
+
+__all__ = ["DemoDataset", "SliceBatch"]
 
 _EPISODE_DATASETS = ("actions", "rewards", "terminations", "truncations")
+
+RENAMED_BATCH_KEYS = {
+    "action": "actions",
+    "reward": "rewards",
+    "stage_label": "stage_labels",
+    "episode": "episodes",
+    "start": "starts",
+}
+"""The batch keys of earlier releases and their names now (readable until the next release)."""
 
 
 def __getattr__(name: str) -> Any:
@@ -46,20 +68,60 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+class SliceBatch(dict[str, Any]):
+    """A batch of slices: a plain ``dict`` in which an old singular key (``batch["action"]``,
+    see ``RENAMED_BATCH_KEYS``) reads its new plural entry with a ``DeprecationWarning``, so
+    code written for earlier releases keeps working, loudly, for one release. Only reads by
+    ``[]`` and ``get`` are redirected; ``in``, iteration and ``keys()`` see the new names.
+
+    Example:
+        >>> import warnings
+        >>> batch = SliceBatch(actions=[1.0])
+        >>> with warnings.catch_warnings(record=True) as caught:
+        ...     warnings.simplefilter("always")
+        ...     old = batch["action"]
+        >>> old, caught[0].category.__name__, "action" in batch
+        ([1.0], 'DeprecationWarning', False)
+    """
+
+    def __getitem__(self, key: str) -> Any:
+        return super().__getitem__(self._current(key))
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """``self[key]`` (old names included) if present, else ``default``."""
+        return super().get(self._current(key), default)
+
+    def _current(self, key: str) -> str:
+        new = RENAMED_BATCH_KEYS.get(key)
+        if new is None or dict.__contains__(self, key) or not dict.__contains__(self, new):
+            return key
+        warnings.warn(
+            f"batch[{key!r}] is deprecated, use batch[{new!r}] (the demo file's name); the "
+            "old key will be removed in the next release",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return new
+
+
 class DemoDataset:
     """The episodes of one demo file (see ``datasets/README.md`` for the layout).
 
     ``len(ds)`` is the number of episodes; ``ds[i]`` and iteration give :class:`Episode`
-    objects; :meth:`sample` draws ``(batch, horizon)`` slices for training; :meth:`validate`
-    checks the file against an env. The file is opened lazily and reopened after pickling, so
-    a dataset can be handed to worker processes.
+    objects; :meth:`sample` draws ``(batch, horizon)`` slices for training, :meth:`slices`
+    reads given ones and :meth:`torch_dataset` is a ``torch.utils.data.Dataset`` of every
+    slice; :meth:`validate` checks the file against an env. The file is opened lazily and
+    reopened after pickling or in a forked process, so a dataset can be handed to worker
+    processes.
 
     Example:
         >>> from stagegym.demos import load
-        >>> ds = load("ToyPickPlace", seed=0)  # rendered on first use, then cached
+        >>> ds = load("StageGym/ToyPickPlace-v0", seed=0)  # rendered on first use, then cached
         >>> batch = ds.sample(4, horizon=3)
-        >>> batch["proprio"].shape, batch["action"].shape, batch["reward"].shape
+        >>> batch["proprio"].shape, batch["actions"].shape, batch["rewards"].shape
         ((4, 4, 5), (4, 3, 3), (4, 3))
+        >>> sorted(k for k in batch if k not in ds.obs_keys)
+        ['actions', 'episodes', 'rewards', 'stage_labels', 'starts']
     """
 
     def __init__(
@@ -67,6 +129,7 @@ class DemoDataset:
     ) -> None:
         self.path = Path(path)
         self._file: Any = None
+        self._file_pid = os.getpid()
         self._handles: dict[tuple[int, str], Any] = {}
         self._rng = np.random.default_rng(seed)
         f = self._open()
@@ -96,8 +159,13 @@ class DemoDataset:
 
     # ------------------------------------------------------------------ file access
     def _open(self) -> Any:
+        if self._file is not None and self._file_pid != os.getpid():
+            # a forked child (a DataLoader worker) inherits the parent's HDF5 handles, which
+            # HDF5 does not support using from two processes: the child opens its own
+            self._file, self._handles = None, {}
         if self._file is None:
             self._file = open_demo_file(self.path)
+            self._file_pid = os.getpid()
         return self._file
 
     def close(self) -> None:
@@ -127,11 +195,12 @@ class DemoDataset:
     def _dataset(self, index: int, key: str) -> Any:
         """The h5py dataset of ``obs/key`` of episode ``index`` (handles cached: looking a
         path up in HDF5 costs as much as reading a small image)."""
+        f = self._open()  # first: in a forked process it drops the inherited handles
         handle = self._handles.get((index, key))
         if handle is None:
             name = f"{self._meta[index]['name']}/obs/{key}"
             try:
-                handle = self._open()["data"][name]
+                handle = f["data"][name]
             except KeyError as exc:
                 raise DemoFormatError(f"{self.path}: missing dataset data/{name}") from exc
             self._handles[(index, key)] = handle
@@ -406,25 +475,77 @@ class DemoDataset:
         as_torch: bool = False,
         device: Any = None,
         channels_first: bool = False,
-    ) -> dict[str, Any]:
+    ) -> SliceBatch:
         """Draw ``batch_size`` slices of ``horizon`` steps, uniformly over all valid slices.
 
-        Returns a dict with one entry per observation key (``(B, horizon + 1, ...)``: the
-        observations before and after each step), ``action`` ``(B, horizon, A)`` float32,
-        ``reward`` ``(B, horizon)`` float32, ``stage_label`` ``(B, horizon)`` (the maximum
-        stage labels ``s_t = max_{t' >= t} r_{t'}``), and ``episode``/``start`` ``(B,)`` int64
-        (where each slice came from). Only the needed image frames are read from the file.
+        Returns a :class:`SliceBatch` with one entry per observation key
+        (``(B, horizon + 1, ...)``: the observations before and after each step), ``actions``
+        ``(B, horizon, A)`` float32, ``rewards`` ``(B, horizon)`` float32, ``stage_labels``
+        ``(B, horizon)`` float32 (the maximum stage labels ``s_t = max_{t' >= t} r_{t'}``), and
+        ``episodes``/``starts`` ``(B,)`` int64 (where each slice came from). Only the needed
+        image frames are read from the file.
 
         ``keys`` limits the observation keys; ``as_torch=True`` returns tensors (on
         ``device``); ``channels_first=True`` turns images into ``(..., 3, H, W)``.
         """
-        if batch_size < 1 or horizon < 1:
-            raise ValueError(f"batch_size and horizon must be >= 1, got {batch_size}, {horizon}")
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self._check_horizon(horizon)
         generator = self._rng if rng is None else np.random.default_rng(rng)
         try:
             episodes, starts = sample_slices(self.lengths, batch_size, horizon, generator)
         except ValueError as exc:
             raise ValueError(f"{self.path}: {exc}") from None
+        return self.slices(
+            episodes,
+            starts,
+            horizon,
+            keys=keys,
+            as_torch=as_torch,
+            device=device,
+            channels_first=channels_first,
+        )
+
+    def slices(
+        self,
+        episodes: Sequence[int] | np.ndarray,
+        starts: Sequence[int] | np.ndarray,
+        horizon: int,
+        *,
+        keys: Sequence[str] | None = None,
+        as_torch: bool = False,
+        device: Any = None,
+        channels_first: bool = False,
+    ) -> SliceBatch:
+        """The batch of the slices of ``horizon`` steps that start at step ``starts[i]`` of
+        episode ``episodes[i]``, in the layout and with the options of :meth:`sample` (which
+        is this method on randomly drawn slices); for samplers of one's own.
+
+        Example:
+            >>> from stagegym.demos import load
+            >>> ds = load("StageGym/ToyPickPlace-v0")
+            >>> batch = ds.slices([0, 2], [0, 95], horizon=5, keys=["proprio"])
+            >>> batch["proprio"].shape, batch["starts"].tolist()
+            ((2, 6, 5), [0, 95])
+        """
+        self._check_horizon(horizon)
+        episodes = np.asarray(episodes, dtype=np.int64).reshape(-1)
+        starts = np.asarray(starts, dtype=np.int64).reshape(-1)
+        if len(episodes) != len(starts) or len(episodes) == 0:
+            raise ValueError(
+                f"episodes and starts must be of one non-zero length, got {len(episodes)} and "
+                f"{len(starts)}"
+            )
+        lengths = self.lengths
+        bad = (episodes < 0) | (episodes >= len(self))
+        if not bad.any():
+            bad = (starts < 0) | (starts + horizon > lengths[episodes])
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise IndexError(
+                f"{self.path}: no {horizon}-step slice at step {int(starts[i])} of episode "
+                f"{int(episodes[i])} ({len(self)} episodes of {lengths.tolist()} steps)"
+            )
         if self.compact and keys is None:
             raise DemoFormatError(
                 f"{self.path}: a compact file stores no observations; load it with "
@@ -443,20 +564,31 @@ class DemoDataset:
                 arr = np.moveaxis(arr, -1, -3)
             out[key] = np.ascontiguousarray(arr)
         steps = [slice(int(s), int(s) + horizon) for s in starts]
-        out["action"] = np.stack(
-            [lowdim[e]["actions"][sl] for e, sl in zip(episodes, steps, strict=True)]
-        ).astype(np.float32)
-        for out_key, key in (("reward", "rewards"), ("stage_label", "stage_labels")):
-            out[out_key] = np.stack(
+        for key in ("actions", "rewards", "stage_labels"):
+            out[key] = np.stack(
                 [lowdim[e][key][sl] for e, sl in zip(episodes, steps, strict=True)]
             ).astype(np.float32)
-        out["episode"] = episodes.astype(np.int64)
-        out["start"] = starts.astype(np.int64)
+        out["episodes"] = episodes
+        out["starts"] = starts
         if as_torch:
             import torch
 
             out = {k: torch.from_numpy(v).to(device) for k, v in out.items()}
-        return out
+        return SliceBatch(out)
+
+    def torch_dataset(
+        self, horizon: int, *, keys: Sequence[str] | None = None, channels_first: bool = False
+    ) -> SliceDataset:
+        """A ``torch.utils.data.Dataset`` of every slice of ``horizon`` steps, in file order:
+        :class:`stagegym.demos.torch_dataset.SliceDataset` (see there)."""
+        from stagegym.demos.torch_dataset import SliceDataset
+
+        return SliceDataset(self, horizon, keys=keys, channels_first=channels_first)
+
+    @staticmethod
+    def _check_horizon(horizon: int) -> None:
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
 
     def _gather(
         self, key: str, episodes: np.ndarray, starts: np.ndarray, length: int

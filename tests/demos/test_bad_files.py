@@ -24,7 +24,7 @@ def toy_env():
 def test_the_undamaged_file_passes(tmp_path, toy_env):
     ds = load(write_synthetic(tmp_path / "good.hdf5", [0, 1]))
     ds.validate(toy_env)
-    assert ds.sample(2, horizon=2)["action"].shape == (2, 2, 3)
+    assert ds.sample(2, horizon=2)["actions"].shape == (2, 2, 3)
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)

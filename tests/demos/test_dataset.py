@@ -63,15 +63,15 @@ def test_sample_shapes_and_content(toy_file):
     batch = ds.sample(16, horizon=4)
     assert batch["rgb_top"].shape == (16, 5, 64, 64, 3) and batch["rgb_top"].dtype == np.uint8
     assert batch["proprio"].shape == (16, 5, 5)
-    assert batch["action"].shape == (16, 4, 3) and batch["reward"].shape == (16, 4)
+    assert batch["actions"].shape == (16, 4, 3) and batch["rewards"].shape == (16, 4)
     for i in (0, 7):
-        episode, start = ds[int(batch["episode"][i])], int(batch["start"][i])
+        episode, start = ds[int(batch["episodes"][i])], int(batch["starts"][i])
         np.testing.assert_array_equal(
             batch["rgb_hand"][i], episode.observations["rgb_hand"][start : start + 5]
         )
-        np.testing.assert_array_equal(batch["action"][i], episode.actions[start : start + 4])
+        np.testing.assert_array_equal(batch["actions"][i], episode.actions[start : start + 4])
         np.testing.assert_array_equal(
-            batch["stage_label"][i], episode.stage_labels()[start : start + 4]
+            batch["stage_labels"][i], episode.stage_labels()[start : start + 4]
         )
 
 
@@ -79,7 +79,7 @@ def test_sample_is_seeded(toy_file):
     a = load(toy_file, seed=3).sample(8, 2, keys=["proprio"])
     b = load(toy_file, seed=3).sample(8, 2, keys=["proprio"])
     c = load(toy_file).sample(8, 2, keys=["proprio"], rng=3)
-    for key in ("proprio", "episode", "start"):
+    for key in ("proprio", "episodes", "starts"):
         np.testing.assert_array_equal(a[key], b[key])
         np.testing.assert_array_equal(a[key], c[key])
     assert "rgb_top" not in a
@@ -87,8 +87,8 @@ def test_sample_is_seeded(toy_file):
 
 def test_sample_covers_every_valid_start(toy_file):
     batch = load(toy_file, seed=0).sample(4000, horizon=100, keys=["proprio"])
-    assert set(batch["start"].tolist()) == {0}  # T=100: a 100-step slice starts at 0 only
-    assert set(batch["episode"].tolist()) == {0, 1, 2}
+    assert set(batch["starts"].tolist()) == {0}  # T=100: a 100-step slice starts at 0 only
+    assert set(batch["episodes"].tolist()) == {0, 1, 2}
 
 
 def test_sample_torch_channels_first(toy_file):
@@ -96,7 +96,7 @@ def test_sample_torch_channels_first(toy_file):
     batch = load(toy_file, seed=0).sample(2, 3, as_torch=True, channels_first=True)
     assert isinstance(batch["rgb_top"], torch.Tensor)
     assert tuple(batch["rgb_top"].shape) == (2, 4, 3, 64, 64)
-    assert batch["action"].dtype == torch.float32
+    assert batch["actions"].dtype == torch.float32
 
 
 def test_sample_errors(toy_file):
@@ -132,7 +132,7 @@ def test_compact_file(toy_compact):
     with pytest.raises(DemoFormatError, match="compact file stores no observations"):
         ds.sample(2, 3)
     batch = ds.sample(2, 3, keys=[])
-    assert batch["action"].shape == (2, 3, 3) and "proprio" not in batch
+    assert batch["actions"].shape == (2, 3, 3) and "proprio" not in batch
     rendered = load(toy_compact)  # a compact path renders on load, like a task id
     assert rendered.has_images and not rendered.compact
     np.testing.assert_array_equal(rendered[1].states, ds[1].states)
@@ -190,3 +190,69 @@ def test_states_of_one_episode_unlike_the_others(toy_file, tmp_path):
         f["data/demo_2/states"] = states[:, :-1]
     with pytest.raises(DemoFormatError, match=r"odd\.hdf5: data/demo_2/states has \d+ columns"):
         load(path)
+
+
+def test_batches_use_the_file_vocabulary(toy_file):
+    ds = load(toy_file, seed=0)
+    batch = ds.sample(4, horizon=3, keys=["proprio"])
+    assert set(batch) == {"proprio", "actions", "rewards", "stage_labels", "episodes", "starts"}
+    assert batch["episodes"].dtype == np.int64 and batch["starts"].dtype == np.int64
+    assert batch["rewards"].dtype == np.float32 and batch["stage_labels"].dtype == np.float32
+    episode = ds[0]  # an Episode speaks the same names
+    assert episode.actions.shape == (100, 3) and episode.rewards.shape == (100,)
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("action", "actions"),
+        ("reward", "rewards"),
+        ("stage_label", "stage_labels"),
+        ("episode", "episodes"),
+        ("start", "starts"),
+    ],
+)
+@pytest.mark.parametrize("as_torch", [False, True])
+def test_old_batch_keys_warn_and_read_the_new_ones(toy_file, old, new, as_torch):
+    batch = load(toy_file, seed=0).sample(4, horizon=3, keys=[], as_torch=as_torch)
+    with pytest.warns(DeprecationWarning, match=rf"batch\['{old}'\] is deprecated, use batch"):
+        value = batch[old]
+    assert value is batch[new]
+    with pytest.warns(DeprecationWarning):
+        assert batch.get(old) is batch[new]
+    assert old not in batch and batch.get("no such key", 7) == 7
+    with pytest.raises(KeyError):
+        batch["no such key"]
+
+
+def test_slices_reads_the_slices_asked_for(toy_file):
+    ds = load(toy_file)
+    batch = ds.slices([2, 0], [10, 96], horizon=4)
+    assert batch["starts"].tolist() == [10, 96] and batch["episodes"].tolist() == [2, 0]
+    np.testing.assert_array_equal(batch["rgb_top"][1], ds[0].observations["rgb_top"][96:])
+    np.testing.assert_array_equal(batch["actions"][0], ds[2].actions[10:14])
+    drawn = load(toy_file, seed=5).sample(6, horizon=4)
+    again = ds.slices(drawn["episodes"], drawn["starts"], horizon=4)
+    for key in drawn:
+        np.testing.assert_array_equal(drawn[key], again[key])
+
+
+@pytest.mark.parametrize(
+    ("episodes", "starts", "message"),
+    [
+        ([3], [0], "no 4-step slice at step 0 of episode 3"),
+        ([0], [97], "no 4-step slice at step 97 of episode 0"),
+        ([0], [-1], "no 4-step slice at step -1 of episode 0"),
+    ],
+)
+def test_slices_refuses_slices_outside_the_file(toy_file, episodes, starts, message):
+    with pytest.raises(IndexError, match=message):
+        load(toy_file).slices(episodes, starts, horizon=4)
+
+
+def test_slices_refuses_mismatched_or_empty_positions(toy_file):
+    ds = load(toy_file)
+    with pytest.raises(ValueError, match="one non-zero length, got 2 and 1"):
+        ds.slices([0, 1], [0], horizon=2)
+    with pytest.raises(ValueError, match="horizon must be >= 1, got 0"):
+        ds.slices([0], [0], horizon=0)
