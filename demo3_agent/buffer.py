@@ -2,9 +2,10 @@
 
 Episodes are kept whole (images uint8), labelled with their maximum stage labels when added,
 and sampled as fixed-length slices in the layout of :meth:`stagegym.demos.DemoDataset.sample`
-(batch first: obs keys ``(B, H + 1, ...)``, ``action`` ``(B, H, A)``, ``reward`` and
-``stage_label`` ``(B, H)``). Finished episodes can be written to a folder one file each
-(atomically), so an interrupted run resumes with every finished episode.
+(batch first: obs keys ``(B, H + 1, ...)``), with the agent's own singular names: ``action``
+``(B, H, A)``, ``reward`` and ``stage_label`` ``(B, H)``. Finished episodes can be written
+to a folder one file each (atomically), so an interrupted run resumes with every finished
+episode.
 
 Example:
     >>> import numpy as np
