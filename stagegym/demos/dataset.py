@@ -44,7 +44,7 @@ from stagegym.sampling import sample_slices
 if TYPE_CHECKING:
     from stagegym.demos.torch_dataset import SliceDataset
 
-__all__ = ["DemoDataset", "SliceBatch"]
+__all__ = ["RENAMED_BATCH_KEYS", "DemoDataset", "SliceBatch"]
 
 _EPISODE_DATASETS = ("actions", "rewards", "terminations", "truncations")
 

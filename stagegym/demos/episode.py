@@ -20,7 +20,9 @@ def stage_labels(rewards: np.ndarray) -> np.ndarray:
 @dataclass
 class Episode:
     """An episode of ``T`` steps: ``T + 1`` observations (the reset observation first) and
-    ``T`` actions, stage rewards, terminations and truncations.
+    ``T`` actions, stage rewards, terminations and truncations. The fields are named as the
+    file's datasets (Minari's names), and so are the entries of a batch of slices
+    (:meth:`stagegym.demos.DemoDataset.sample`).
 
     Example:
         >>> import numpy as np
