@@ -25,6 +25,8 @@ $(BIN)/python:
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q "torch==2.13.0"
 	$(BIN)/pip install -q "torch==2.13.0" -e ".[all,dev,cluster]"
+	# robomimic's loader for the export tests, without its torchvision (see pyproject.toml)
+	$(BIN)/pip install -q --no-deps "robomimic==0.3.0" "termcolor>=2"
 	touch $@
 
 system-deps:

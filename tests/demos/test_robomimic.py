@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import h5py
 import numpy as np
@@ -78,7 +79,10 @@ def test_export_layout_and_content(exported, toy_compact):
 
 
 def test_robomimic_reads_the_export(exported):
-    pytest.importorskip("robomimic.utils.dataset")
+    if os.environ.get("STAGEGYM_REQUIRE_ALL") == "1":  # CI: `make setup` installs it
+        import robomimic.utils.dataset  # noqa: F401
+    else:
+        pytest.importorskip("robomimic.utils.dataset")
     import robomimic.utils.obs_utils as obs_utils
     import torch
     from robomimic.envs.env_base import EnvType
