@@ -4,6 +4,8 @@ Defaults follow the DEMO3 paper's appendix (hyperparameter table) and TD-MPC2 wh
 paper defers to it. ``mode`` picks the paper's variants: ``"demo3"`` (everything on),
 ``"tdmpc2"`` (no learned reward, no pretraining, no demo oversampling) and ``"modem"``
 (pretraining + oversampling, no learned reward); the three switches can also be set one by one.
+``preset`` sets the size and budget (``smoke``, ``cpu``, ``paper``: see ``SIZE_PRESETS``);
+a field given explicitly wins over it.
 
 Example:
     >>> cfg = Demo3Config(task="StageGym/ToyPickPlace-v0", mode="tdmpc2")
@@ -16,6 +18,9 @@ Example:
     ('bc', 1000, True, False)
     >>> Demo3Config(task="x", mode="tdmpc2", schedule="paper").seed_policy
     'random'
+    >>> cfg = Demo3Config(task="x", preset="cpu", batch_size=256)
+    >>> cfg.obs, cfg.mlp_dim, cfg.num_samples, cfg.bc_steps, cfg.batch_size
+    ('state', 128, 128, 4000, 256)
 """
 
 from __future__ import annotations
@@ -27,13 +32,40 @@ from typing import Any
 from stagegym.dataclass_cli import dataclass_from_dict
 from stagegym.reward.stages import check_beta
 
-__all__ = ["MODEL_SIZES", "SCHEDULES", "Demo3Config", "horizon_discount"]
+__all__ = ["MODEL_SIZES", "SCHEDULES", "SIZE_PRESETS", "Demo3Config", "horizon_discount"]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
 MODEL_SIZES: dict[str, dict[str, int]] = {
     "1M": {"latent_dim": 128, "mlp_dim": 384, "enc_dim": 256, "num_channels": 32},
     "5M": {"latent_dim": 512, "mlp_dim": 512, "enc_dim": 256, "num_channels": 32},
 }
+
+#: size and budget presets (``Demo3Config.preset``): values of the fields left at ``None``
+#: (the widths at 0). A preset leaves out what it takes from ``paper``, and the widths
+#: ``model_size`` gives; ``paper`` holds the paper's (and TD-MPC2's) sizes.
+#:
+#: - ``smoke``: the tests' tiny agent (widths 32-64, 2 Q members, 16 samples x 2 MPPI
+#:   iterations, batch 16), 50 BC steps, 100 seeding steps so that updates run, 1 evaluation
+#:   episode; ``--steps 300`` on ToyPickPlace (state) takes SMOKE_COST.
+#: - ``cpu``: the agent of ``make run`` and ``benchmarks/sweeps/toy.yaml`` (state
+#:   observations, the 1M model at latent 128, 128-wide MLPs, a 256-wide encoder, 128
+#:   samples x 3 iterations, 16 elites, 8 prior trajectories, batch 128, 4,000 BC steps):
+#:   about 10 h per 100k interactions on one CPU core (``benchmarks/results/toy-issue12``),
+#:   ``make run``'s 6,000 interactions in about 25 min on 2 cores.
+#: - ``paper``: pixels, the 5M model, 512 samples x 6 iterations, 64 elites, 24 prior
+#:   trajectories, batch 256, 20,000 BC steps: the paper's 100k-1M interactions are GPU jobs.
+SIZE_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {"obs": "rgb", "model_size": "5M", "num_q": 5, "num_samples": 512, "iterations": 6,
+              "num_elites": 64, "num_pi_trajs": 24, "batch_size": 256, "bc_steps": 20_000,
+              "bc_eval_every": 2_000, "eval_episodes": 10},
+    "cpu": {"obs": "state", "model_size": "1M", "latent_dim": 128, "mlp_dim": 128,
+            "enc_dim": 256, "num_samples": 128, "iterations": 3, "num_elites": 16,
+            "num_pi_trajs": 8, "batch_size": 128, "bc_steps": 4_000, "bc_eval_every": 1_000},
+    "smoke": {"obs": "state", "model_size": "1M", "latent_dim": 32, "mlp_dim": 64,
+              "enc_dim": 32, "num_q": 2, "num_samples": 16, "iterations": 2, "num_elites": 4,
+              "num_pi_trajs": 4, "batch_size": 16, "bc_steps": 50, "bc_eval_every": 50,
+              "seed_steps": 100, "eval_episodes": 1},
+}  # fmt: skip
 
 #: phase-2 schedule presets (``Demo3Config.schedule``): values of the switches left at None.
 #: ``seed_steps`` applies to BC-policy seeding; random seeding (no pretraining) always uses
@@ -90,6 +122,12 @@ class Demo3Config:
     """StageGym task id."""
     mode: str = "demo3"
     """Variant preset: ``demo3``, ``tdmpc2`` or ``modem`` (sets the three switches below)."""
+    preset: str = "paper"
+    """Size and budget preset (``SIZE_PRESETS``), filling the observation, model, planner,
+    batch and BC fields left at ``None``: ``smoke`` (a tiny agent, seconds), ``cpu`` (the
+    ``make run`` agent: state observations, a small model and planner, about 10 h per 100k
+    interactions on a CPU core) or ``paper`` (the paper's sizes, a GPU job). Flags given
+    explicitly win over it; it is independent of ``mode`` and ``schedule``."""
     learned_reward: bool | None = None
     """Train stage discriminators and predict the dense reward (None: from ``mode``)."""
     pretrain: bool | None = None
@@ -105,12 +143,13 @@ class Demo3Config:
     """Demo source: a file or a task id (``None``: the task's shipped demos)."""
     num_demos: int | None = None
     """Use only the first ``num_demos`` episodes (``None``: the paper's count)."""
-    obs: str = "rgb"
-    """``rgb`` (cameras + proprio) or ``state`` (privileged state vector, for fast checks)."""
+    obs: str | None = None
+    """``rgb`` (cameras + proprio) or ``state`` (privileged state vector, for fast checks);
+    ``None``: from ``preset`` (``paper``: ``rgb``)."""
     image_size: int | None = None
     """Image size override (``None``: the task's)."""
-    model_size: str = "5M"
-    """``1M`` or ``5M`` (TD-MPC2 presets)."""
+    model_size: str | None = None
+    """``1M`` or ``5M`` (TD-MPC2 presets); ``None``: from ``preset`` (``paper``: ``5M``)."""
     latent_dim: int = 0
     """Latent size (0: from ``model_size``)."""
     mlp_dim: int = 0
@@ -121,8 +160,8 @@ class Demo3Config:
     """Conv channels of the pixel encoder (0: from ``model_size``)."""
     simnorm_dim: int = 8
     """Group size of SimNorm."""
-    num_q: int = 5
-    """Q-ensemble size."""
+    num_q: int | None = None
+    """Q-ensemble size (``None``: from ``preset``; ``paper``: 5)."""
     dropout: float = 0.01
     """Dropout in the first Q layer."""
     num_bins: int = 101
@@ -133,14 +172,15 @@ class Demo3Config:
     """Upper end of the two-hot support (symlog space)."""
     horizon: int = 3
     """Planning and model-rollout horizon H."""
-    iterations: int = 6
-    """MPPI iterations per step."""
-    num_samples: int = 512
-    """MPPI action sequences per iteration."""
-    num_elites: int = 64
-    """Elite sequences kept per MPPI iteration."""
-    num_pi_trajs: int = 24
-    """Sequences proposed by the policy prior per MPPI iteration."""
+    iterations: int | None = None
+    """MPPI iterations per step (``None``: from ``preset``; ``paper``: 6)."""
+    num_samples: int | None = None
+    """MPPI action sequences per iteration (``None``: from ``preset``; ``paper``: 512)."""
+    num_elites: int | None = None
+    """Elite sequences kept per MPPI iteration (``None``: from ``preset``; ``paper``: 64)."""
+    num_pi_trajs: int | None = None
+    """Sequences proposed by the policy prior per MPPI iteration (``None``: from ``preset``;
+    ``paper``: 24)."""
     min_std: float = 0.05
     """Lower bound of the MPPI standard deviation."""
     max_std: float = 2.0
@@ -178,8 +218,8 @@ class Demo3Config:
     """Policy prior: upper bound of the log std."""
     entropy_coef: float = 1e-4
     """Policy prior entropy coefficient."""
-    batch_size: int = 256
-    """Batch size of every update."""
+    batch_size: int | None = None
+    """Batch size of every update (``None``: from ``preset``; ``paper``: 256)."""
     buffer_size: int = 300_000
     """Replay capacity (transitions)."""
     lr: float = 3e-4
@@ -214,8 +254,9 @@ class Demo3Config:
     discriminator batches, MSE BC; its UTD 0.25 and 100k BC iterations are the ``utd`` and
     ``bc_steps`` flags). See ``SCHEDULES``."""
     seed_steps: int | None = None
-    """Seeding interactions before the first update (``None``: from ``schedule``; with
-    ``tdmpc2``'s random seeding TD-MPC2's max(1000, 5 episodes))."""
+    """Seeding interactions before the first update (``None``: from ``preset`` where it sets
+    them, ``smoke`` does, else from ``schedule``; with ``tdmpc2``'s random seeding TD-MPC2's
+    max(1000, 5 episodes))."""
     seed_policy: str | None = None
     """Who acts while seeding: ``bc`` (the frozen BC policy, MoDem and the public DEMO3
     code) or ``random`` (uniform actions, TD-MPC2); ``None``: ``bc`` with ``pretrain``."""
@@ -261,9 +302,11 @@ class Demo3Config:
     planner at 0.1/0.3/0.4/0.7 at 1k-4k interactions detached against 0.0/0.2/0.4/0.3 with
     the gradient, the prior at 0.3-0.5 against 0.1-0.2 (the encoder, shared with BC's
     prior, is what the extra loss pulled away)."""
-    bc_steps: int = 20_000
-    """Phase 1: maximum BC gradient steps, before the first interaction (the 20k default
-    takes 7-15 min on a CPU core with the default model: scale it down for smoke runs)."""
+    bc_steps: int | None = None
+    """Phase 1, behavioural cloning on the demos before the first interaction: maximum BC
+    gradient steps (no env steps, not counted in ``steps``). ``None``: from ``preset``:
+    ``paper`` 20,000 (7-15 min on a CPU core with the 5M model), ``cpu`` 4,000 (a few
+    minutes), ``smoke`` 50 (under a second)."""
     bc_loss: str | None = None
     """Phase 1 loss: ``nll`` (``-log pi(a|z)`` with the ``bc_min_log_std`` floor) or
     ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``."""
@@ -273,14 +316,15 @@ class Demo3Config:
     """Phase 1: floor of the policy's log std inside the BC likelihood (see
     ``WorldModel.log_prob_of``: without it the likelihood of saturated scripted actions
     collapses sigma instead of fitting the mean)."""
-    bc_eval_every: int = 2_000
-    """Phase 1: evaluate the BC policy every this many steps (early stopping on the best)."""
+    bc_eval_every: int | None = None
+    """Phase 1: evaluate the BC policy every this many steps (early stopping on the best);
+    ``None``: from ``preset`` (``paper``: 2,000)."""
     bc_patience: int = 3
     """Phase 1: stop after this many evaluations without improvement."""
     eval_every: int = 10_000
     """Phase 2: evaluate every this many env steps."""
-    eval_episodes: int = 10
-    """Episodes per evaluation."""
+    eval_episodes: int | None = None
+    """Episodes per evaluation (``None``: from ``preset``; ``paper``: 10)."""
     checkpoint_every: int = 5_000
     """Save a resumable checkpoint every this many env steps (and at every episode end
     after it)."""
@@ -300,6 +344,7 @@ class Demo3Config:
     """Free-form notes stored with the config."""
 
     def __post_init__(self) -> None:
+        self._apply_preset()
         if self.mode not in _MODES:
             raise ValueError(f"mode must be one of {list(_MODES)}, got {self.mode!r}")
         defaults = _MODES[self.mode]
@@ -345,6 +390,23 @@ class Demo3Config:
         check_beta(self.beta)
         if self.obs not in ("rgb", "state"):
             raise ValueError(f"obs must be 'rgb' or 'state', got {self.obs!r}")
+
+    def _apply_preset(self) -> None:
+        """Fill the fields left at ``None`` from ``preset``, then from ``paper``
+        (``seed_steps`` only where the preset sets it: else ``schedule`` does), and the
+        widths left at 0 from the preset unless ``model_size`` is given (then it sets them)."""
+        if self.preset not in SIZE_PRESETS:
+            raise ValueError(f"preset must be one of {list(SIZE_PRESETS)}, got {self.preset!r}")
+        values = {**SIZE_PRESETS["paper"], **SIZE_PRESETS[self.preset]}
+        widths = MODEL_SIZES["1M"].keys()
+        own_size = self.model_size is not None
+        for key, value in values.items():
+            current = getattr(self, key)
+            if key in widths:
+                if current == 0 and not own_size:
+                    setattr(self, key, value)
+            elif current is None:
+                setattr(self, key, value)
 
     @property
     def effective_discount(self) -> float:

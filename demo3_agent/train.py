@@ -1,7 +1,9 @@
 """Train DEMO3 (or its ablations) on a StageGym task: ``python -m demo3_agent.train``.
 
-One flag per :class:`~demo3_agent.config.Demo3Config` field (its docstring is the help),
-``--resume`` and ``--no-progress``. The run itself is a :class:`~demo3_agent.trainer.Trainer`:
+Also ``demo3-train`` and ``stagegym train demo3|tdmpc2|modem``. One flag per
+:class:`~demo3_agent.config.Demo3Config` field (its docstring is the help), ``--resume`` and
+``--no-progress``; ``--preset smoke|cpu|paper`` sizes the agent and its budget (explicit
+flags win over it) and ``demo3-eval`` (:mod:`demo3_agent.evaluate`) evaluates a run. The run itself is a :class:`~demo3_agent.trainer.Trainer`:
 phase 1 clones the demos, phase 2 interacts (see :mod:`demo3_agent.trainer`). ``--resume``
 continues from the last checkpoint, exactly; one trainer at a time holds the run folder
 (:mod:`stagegym.runlock`).
@@ -51,11 +53,25 @@ def train(cfg: Demo3Config, *, resume: bool = False, progress: bool = True) -> d
         return Trainer(cfg, run_dir, resume=resume, progress=progress).run()
 
 
+_EPILOG = """\
+a run: phase 1 clones the demos (--bc-steps gradient steps, no interaction), phase 2
+interacts with the env for the --steps budget.
+presets (--preset; a flag given explicitly wins over the preset's value):
+  smoke  a tiny agent, 50 BC steps: --steps 300 on ToyPickPlace in about 10 s on a CPU core
+  cpu    the `make run` agent (state obs, 1M model at 128 wide, 128 x 3 MPPI, batch 128,
+         4000 BC steps): about 10 h per 100k interactions on one CPU core
+  paper  the paper's sizes (pixels, 5M model, 512 x 6 MPPI, batch 256, 20000 BC steps):
+         the default, a GPU job"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line: one ``--flag`` per config field, ``--resume``, ``--no-progress``."""
-    return training_parser(
+    parser = training_parser(
         "python -m demo3_agent.train", __doc__.splitlines()[0], Demo3Config, skip=("extra",)
     )
+    parser.epilog = _EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    return parser
 
 
 def _prior_and_bc(results: dict[str, Any]) -> str:

@@ -45,7 +45,14 @@ from stagegym.core import is_image_key
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.reward.plot import plot_stage_rewards
 
-__all__ = ["Trainer", "agent_obs_shapes", "evaluate", "load_demos", "sample_batch"]
+__all__ = [
+    "Trainer",
+    "agent_obs_shapes",
+    "evaluate",
+    "load_checkpoint",
+    "load_demos",
+    "sample_batch",
+]
 
 
 def agent_obs_shapes(env: gym.Env, cfg: Demo3Config) -> dict[str, tuple[int, ...]]:
@@ -110,6 +117,24 @@ def sample_batch(
     from_demos = demos.sample(n_demo, cfg.horizon)
     from_replay = replay.sample(cfg.batch_size - n_demo, cfg.horizon)
     return {k: np.concatenate([from_demos[k], from_replay[k]]) for k in from_demos}, n_demo
+
+
+def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
+    """Load the DEMO3 checkpoint ``path`` (``{"agent": ..., "state": ...}``, as
+    :meth:`Trainer.save_checkpoint` writes it) into ``agent``; returns its loop state. A
+    missing, unreadable or foreign file, or one of another agent, is a
+    :class:`~stagegym.checkpoints.CheckpointError` naming it."""
+    with reading(path, "checkpoint"):
+        ckpt = torch.load(path, map_location=agent.device, weights_only=False)
+        if not isinstance(ckpt, dict) or not {"agent", "state"} <= ckpt.keys():
+            raise ValueError("not a DEMO3 checkpoint (no 'agent' and 'state' entries)")
+    try:
+        agent.load_state_dict(ckpt["agent"])
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise CheckpointError(
+            f"{path}: does not fit this agent (another model size or task?): {exc}"
+        ) from exc
+    return ckpt["state"]
 
 
 def _seed_everything(seed: int) -> None:
@@ -442,17 +467,7 @@ class Trainer:
 
     def _load_checkpoint(self, path: Path) -> dict[str, Any]:
         """Load ``path`` into the agent; returns the checkpoint's loop state."""
-        with reading(path, "checkpoint"):
-            ckpt = torch.load(path, map_location=self.agent.device, weights_only=False)
-            if not isinstance(ckpt, dict) or not {"agent", "state"} <= ckpt.keys():
-                raise ValueError("not a DEMO3 checkpoint (no 'agent' and 'state' entries)")
-        try:
-            self.agent.load_state_dict(ckpt["agent"])
-        except (RuntimeError, KeyError, ValueError) as exc:
-            raise CheckpointError(
-                f"{path}: does not fit this agent (another model size or task?): {exc}"
-            ) from exc
-        return ckpt["state"]
+        return load_checkpoint(self.agent, path)
 
     def results(self, hours_per_100k: float) -> dict[str, Any]:
         """The ``results.json`` content (:func:`stagegym.training.run_results` + DEMO3's

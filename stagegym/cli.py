@@ -1,8 +1,9 @@
 """The ``stagegym`` command line.
 
 ``stagegym list`` prints the task table, ``stagegym info <id>`` one task's spaces, stages and
-docstring. Other commands (``demos``, ``reward``, ``harness``) live beside the code they drive
-and are attached here.
+docstring, ``stagegym train METHOD`` one run of a method (``demo3``, ``sac``, ...). Other
+commands (``demos``, ``reward``, ``harness``, ``train``) live beside the code they drive and
+are attached here.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ _SUBCOMMAND_MODULES = (
     "stagegym.demos.cli",
     "stagegym.reward.cli",
     "stagegym.harness.cli",
+    "stagegym.harness.train_cli",
 )
 
 

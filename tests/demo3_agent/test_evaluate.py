@@ -1,0 +1,105 @@
+"""``demo3-eval`` on a checkpoint of a tiny run, the ``--preset`` sizes and their override
+rule, and the console scripts of ``pyproject.toml``."""
+
+from __future__ import annotations
+
+import importlib
+import tomllib
+from pathlib import Path
+
+import pytest
+from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
+
+from demo3_agent.config import SIZE_PRESETS, Demo3Config
+from demo3_agent.evaluate import evaluate_run, main
+from demo3_agent.train import build_parser, train
+from stagegym.dataclass_cli import parse_config
+
+ROOT = Path(__file__).parents[2]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 100-step tdmpc2 run of the tiny agent (random seeding, no update): its checkpoint."""
+    folder = tmp_path_factory.mktemp("runs")
+    cfg = Demo3Config(**TINY, mode="tdmpc2", obs="state", steps=100, seed_steps=100,
+                      seed_burst=False, eval_every=100, eval_episodes=1, save_video=False,
+                      run_dir=str(folder), run_name="tiny")  # fmt: skip
+    train(cfg, progress=False)
+    return folder / "tiny"
+
+
+def test_eval_prints_success_rate_and_max_stage(run_dir, capsys):
+    assert main([str(run_dir), "--episodes", "2", "--seed", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "StageGym/ToyPickPlace-v0 tdmpc2 seed 1, planner at step 100: success rate" in out
+    assert "over 2 episodes (seeds 5-6), max stage" in out and "of 2" in out
+
+
+def test_eval_defaults_to_the_runs_own_evaluation(run_dir):
+    result = evaluate_run(run_dir, policy="prior")
+    assert (result["seed"], result["episodes"], result["step"]) == (1_001_000, 1, 100)
+    assert len(result["successes"]) == 1 and result["video"] is None
+    again = evaluate_run(run_dir / "checkpoint.pt", policy="prior")  # the file itself
+    assert again["successes"] == result["successes"] and again["return"] == result["return"]
+
+
+def test_eval_writes_a_video_of_a_state_run(run_dir, tmp_path, capsys):
+    video = tmp_path / "out" / "eval.mp4"
+    assert main([str(run_dir), "--episodes", "1", "--policy", "prior", "--video", str(video)]) == 0
+    assert f"video: {video}" in capsys.readouterr().out
+    assert video.stat().st_size > 0 and not list(video.parent.glob("*.partial"))
+
+
+def test_eval_of_a_missing_or_corrupt_checkpoint_is_one_line(run_dir, tmp_path, capsys):
+    assert main([str(tmp_path / "nowhere")]) == 1
+    assert "demo3-eval: error:" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "config.json").write_text((run_dir / "config.json").read_text())
+    (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    assert main([str(broken)]) == 1
+    err = capsys.readouterr().err
+    assert "demo3-eval: error:" in err and "checkpoint.pt: unreadable checkpoint" in err
+    assert "Traceback" not in err
+    (broken / "config.json").unlink()
+    assert main([str(broken / "checkpoint.pt")]) == 1
+    assert "config.json" in capsys.readouterr().err
+
+
+def test_presets_fill_what_is_not_given():
+    paper = Demo3Config(task="ToyPickPlace")  # the paper's sizes are the defaults
+    assert (paper.preset, paper.obs, paper.model_size, paper.latent_dim, paper.num_samples,
+            paper.iterations, paper.batch_size, paper.bc_steps) == (
+            "paper", "rgb", "5M", 512, 512, 6, 256, 20_000)  # fmt: skip
+    cpu = Demo3Config(task="ToyPickPlace", preset="cpu")
+    assert {k: getattr(cpu, k) for k in SIZE_PRESETS["cpu"]} == SIZE_PRESETS["cpu"]
+    assert (cpu.num_q, cpu.eval_episodes, cpu.seed_steps) == (5, 10, 1000)  # paper, schedule
+    smoke = Demo3Config(task="ToyPickPlace", preset="smoke")
+    assert {k: getattr(smoke, k) for k in SIZE_PRESETS["smoke"]} == SIZE_PRESETS["smoke"]
+    assert Demo3Config.from_dict(cpu.to_dict()) == cpu  # a saved config loads as it ran
+    with pytest.raises(ValueError, match="preset must be one of"):
+        Demo3Config(task="x", preset="huge")
+
+
+def test_explicit_flags_win_over_the_preset():
+    argv = ["--task", "ToyPickPlace", "--preset", "cpu", "--batch-size", "256",
+            "--obs", "rgb", "--bc-steps", "0", "--mlp-dim", "384"]  # fmt: skip
+    cfg, _ = parse_config(build_parser(), Demo3Config, argv)
+    # 256 and rgb are the paper's defaults: given explicitly, they still win over cpu's
+    assert (cfg.batch_size, cfg.obs, cfg.bc_steps, cfg.mlp_dim) == (256, "rgb", 0, 384)
+    assert (cfg.num_samples, cfg.latent_dim) == (128, 128)  # the rest from the preset
+    smoke = Demo3Config(task="x", preset="smoke", seed_steps=0, model_size="5M")
+    assert smoke.seed_steps == 0  # 0 given is not "unset"
+    assert (smoke.latent_dim, smoke.mlp_dim) == (512, 512)  # a model size given sets widths
+    with pytest.raises(SystemExit):
+        parse_config(build_parser(), Demo3Config, ["--preset", "huge"])
+
+
+def test_console_scripts_resolve():
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["demo3-train"] == "demo3_agent.train:main"
+    assert scripts["demo3-eval"] == "demo3_agent.evaluate:main"
+    for target in scripts.values():
+        module, _, name = target.partition(":")
+        assert callable(getattr(importlib.import_module(module), name))
