@@ -46,7 +46,8 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #:
 #: - ``smoke``: the tests' tiny agent (widths 32-64, 2 Q members, 16 samples x 2 MPPI
 #:   iterations, batch 16), 50 BC steps, 100 seeding steps so that updates run, 1 evaluation
-#:   episode; ``--steps 300`` on ToyPickPlace (state) takes SMOKE_COST.
+#:   episode: ``--steps 300`` on ToyPickPlace takes about 30 s of one CPU core, imports
+#:   included.
 #: - ``cpu``: the agent of ``make run`` and ``benchmarks/sweeps/toy.yaml`` (state
 #:   observations, the 1M model at latent 128, 128-wide MLPs, a 256-wide encoder, 128
 #:   samples x 3 iterations, 16 elites, 8 prior trajectories, batch 128, 4,000 BC steps):
@@ -124,7 +125,7 @@ class Demo3Config:
     """Variant preset: ``demo3``, ``tdmpc2`` or ``modem`` (sets the three switches below)."""
     preset: str = "paper"
     """Size and budget preset (``SIZE_PRESETS``), filling the observation, model, planner,
-    batch and BC fields left at ``None``: ``smoke`` (a tiny agent, seconds), ``cpu`` (the
+    batch and BC fields left at ``None``: ``smoke`` (a tiny agent, about 30 s), ``cpu`` (the
     ``make run`` agent: state observations, a small model and planner, about 10 h per 100k
     interactions on a CPU core) or ``paper`` (the paper's sizes, a GPU job). Flags given
     explicitly win over it; it is independent of ``mode`` and ``schedule``."""
@@ -306,7 +307,7 @@ class Demo3Config:
     """Phase 1, behavioural cloning on the demos before the first interaction: maximum BC
     gradient steps (no env steps, not counted in ``steps``). ``None``: from ``preset``:
     ``paper`` 20,000 (7-15 min on a CPU core with the 5M model), ``cpu`` 4,000 (a few
-    minutes), ``smoke`` 50 (under a second)."""
+    minutes), ``smoke`` 50 (a second or two)."""
     bc_loss: str | None = None
     """Phase 1 loss: ``nll`` (``-log pi(a|z)`` with the ``bc_min_log_std`` floor) or
     ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``."""

@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a run folder of demo3_agent.train (its checkpoint.pt is "
                         "evaluated) or one of its checkpoint files")  # fmt: skip
     parser.add_argument("--episodes", type=int, default=None,
-                        help="evaluation episodes (default: the run's --eval-episodes)")  # fmt: skip
+                        help="episodes to run (default: the run's --eval-episodes)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=None,
                         help="seed of the first episode, +1 per episode (default: the "
                         "run's evaluation seed, the episodes its eval.csv reports)")  # fmt: skip

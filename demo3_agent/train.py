@@ -3,8 +3,9 @@
 Also ``demo3-train`` and ``stagegym train demo3|tdmpc2|modem``. One flag per
 :class:`~demo3_agent.config.Demo3Config` field (its docstring is the help), ``--resume`` and
 ``--no-progress``; ``--preset smoke|cpu|paper`` sizes the agent and its budget (explicit
-flags win over it) and ``demo3-eval`` (:mod:`demo3_agent.evaluate`) evaluates a run. The run itself is a :class:`~demo3_agent.trainer.Trainer`:
-phase 1 clones the demos, phase 2 interacts (see :mod:`demo3_agent.trainer`). ``--resume``
+flags win over it) and ``demo3-eval`` (:mod:`demo3_agent.evaluate`) evaluates a run. The
+run itself is a :class:`~demo3_agent.trainer.Trainer`: phase 1 clones the demos, phase 2
+interacts (see :mod:`demo3_agent.trainer`). ``--resume``
 continues from the last checkpoint, exactly; one trainer at a time holds the run folder
 (:mod:`stagegym.runlock`).
 
@@ -57,7 +58,7 @@ _EPILOG = """\
 a run: phase 1 clones the demos (--bc-steps gradient steps, no interaction), phase 2
 interacts with the env for the --steps budget.
 presets (--preset; a flag given explicitly wins over the preset's value):
-  smoke  a tiny agent, 50 BC steps: --steps 300 on ToyPickPlace in about 10 s on a CPU core
+  smoke  a tiny agent, 50 BC steps: --steps 300 on ToyPickPlace in about 30 s on a CPU core
   cpu    the `make run` agent (state obs, 1M model at 128 wide, 128 x 3 MPPI, batch 128,
          4000 BC steps): about 10 h per 100k interactions on one CPU core
   paper  the paper's sizes (pixels, 5M model, 512 x 6 MPPI, batch 256, 20000 BC steps):

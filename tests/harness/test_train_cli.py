@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+
 import pytest
 
 from stagegym.cli import main
@@ -68,9 +69,10 @@ def test_sb3_methods_for_a_few_steps(method, tmp_path, capsys):
 
 
 def test_a_trainer_without_main_runs_as_a_subprocess(monkeypatch):
-    method = Method("mine", "custom", "my_lab.trainer", ("--variant", "a"), "my learner")
+    # a module with no main(): what a registered learner outside StageGym may be
+    module = "stagegym.harness.spec"
+    method = Method("mine", "custom", module, ("--variant", "a"), "my learner")
     monkeypatch.setitem(METHODS, "mine", method)
-    monkeypatch.setattr(train_cli.importlib, "import_module", lambda name: object())
     launched: list[list[str]] = []
 
     def fake_run(command: list[str]) -> subprocess.CompletedProcess:
@@ -79,7 +81,7 @@ def test_a_trainer_without_main_runs_as_a_subprocess(monkeypatch):
 
     monkeypatch.setattr(train_cli.subprocess, "run", fake_run)
     assert main(["train", "mine", "--task", "ToyPickPlace", "--steps", "5"]) == 3
-    assert launched == [[sys.executable, "-m", "my_lab.trainer", "--variant", "a",
+    assert launched == [[sys.executable, "-m", module, "--variant", "a",
                          "--task", "ToyPickPlace", "--steps", "5"]]  # fmt: skip
 
 
