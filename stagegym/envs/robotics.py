@@ -318,10 +318,10 @@ class FrankaKitchen(RoboticsTask):
     the four subtasks within its threshold, is returned.
 
     **Horizon:** four subtasks at 0.08 s a step do not fit in 100 steps (the expert needs
-    ~170-200), so this task breaks the 100-step convention: the horizon is
+    ~250-265), so this task breaks the 100-step convention: the horizon is
     ``KITCHEN_HORIZON`` = 280 agent steps, FrankaKitchen's own ``max_episode_steps``, with
     action repeat 1 (a repeat of 2 would halve the control rate of a velocity-controlled arm
-    and still need ~100 steps for the expert alone). Budgets counted in agent steps buy
+    and still need over 100 steps for the expert alone). Budgets counted in agent steps buy
     ~2.8x fewer episodes on this task than on the others.
 
     **Task Description:** open the microwave door, move the kettle from the bottom-left to
