@@ -1,6 +1,6 @@
 """Gymnasium-Robotics backend (FetchPickAndPlace, FrankaKitchen): contract details, seeds,
-stages reachable in order by the experts, upright images, fast render settings that survive
-resets, several envs per process, exact state restore."""
+stages reachable in order by the experts, FrankaKitchen's shipped demos, upright images, fast
+render settings that survive resets, several envs per process, exact state restore."""
 
 from __future__ import annotations
 
@@ -114,6 +114,43 @@ def test_kitchen_stages_are_prefixes_of_the_subtask_order(envs):
     assert flags["microwave_open"] and not flags["kettle_moved"]
     raw.set_sim_state(state)
     assert raw.completed_subtasks == []
+
+
+def test_kitchen_expert_reaches_every_stage_in_order_and_keeps_them(envs):
+    env = envs[KITCHEN]
+    infos = _rollout(env, seed=0)
+    first = {
+        name: next(t for t, i in enumerate(infos) if i["stage_flags"][name])
+        for name in TASKS[KITCHEN].stage_names
+    }
+    stages = list(first.values())
+    assert stages[0] > 0 and stages == sorted(set(stages)), first  # one after another
+    assert [infos[t]["stage"] for t in stages] == [1, 2, 3, 4]
+    # the test is on the current state: nothing undone by the later subtasks
+    assert infos[-1]["success"] and infos[-1]["stage"] == infos[-1]["max_stage"] == 4
+    from stagegym.envs.robotics import KITCHEN_TASKS
+
+    assert env.unwrapped.completed_subtasks == list(KITCHEN_TASKS)
+
+
+def test_kitchen_ships_ten_demos_that_load_validate_and_replay():
+    """Beyond the paper: 10 compact episodes (ship_count's default); two replayed, as for
+    the paper's tasks (``stagegym demos verify FrankaKitchen`` replays all ten)."""
+    from stagegym.demos import load
+    from stagegym.demos.generate import ship_count, verify_shipped
+    from stagegym.demos.manifest import read_manifest
+
+    result = verify_shipped(KITCHEN, episodes=2)
+    assert result.ok and result.episodes == ship_count(KITCHEN) == 10
+    assert result.successful == result.episodes
+    assert result.reproduced == result.replayed == 2
+    entry = read_manifest()["datasets"][KITCHEN]
+    assert entry["count"] == 10 and entry["replay_reproduces"] == "10/10"
+    assert entry["expert"] == "robotics-scripted"
+    with load(KITCHEN, obs_mode="state", cameras=()) as ds:  # compact: rendered from states
+        episode = ds[0]
+        assert episode.num_samples <= TASKS[KITCHEN].horizon
+        assert episode.observations["proprio"].shape == (episode.num_samples + 1, 18)
 
 
 @pytest.mark.parametrize("task_id", _IDS)
