@@ -147,18 +147,15 @@ class FrankaKitchenExpert:
     positions into a position target, with the position servo's gravity sag added (bias
     force over its gain), so that the arm goes where the solve says.
 
-    Example (state only, a few seconds):
+    Example (one 280-step episode, state only, about ten seconds):
         >>> import gymnasium as gym, stagegym
+        >>> from stagegym.episodes import run_episode
         >>> env = gym.make(  # doctest: +SKIP
         ...     "StageGym/FrankaKitchen-v0", obs_mode="state", cameras=()
         ... )
-        >>> expert = FrankaKitchenExpert()
-        >>> obs, info = env.reset(seed=0)  # doctest: +SKIP
-        >>> expert.reset(env.unwrapped)  # doctest: +SKIP
-        >>> for _ in range(280):  # doctest: +SKIP
-        ...     obs, r, term, trunc, info = env.step(expert.act(env.unwrapped, obs))
-        >>> info["success"], info["max_stage"]  # doctest: +SKIP
-        (True, 4)
+        >>> result = run_episode(env, FrankaKitchenExpert(), seed=0)  # doctest: +SKIP
+        >>> result.success, result.max_stage, result.length  # doctest: +SKIP
+        (True, 4, 280)
     """
 
     name = "robotics-scripted"
