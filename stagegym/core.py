@@ -5,6 +5,20 @@ dict (``rgb_<camera>`` uint8 HWC images, ``proprio`` float32, optional ``goal`` 
 ``state``), validates actions, applies the action repeat and the horizon, computes the stage
 reward from the stage flags (each OR-ed with success), implements the reward modes and fills
 ``info``. A backend adapter only implements the ``_sim_*`` hooks.
+
+Observation modes (``obs_mode``, named as in ManiSkill):
+
+- ``"rgb"`` (the default): ``rgb_<camera>`` images of ``cameras`` and ``proprio``;
+- ``"state"``: ``proprio`` and the privileged ``state`` vector; no camera is built or
+  rendered (``render()`` still draws its front view when ``render_mode`` asks for it);
+- ``"rgb+state"``: the images, ``proprio`` and ``state``.
+
+Tasks whose goal is not visible add ``goal`` in every mode. ``"state"`` observes no camera,
+so ``cameras=`` is for the two image modes; ``cameras=()`` with an image mode is refused.
+Before ``"rgb+state"`` existed, ``obs_mode="state"`` meant it whenever cameras were
+rendered: ``obs_mode="state"`` with explicit non-empty ``cameras=`` still means
+``"rgb+state"`` for one release, with a :class:`StageGymDeprecationWarning`, and demo files
+recorded that way are read as ``"rgb+state"`` (:func:`upgrade_obs_mode`).
 """
 
 from __future__ import annotations
@@ -12,6 +26,9 @@ from __future__ import annotations
 import difflib
 import importlib
 import inspect
+import os
+import sys
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -19,22 +36,32 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from stagegym.errors import RendererForkError, SimulatorNotInstalledError  # re-exported
+from stagegym.errors import (  # re-exported
+    RendererForkError,
+    SimulatorNotInstalledError,
+    StageGymDeprecationWarning,
+)
 from stagegym.specs import BACKENDS, TaskSpec
 
 __all__ = [
     "OBS_MODES",
     "REWARD_MODES",
+    "STATE_OBS_MODES",
     "RendererForkError",
     "SimulatorNotInstalledError",
     "StageEnv",
+    "StageGymDeprecationWarning",
     "is_image_key",
     "require_simulator",
+    "resolve_obs_mode",
     "stage_reward",
+    "upgrade_obs_mode",
 ]
 
 REWARD_MODES = ("stages", "success", "dense")
-OBS_MODES = ("rgb", "state")
+OBS_MODES = ("rgb", "state", "rgb+state")
+#: the observation modes whose observations hold the privileged ``state`` vector
+STATE_OBS_MODES = ("state", "rgb+state")
 
 
 def is_image_key(key: str) -> bool:
@@ -46,6 +73,79 @@ def is_image_key(key: str) -> bool:
         ['rgb_top', 'rgb_hand']
     """
     return key.startswith("rgb_")
+
+
+def resolve_obs_mode(
+    task_id: str,
+    obs_mode: str,
+    cameras: str | Sequence[str] | None,
+    default_cameras: Sequence[str],
+) -> tuple[str, tuple[str, ...]]:
+    """The observation mode and the cameras an env made with ``obs_mode`` and ``cameras``
+    observes (``cameras=None``: ``default_cameras`` in the image modes; see the module
+    docstring). The old spelling ``obs_mode="state"`` with non-empty ``cameras`` resolves to
+    ``"rgb+state"`` with a :class:`StageGymDeprecationWarning`.
+
+    Example:
+        >>> resolve_obs_mode("StageGym/ToyPickPlace-v0", "state", None, ("top", "hand"))
+        ('state', ())
+        >>> resolve_obs_mode("StageGym/ToyPickPlace-v0", "rgb+state", "top", ("top", "hand"))
+        ('rgb+state', ('top',))
+    """
+    if obs_mode not in OBS_MODES:
+        raise ValueError(f"{task_id}: obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+    if isinstance(cameras, str):
+        cameras = (cameras,)
+    if obs_mode == "state":
+        if not cameras:
+            return "state", ()
+        warnings.warn(
+            f"{task_id}: obs_mode='state' with cameras={list(cameras)} is deprecated and read "
+            "as obs_mode='rgb+state' for one more release (obs_mode='state' now means proprio "
+            "+ state without cameras, as in ManiSkill); use obs_mode='rgb+state'",
+            StageGymDeprecationWarning,
+            stacklevel=_caller_stacklevel(),
+        )
+        obs_mode = "rgb+state"
+    cameras = tuple(default_cameras if cameras is None else cameras)
+    if not cameras:
+        raise ValueError(
+            f"{task_id}: obs_mode={obs_mode!r} with cameras=() has no observation images; "
+            "use obs_mode='state' for proprio + privileged state without cameras"
+        )
+    return obs_mode, cameras
+
+
+def upgrade_obs_mode(kwargs: Mapping[str, Any], *, has_images: bool) -> dict[str, Any]:
+    """``gym.make`` kwargs recorded before ``"rgb+state"`` existed, in today's spelling: an
+    ``obs_mode="state"`` whose observations hold images (``has_images``) becomes
+    ``"rgb+state"``; anything else is returned as it is (a copy). Demo files are read through
+    this, so a file recorded with the old spelling replays without a deprecation warning.
+
+    Example:
+        >>> upgrade_obs_mode({"obs_mode": "state", "image_size": 32}, has_images=True)
+        {'obs_mode': 'rgb+state', 'image_size': 32}
+        >>> upgrade_obs_mode({"obs_mode": "state", "cameras": []}, has_images=False)
+        {'obs_mode': 'state', 'cameras': []}
+    """
+    upgraded = dict(kwargs)
+    if upgraded.get("obs_mode") == "state" and has_images:
+        upgraded["obs_mode"] = "rgb+state"
+    return upgraded
+
+
+def _caller_stacklevel() -> int:
+    """The ``stacklevel`` that attributes a warning issued by this function's caller to the
+    first frame outside StageGym and Gymnasium: the user's line (``gym.make``, a wrapper)."""
+    roots = tuple(
+        os.path.dirname(module.__file__) + os.sep
+        for module in (sys.modules[__name__.partition(".")[0]], gym)
+        if module.__file__
+    )
+    frame, level = sys._getframe(2), 2
+    while frame is not None and frame.f_code.co_filename.startswith(roots):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:
@@ -114,9 +214,10 @@ class StageEnv(gym.Env):
 
     Subclasses set :attr:`task` and implement the ``_sim_*`` hooks. Constructor keywords:
 
-    - ``obs_mode``: ``"rgb"`` (cameras + proprio) or ``"state"`` (adds the privileged
-      ``state`` vector; ``cameras=()`` then skips rendering altogether).
-    - ``image_size``, ``cameras``: override the task table's defaults.
+    - ``obs_mode``: ``"rgb"`` (cameras + proprio, default), ``"state"`` (proprio + the
+      privileged ``state`` vector, nothing rendered) or ``"rgb+state"`` (all three); see the
+      module docstring.
+    - ``image_size``, ``cameras``: override the task table's defaults (image modes).
     - ``reward_mode``: ``"stages"`` (default, ``r_t in {0..N}``), ``"success"`` (0/1) or
       ``"dense"`` (the simulator's own dense reward).
     - ``terminate_on_success``: end the episode (``terminated=True``) at success.
@@ -130,6 +231,9 @@ class StageEnv(gym.Env):
         (['proprio', 'rgb_hand', 'rgb_top'], (64, 64, 3), 0)
         >>> env.unwrapped.num_stages
         2
+        >>> obs, info = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state").reset(seed=0)
+        >>> sorted(obs), obs["state"].shape
+        (['proprio', 'state'], (10,))
     """
 
     task: ClassVar[TaskSpec]
@@ -164,8 +268,7 @@ class StageEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         spec = self.task
-        if obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        obs_mode, cameras = resolve_obs_mode(spec.id, obs_mode, cameras, spec.cameras)
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -173,9 +276,6 @@ class StageEnv(gym.Env):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
             )
-        if isinstance(cameras, str):
-            cameras = (cameras,)
-        cameras = tuple(spec.cameras if cameras is None else cameras)
         available = self.available_cameras or spec.cameras
         unknown = [c for c in cameras if c not in available]
         if unknown:
@@ -184,8 +284,6 @@ class StageEnv(gym.Env):
             )
         if len(set(cameras)) != len(cameras):
             raise ValueError(f"{spec.id}: duplicate cameras in {cameras}")
-        if not cameras and obs_mode != "state":
-            raise ValueError(f"{spec.id}: cameras=() needs obs_mode='state'")
         image_size = _check_image_size(
             spec.id, spec.image_size if image_size is None else image_size
         )
@@ -201,6 +299,7 @@ class StageEnv(gym.Env):
         self.horizon = spec.horizon
         self.action_repeat = spec.action_repeat
 
+        self._sim_prepare()
         require_simulator(spec.backend, spec.id)
         self._sim_build()
 
@@ -212,7 +311,7 @@ class StageEnv(gym.Env):
         obs_spaces["proprio"] = _vector_box(self._sim_proprio_dim())
         if self.has_goal:
             obs_spaces["goal"] = _vector_box(self._sim_goal_dim())
-        if obs_mode == "state":
+        if self.observes_state:
             obs_spaces["state"] = _vector_box(self._sim_state_dim())
         self.observation_space = spaces.Dict(obs_spaces)
 
@@ -255,6 +354,11 @@ class StageEnv(gym.Env):
     def episode_seed(self) -> int | None:
         """The seed of the current episode (drawn at reset when none was given)."""
         return self._episode_seed
+
+    @property
+    def observes_state(self) -> bool:
+        """Whether observations hold the privileged ``state`` (``"state"``, ``"rgb+state"``)."""
+        return self.obs_mode in STATE_OBS_MODES
 
     @property
     def elapsed_steps(self) -> int:
@@ -348,7 +452,7 @@ class StageEnv(gym.Env):
         obs["proprio"] = np.asarray(proprio(), dtype=np.float32)
         if self.has_goal:
             obs["goal"] = np.asarray(goal(), dtype=np.float32)
-        if self.obs_mode == "state":
+        if self.observes_state:
             obs["state"] = np.asarray(state(), dtype=np.float32)
         return obs
 
@@ -363,6 +467,10 @@ class StageEnv(gym.Env):
         }
 
     # ----------------------------------------------------------------- adapter hooks
+    def _sim_prepare(self) -> None:
+        """Set the process up for the simulator before it is first imported (MuJoCo reads
+        ``MUJOCO_GL`` then); the resolved ``obs_mode``, ``cameras`` etc. are set."""
+
     def _sim_build(self) -> None:
         """Create the simulator (called once from ``__init__``; cameras etc. are set)."""
         raise NotImplementedError

@@ -195,7 +195,7 @@ def test_bad_image_size_names_the_parameter(value: Any, message: str) -> None:
 
 
 def test_image_size_and_camera_overrides() -> None:
-    env = gym.make(TOY, image_size=32, cameras=("hand",), obs_mode="state")
+    env = gym.make(TOY, image_size=32, cameras=("hand",), obs_mode="rgb+state")
     obs, _ = env.reset(seed=0)
     assert set(obs) == {"rgb_hand", "proprio", "state"}
     assert obs["rgb_hand"].shape == (32, 32, 3) and obs["state"].shape == (10,)

@@ -26,6 +26,7 @@ OLD_HOMES = {
     "RunWarning": "stagegym.runlock",
     "SimulatorNotInstalledError": "stagegym.core",
     "SpecError": "stagegym.harness.spec",
+    "StageGymDeprecationWarning": "stagegym.core",  # newer than stagegym.errors; core issues it
     "UnknownMethodError": "stagegym.harness.methods",
     "UnknownTaskError": "stagegym.specs",
     "VulkanUnavailableError": "stagegym.envs.maniskill",
@@ -45,6 +46,7 @@ BUILTIN_BASES = {
     "RunWarning": UserWarning,
     "SimulatorNotInstalledError": ImportError,
     "SpecError": ValueError,
+    "StageGymDeprecationWarning": DeprecationWarning,
     "UnknownMethodError": KeyError,
     "UnknownTaskError": KeyError,
     "VulkanUnavailableError": RuntimeError,

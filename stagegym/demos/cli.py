@@ -14,6 +14,8 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
+from stagegym.core import OBS_MODES
+
 __all__ = ["add_parser"]
 
 
@@ -238,7 +240,12 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("file")
     p.add_argument("--image-size", type=int, default=None)
     p.add_argument("--cameras", nargs="+", default=None)
-    p.add_argument("--obs-mode", choices=("rgb", "state"), default=None)
+    p.add_argument(
+        "--obs-mode",
+        choices=OBS_MODES,
+        default=None,
+        help="'state': proprio + state, no cameras; 'rgb+state': cameras too",
+    )
     p.add_argument("--out", default=None, help="default: FILE-<size>px[-cams].hdf5 beside FILE")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_render))

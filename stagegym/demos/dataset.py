@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from stagegym.core import upgrade_obs_mode
 from stagegym.demos.episode import Episode, stage_labels
 from stagegym.demos.format import (
     REQUIRED_EPISODE_ATTRS,
@@ -81,6 +82,7 @@ class DemoDataset:
             self.observation_space = space_from_json(_text(attrs["observation_space"]))
             self.action_space = space_from_json(_text(attrs["action_space"]))
             self.compact = bool(attrs.get("compact", False))
+            self.env_kwargs = upgrade_obs_mode(self.env_kwargs, has_images=bool(self.image_keys))
         except (KeyError, ValueError, TypeError) as exc:
             self.close()
             raise DemoFormatError(f"{self.path}: unreadable file attributes ({exc})") from exc

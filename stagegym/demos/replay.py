@@ -152,19 +152,28 @@ def replay_kwargs(recorded: Mapping[str, Any], overrides: Mapping[str, Any]) -> 
     """The ``gym.make`` kwargs for re-rendering: the recorded ones updated by ``overrides``.
 
     A compact file (recorded with ``cameras=()``) gets the task's default cameras back (and
-    ``obs_mode="rgb"`` unless ``overrides`` keep ``"state"``).
+    ``obs_mode="rgb"`` unless ``overrides`` name another mode). ``obs_mode="state"`` in
+    ``overrides`` drops the recorded cameras (that mode has none), and ``cameras=[]`` in
+    ``overrides`` turns a recorded ``"rgb+state"`` into ``"state"``.
 
     Example:
         >>> replay_kwargs({"obs_mode": "state", "cameras": []}, {"image_size": 96})
         {'obs_mode': 'rgb', 'image_size': 96}
+        >>> replay_kwargs({"obs_mode": "rgb", "cameras": ["top"]}, {"obs_mode": "state"})
+        {'obs_mode': 'state'}
     """
     kwargs = dict(recorded)
-    if "cameras" not in overrides and list(kwargs.get("cameras", ["default"])) == []:
-        kwargs.pop("cameras")
-        kwargs["obs_mode"] = "rgb"
+    if "cameras" not in overrides:
+        if list(kwargs.get("cameras", ["default"])) == []:
+            kwargs.pop("cameras")
+            kwargs["obs_mode"] = "rgb"
+        if overrides.get("obs_mode") == "state":
+            kwargs.pop("cameras", None)
     kwargs.update(overrides)
     if "cameras" in kwargs and kwargs["cameras"] is not None:
         kwargs["cameras"] = list(kwargs["cameras"])
+        if not kwargs["cameras"] and kwargs.get("obs_mode") == "rgb+state":
+            kwargs["obs_mode"] = "state"
     return kwargs
 
 

@@ -35,7 +35,7 @@ import atexit
 import os
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -65,19 +65,20 @@ _GL_PID: int | None = None
 
 
 def prepare_rendering(
-    task_id: str, render_quality: str, cameras: Any, render_mode: str | None
+    task_id: str, render_quality: str, cameras: Sequence[str], render_mode: str | None
 ) -> None:
     """Check ``render_quality`` and choose ``MUJOCO_GL`` for an env about to be built.
 
     Both simulators read ``MUJOCO_GL`` when mujoco is first imported, so this runs before the
-    simulator check of :class:`~stagegym.core.StageEnv`; an env that will never render
-    (``cameras=()`` and no ``render_mode``) leaves ``MUJOCO_GL`` alone.
+    simulator check of :class:`~stagegym.core.StageEnv` (from its ``_sim_prepare`` hook, with
+    the cameras the env observes); an env that will never render (no cameras, as with
+    ``obs_mode="state"``, and no ``render_mode``) leaves ``MUJOCO_GL`` alone.
     """
     if render_quality not in RENDER_QUALITIES:
         raise ValueError(
             f"{task_id}: render_quality must be one of {RENDER_QUALITIES}, got {render_quality!r}"
         )
-    if render_mode is not None or cameras is None or len(cameras) > 0:
+    if render_mode is not None or len(cameras) > 0:
         ensure_mujoco_gl()
 
 
@@ -525,12 +526,12 @@ class MujocoStageEnv(StageEnv):
 
     def __init__(self, *, render_quality: str = "fast", **kwargs: Any) -> None:
         """``render_quality`` here; every other keyword is :class:`~stagegym.core.StageEnv`'s."""
-        prepare_rendering(
-            self.task.id, render_quality, kwargs.get("cameras"), kwargs.get("render_mode")
-        )
         self.render_quality = render_quality
         self._renderer: CameraRenderer | None = None
         super().__init__(**kwargs)
+
+    def _sim_prepare(self) -> None:
+        prepare_rendering(self.task.id, self.render_quality, self.cameras, self.render_mode)
 
     @property
     def sim_env(self) -> Any:

@@ -7,12 +7,13 @@ the ManiSkill env, rendering, proprioception, state, batching) lives in the base
 How the ManiSkill env is driven (measured on SAPIEN 3.0 / lavapipe, see
 ``benchmarks/bench_maniskill.py``):
 
-- The ManiSkill env is built with ``obs_mode="state"`` (our ``obs_mode="state"``) or
-  ``"none"``, never with an image mode: ManiSkill would render every camera on every control
+- The ManiSkill env is built with ``obs_mode="state"`` (our ``"state"`` and ``"rgb+state"``)
+  or ``"none"``, never with an image mode: ManiSkill would render every camera on every control
   step, i.e. twice per agent step with action repeat 2. We render the requested cameras once,
   after the last control step, straight from the sensors (``shader_pack="minimal"``).
-- With ``cameras=()`` and no ``render_mode`` the env is built with ``render_backend="none"``:
-  no camera, no render scene, nothing renders (experts, demo generation). SAPIEN still opens
+- With ``obs_mode="state"`` (no cameras) and no ``render_mode`` the env is built with
+  ``render_backend="none"``: no camera sensor, no render scene, nothing renders (experts,
+  demo generation). SAPIEN still opens
   its Vulkan device to load the robots' visual materials, so a driver is needed all the same.
 - A rendering env first builds a headless twin to size its spaces and builds the renderer on
   the first ``reset()``. SAPIEN's renderer does not survive ``fork()`` (a forked child hangs in
@@ -154,14 +155,15 @@ class ManiSkillTask(StageEnv):
       the saving is in rendering once per agent step.
 
     ``proprio`` = robot joint positions and velocities (gripper/finger joints included) and
-    the end-effector pose(s) (position + wxyz quaternion). ``state`` (``obs_mode="state"``) =
-    ManiSkill's own privileged state observation of the task (robot state, object poses and
-    the task's goal quantities). Simulator state for replay: ManiSkill's ``env.get_state()``
-    (every actor's pose and velocity, every articulation's qpos and qvel), flat float64.
+    the end-effector pose(s) (position + wxyz quaternion). ``state`` (obs modes ``"state"``
+    and ``"rgb+state"``) = ManiSkill's own privileged state observation of the task (robot
+    state, object poses and the task's goal quantities). Simulator state for replay:
+    ManiSkill's ``env.get_state()`` (every actor's pose and velocity, every articulation's
+    qpos and qvel), flat float64.
 
     Example (state only, no renderer, about a second after the first ManiSkill import):
         >>> import gymnasium as gym, stagegym
-        >>> env = gym.make("StageGym/PickPlace-v0", obs_mode="state", cameras=())
+        >>> env = gym.make("StageGym/PickPlace-v0", obs_mode="state")
         >>> obs, info = env.reset(seed=0)
         >>> sorted(obs), obs["goal"].shape, info["stage"]
         (['goal', 'proprio', 'state'], (3,), 0)
@@ -237,7 +239,7 @@ class ManiSkillTask(StageEnv):
     def _ms_kwargs(self, render: bool) -> dict[str, Any]:
         kwargs: dict[str, Any] = {
             "num_envs": self.num_envs,
-            "obs_mode": "state" if self.obs_mode == "state" else "none",
+            "obs_mode": "state" if self.observes_state else "none",
             "reward_mode": "normalized_dense" if self.reward_mode == "dense" else "none",
             "control_mode": self.control_mode,
             "sim_backend": self._sim_backend,
@@ -298,7 +300,7 @@ class ManiSkillTask(StageEnv):
         info = self._ms.get_info()
         self._proprio_dim = int(self._proprio_batch().shape[-1])
         self._goal_dim = int(self._goal_batch().shape[-1]) if self.has_goal else 0
-        if self.obs_mode == "state":
+        if self.observes_state:
             self._state_dim = int(self._ms.get_obs(info).shape[-1])
 
     def _ensure_renderer(self) -> None:

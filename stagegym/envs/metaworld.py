@@ -11,11 +11,11 @@ The physics, reward and success code are Meta-World's own, untouched.
 Common to all five tasks: action ``(dx, dy, dz, grip)`` in [-1, 1] (Meta-World's mocap
 position control, 1 cm per unit per simulator step), action repeat 2 (one agent step = two
 Meta-World steps), 100 agent steps. ``proprio`` = hand position (3) + gripper opening (1),
-the first four values of Meta-World's observation. ``state`` (``obs_mode="state"``) =
-Meta-World's full 39-dim observation with the goal filled in (current hand/gripper/object
-poses, the previous frame's, the goal position). The camera ``front`` is Meta-World's
-``corner4`` (the view TD-MPC2, MoDem and DEMO3 use), mounted upside down in the model and
-rotated 180 degrees here. Every goal is drawn as a marker in that view, so there is no
+the first four values of Meta-World's observation. ``state`` (obs modes ``"state"`` and
+``"rgb+state"``) = Meta-World's full 39-dim observation with the goal filled in (current
+hand/gripper/object poses, the previous frame's, the goal position). The camera ``front`` is
+Meta-World's ``corner4`` (the view TD-MPC2, MoDem and DEMO3 use), mounted upside down in the
+model and rotated 180 degrees here. Every goal is drawn as a marker in that view, so there is no
 ``goal`` key. ``reward_mode="dense"`` returns Meta-World's v2 shaped reward (0 to 10) of the
 last simulator step.
 

@@ -18,13 +18,14 @@ Example (Python; the CLI is ``stagegym reward plot ToyPickPlace --out reward.png
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from stagegym.core import STATE_OBS_MODES
 from stagegym.episodes import run_episode
 from stagegym.reward.plot import plot_learned_reward
 from stagegym.specs import get_spec
@@ -35,6 +36,7 @@ __all__ = [
     "auto_demos",
     "expert_policy",
     "learned_reward_rollouts",
+    "plot_env_kwargs",
     "plot_learned_reward",
 ]
 
@@ -132,18 +134,8 @@ def learned_reward_rollouts(
 
     spec = get_spec(task)
     expert, act = expert_policy(spec.id)
-    kwargs: dict[str, Any] = {**expert.env_kwargs}
-    if obs_mode == "state":
-        kwargs.update(obs_mode="state", cameras=())
-    elif obs_mode == "rgb":
-        kwargs.pop("cameras", None)
-        kwargs["obs_mode"] = expert.env_kwargs.get("obs_mode", "rgb")
-    else:
-        raise ValueError(f"obs_mode must be 'state' or 'rgb', got {obs_mode!r}")
-    if image_size is not None:
-        kwargs["image_size"] = image_size
     rng = np.random.default_rng(seed)
-    env = gym.make(spec.id, **kwargs)
+    env = gym.make(spec.id, **plot_env_kwargs(expert.env_kwargs, obs_mode, image_size))
     bar = tqdm(desc=f"reward plot {spec.name}", disable=not progress, unit="episode")
 
     if checkpoint is None and demos == "auto":
@@ -189,6 +181,31 @@ def learned_reward_rollouts(
         "stats": dict(wrapped.learner.last_stats),
         "obs_mode": obs_mode,
     }
+
+
+def plot_env_kwargs(
+    expert_kwargs: Mapping[str, Any], obs_mode: str, image_size: int | None = None
+) -> dict[str, Any]:
+    """The ``gym.make`` kwargs of :func:`learned_reward_rollouts`: the expert's own, in the
+    plot's ``obs_mode`` (``"state"``: no cameras; ``"rgb"``: the task's cameras, with the
+    ``state`` key kept for an expert made for a state mode).
+
+    Example:
+        >>> plot_env_kwargs({"obs_mode": "state", "cameras": ()}, "rgb", 64)
+        {'obs_mode': 'rgb+state', 'image_size': 64}
+    """
+    kwargs = dict(expert_kwargs)
+    if obs_mode == "state":
+        kwargs.update(obs_mode="state", cameras=())
+    elif obs_mode == "rgb":
+        kwargs.pop("cameras", None)
+        needs_state = expert_kwargs.get("obs_mode") in STATE_OBS_MODES
+        kwargs["obs_mode"] = "rgb+state" if needs_state else "rgb"
+    else:
+        raise ValueError(f"obs_mode must be 'state' or 'rgb', got {obs_mode!r}")
+    if image_size is not None:
+        kwargs["image_size"] = image_size
+    return kwargs
 
 
 def auto_demos(

@@ -27,7 +27,7 @@ def default_encoder_keys(observation_space: spaces.Dict) -> tuple[str, ...]:
 
     Example:
         >>> import gymnasium as gym, stagegym
-        >>> env = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state")
+        >>> env = gym.make("StageGym/ToyPickPlace-v0", obs_mode="rgb+state")
         >>> default_encoder_keys(env.observation_space)
         ('rgb_hand', 'rgb_top', 'proprio', 'state')
     """

@@ -34,7 +34,10 @@ def test_validate_accepts_the_recording_env(toy_file):
     [
         ({"image_size": 32}, r"obs/rgb_top image size: file 64x64, env 32x32"),
         ({"cameras": ["top"]}, r"observation keys \['rgb_hand'\] are in the file but not the env"),
-        ({"obs_mode": "state"}, r"observation keys \['state'\] are in the env but not the file"),
+        (
+            {"obs_mode": "rgb+state"},
+            r"observation keys \['state'\] are in the env but not the file",
+        ),
     ],
 )
 def test_validate_names_the_mismatch(toy_file, kwargs, message):

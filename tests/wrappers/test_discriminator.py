@@ -215,7 +215,7 @@ def test_save_and_load_roundtrip(trained_toy, tmp_path) -> None:
     np.testing.assert_array_equal(
         fresh.learner.logits(batch[0], batch[1]), trained_toy.learner.logits(batch[0], batch[1])
     )
-    other = DiscriminatorRewardWrapper(gym.make(TOY, obs_mode="state"), seed=0)
+    other = DiscriminatorRewardWrapper(gym.make(TOY, obs_mode="rgb+state"), seed=0)
     with pytest.raises(ValueError, match="keys"):
         other.load(path)
 
