@@ -4,7 +4,9 @@ Written once here, used by both backends:
 
 - :func:`ensure_mujoco_gl` picks ``MUJOCO_GL`` when the user has not (``egl``, else
   ``osmesa``, else a clear error). It must run before ``mujoco`` is first imported, so the
-  adapters call it from ``_sim_build`` just before importing their simulator.
+  adapters call it (through :func:`prepare_rendering`, only when the env will render) from
+  the ``_sim_prepare`` hook, which :class:`~stagegym.core.StageEnv` runs before it imports
+  the simulator.
 - :class:`CameraRenderer` owns one OpenGL context and one MuJoCo render context per env.
   It makes its context current before every frame (several envs in one process each render
   their own scene), applies the fast settings (no MSAA, no shadow map, no planar

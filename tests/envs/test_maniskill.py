@@ -1,7 +1,7 @@
 """ManiSkill3 backend: contract, determinism, images, stages, state, vectorisation.
 
 Budget (2 cores): one rgb env per task id (SAPIEN's renderer costs ~7 s per build), everything
-else on headless state envs (``obs_mode="state"``, ``cameras=()``: no renderer, ~1 s).
+else on headless state envs (``obs_mode="state"``: no camera, no renderer, ~1 s).
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ _STATE_ENVS: dict[str, gym.Env] = {}
 def state_env():
     def get(task_id: str) -> gym.Env:
         if task_id not in _STATE_ENVS:
-            _STATE_ENVS[task_id] = gym.make(task_id, obs_mode="state", cameras=())
+            _STATE_ENVS[task_id] = gym.make(task_id, obs_mode="state")
         return _STATE_ENVS[task_id]
 
     yield get
@@ -131,6 +131,7 @@ def test_state_env_is_headless(task_id: str, state_env) -> None:
     env = state_env(task_id)
     ms = env.unwrapped.maniskill_env
     assert not ms.scene.can_render() and ms.backend.render_device is None  # no renderer at all
+    assert ms.scene.sensors == {} and env.unwrapped.cameras == ()  # no camera sensor either
     obs, _ = env.reset(seed=0)
     expected = {"proprio", "state"} | ({"goal"} if env.unwrapped.has_goal else set())
     assert set(obs) == expected

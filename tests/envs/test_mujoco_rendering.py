@@ -180,9 +180,10 @@ def test_two_tasks_in_one_process_each_render_their_own_scene():
 
 @pytest.mark.metaworld
 @pytest.mark.robosuite
-def test_state_only_envs_never_render():
-    for task_id in (_MW, _RS):
-        env = gym.make(task_id, obs_mode="state", cameras=())
+def test_state_only_envs_never_render(monkeypatch):
+    monkeypatch.setattr(_mujoco, "ensure_mujoco_gl", lambda: pytest.fail("chose MUJOCO_GL"))
+    for task_id, kwargs in ((_MW, {}), (_RS, {"cameras": ()})):
+        env = gym.make(task_id, obs_mode="state", **kwargs)
         try:
             env.reset(seed=0)
             assert env.unwrapped._renderer is None

@@ -17,7 +17,7 @@ _IDS = [spec.id for spec in TASKS.values() if spec.backend == "robosuite"]
 
 @pytest.fixture(scope="module")
 def envs():
-    made = {i: gym.make(i, obs_mode="state", cameras=()) for i in _IDS}
+    made = {i: gym.make(i, obs_mode="state") for i in _IDS}
     yield made
     for env in made.values():
         env.close()
