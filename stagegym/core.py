@@ -56,6 +56,7 @@ __all__ = [
     "resolve_obs_mode",
     "stage_reward",
     "upgrade_obs_mode",
+    "with_task_cameras",
 ]
 
 REWARD_MODES = ("stages", "success", "dense")
@@ -132,6 +133,21 @@ def upgrade_obs_mode(kwargs: Mapping[str, Any], *, has_images: bool) -> dict[str
     if upgraded.get("obs_mode") == "state" and has_images:
         upgraded["obs_mode"] = "rgb+state"
     return upgraded
+
+
+def with_task_cameras(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``gym.make`` kwargs observing the task's default cameras: ``cameras`` dropped and
+    ``obs_mode="state"`` turned into ``"rgb+state"`` (the ``state`` key kept beside the
+    images), e.g. a state-only expert's kwargs for a video.
+
+    Example:
+        >>> with_task_cameras({"obs_mode": "state", "cameras": (), "image_size": 64})
+        {'obs_mode': 'rgb+state', 'image_size': 64}
+    """
+    observed = {key: value for key, value in kwargs.items() if key != "cameras"}
+    if observed.get("obs_mode") == "state":
+        observed["obs_mode"] = "rgb+state"
+    return observed
 
 
 def _caller_stacklevel() -> int:

@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from stagegym.core import with_task_cameras
 from stagegym.episodes import run_episode
 from stagegym.specs import get_spec
 from stagegym.video import compose_frame, write_mp4
@@ -46,8 +47,7 @@ def rollout(
         from stagegym.experts import get_expert
 
         expert = get_expert(spec.id)
-        kwargs = {**expert.env_kwargs, **kwargs}
-        kwargs.pop("cameras", None)  # the video needs the cameras
+        kwargs = with_task_cameras({**expert.env_kwargs, **kwargs})  # the video needs them
     elif policy != "random":
         raise ValueError(f"policy must be 'expert' or 'random', got {policy!r}")
     env = gym.make(spec.id, **kwargs)

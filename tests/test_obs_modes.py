@@ -197,3 +197,34 @@ def test_replay_kwargs_in_each_mode(recorded, overrides, expected) -> None:
 )
 def test_reward_plot_env_in_each_mode(expert_kwargs, mode, expected) -> None:
     assert plot_env_kwargs(expert_kwargs, mode) == expected
+
+
+def test_a_state_only_expert_still_films_the_cameras(tmp_path, monkeypatch) -> None:
+    import imageio.v2 as imageio
+
+    from stagegym.experts.toy import ToyExpert
+    from stagegym.rollout import rollout
+
+    monkeypatch.setattr(ToyExpert, "env_kwargs", {"obs_mode": "state", "cameras": ()})
+    out = tmp_path / "toy.mp4"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StageGymDeprecationWarning)
+        (summary,) = rollout("ToyPickPlace", out=out, progress=False)
+    assert summary["success"]
+    reader = imageio.get_reader(out)
+    assert sum(1 for _ in reader) == 101  # one frame per observation, cameras drawn
+    reader.close()
+
+
+def test_demos_generated_with_images_from_a_state_only_expert(tmp_path, monkeypatch) -> None:
+    from stagegym.demos.generate import generate
+    from stagegym.experts.toy import ToyExpert
+
+    monkeypatch.setattr(ToyExpert, "env_kwargs", {"obs_mode": "state", "cameras": ()})
+    out = tmp_path / "toy.hdf5"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StageGymDeprecationWarning)
+        generate("ToyPickPlace", 1, out=out, images=True, progress=False)
+    ds = DemoDataset(out)
+    assert ds.env_kwargs == {"obs_mode": "rgb+state"}
+    assert set(ds[0].observations) == KEYS["rgb+state"]

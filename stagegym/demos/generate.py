@@ -20,6 +20,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from stagegym.core import with_task_cameras
 from stagegym.demos.format import FORMAT_VERSION
 from stagegym.demos.recorder import RecordDemos
 from stagegym.episodes import EpisodeResult, run_episode
@@ -75,12 +76,9 @@ def _expert_env(task: str, images: bool) -> tuple[Any, dict[str, Any]]:
     from stagegym.experts import get_expert
 
     expert = get_expert(task)
-    kwargs = dict(expert.env_kwargs)
     if images:
-        kwargs.pop("cameras", None)
-    else:
-        kwargs.update(COMPACT_KWARGS)
-    return expert, kwargs
+        return expert, with_task_cameras(expert.env_kwargs)
+    return expert, {**expert.env_kwargs, **COMPACT_KWARGS}
 
 
 def _demo_success(episode: EpisodeResult, num_stages: int) -> bool:

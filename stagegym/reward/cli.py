@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from stagegym.core import STATE_OBS_MODES
+from stagegym.core import with_task_cameras
 from stagegym.episodes import run_episode
 from stagegym.reward.plot import plot_learned_reward
 from stagegym.specs import get_spec
@@ -194,13 +194,10 @@ def plot_env_kwargs(
         >>> plot_env_kwargs({"obs_mode": "state", "cameras": ()}, "rgb", 64)
         {'obs_mode': 'rgb+state', 'image_size': 64}
     """
-    kwargs = dict(expert_kwargs)
     if obs_mode == "state":
-        kwargs.update(obs_mode="state", cameras=())
+        kwargs = {**expert_kwargs, "obs_mode": "state", "cameras": ()}
     elif obs_mode == "rgb":
-        kwargs.pop("cameras", None)
-        needs_state = expert_kwargs.get("obs_mode") in STATE_OBS_MODES
-        kwargs["obs_mode"] = "rgb+state" if needs_state else "rgb"
+        kwargs = with_task_cameras({"obs_mode": "rgb", **expert_kwargs})
     else:
         raise ValueError(f"obs_mode must be 'state' or 'rgb', got {obs_mode!r}")
     if image_size is not None:
