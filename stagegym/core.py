@@ -9,8 +9,8 @@ reward from the stage flags (each OR-ed with success), implements the reward mod
 Observation modes (``obs_mode``, named as in ManiSkill):
 
 - ``"rgb"`` (the default): ``rgb_<camera>`` images of ``cameras`` and ``proprio``;
-- ``"state"``: ``proprio`` and the privileged ``state`` vector; no camera is built or
-  rendered (``render()`` still draws its front view when ``render_mode`` asks for it);
+- ``"state"``: ``proprio`` and the privileged ``state`` vector; nothing is rendered (no
+  camera is built unless ``render_mode`` asks :meth:`StageEnv.render` for a front view);
 - ``"rgb+state"``: the images, ``proprio`` and ``state``.
 
 Tasks whose goal is not visible add ``goal`` in every mode. ``"state"`` observes no camera,
