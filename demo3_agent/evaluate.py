@@ -104,8 +104,8 @@ def evaluate_run(
     episodes = cfg.eval_episodes if episodes is None else int(episodes)
     seed = training.eval_seed(cfg) if seed is None else int(seed)
     # a state run's env has no cameras: the video renders them beside the agent's keys
-    cameras = {"cameras": spec.cameras} if video is not None and cfg.obs == "state" else {}
-    env = training.make_env(cfg, **cameras)
+    cameras = {"obs_mode": "rgb+state", "cameras": spec.cameras}
+    env = training.make_env(cfg, **(cameras if video is not None and cfg.obs == "state" else {}))
     try:
         result = evaluate(agent, env, episodes, seed, plan=policy == "planner",
                           video_path=None if video is None else Path(video))  # fmt: skip

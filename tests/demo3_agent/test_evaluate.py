@@ -44,6 +44,7 @@ def test_eval_defaults_to_the_runs_own_evaluation(run_dir):
     assert again["successes"] == result["successes"] and again["return"] == result["return"]
 
 
+@pytest.mark.filterwarnings("error::DeprecationWarning")  # cameras through obs_mode='rgb+state'
 def test_eval_writes_a_video_of_a_state_run(run_dir, tmp_path, capsys):
     video = tmp_path / "out" / "eval.mp4"
     assert main([str(run_dir), "--episodes", "1", "--policy", "prior", "--video", str(video)]) == 0
