@@ -84,7 +84,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     write_report(args.sweep_dir, plots=not args.no_plots, n_resamples=args.resamples,
                  width=args.width)  # fmt: skip
-    print(f"wrote summary.csv, summary.md and success_<Task>.png in {args.sweep_dir}")
+    plots = "" if args.no_plots else " and success_<Task>.png"
+    print(f"wrote summary.csv, summary.md{plots} in {args.sweep_dir}")
     return 0
 
 

@@ -128,5 +128,6 @@ def get_method(name: str) -> Method:
 
 
 def run_name(task_name: str, method: str, seed: int) -> str:
-    """``<TaskName>-<method with + as _>-s<seed>``: the run's folder under ``<sweep>/runs``."""
-    return f"{task_name}-{method.replace('+', '_')}-s{seed}"
+    """``<TaskName>-<method with + and @ as _>-s<seed>``: the run's folder under
+    ``<sweep>/runs``."""
+    return f"{task_name}-{method.replace('+', '_').replace('@', '_')}-s{seed}"

@@ -12,7 +12,8 @@ changed ``eval_every``): the curve is drawn only at the steps every seed with at
 evaluation shares, and the ``final`` row is the last of them, so each point averages the
 same seeds.
 
-Writes ``summary.csv`` (every step), ``summary.md`` (the final rows) and
+Writes ``summary.csv`` (every step), ``summary.md`` (the final rows, then every seed's
+curve with its BC policy's success) and
 ``success_<Task>.png`` (success vs interactions, one line per method, shaded CI) into the
 sweep folder.
 
@@ -51,7 +52,15 @@ from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
 from stagegym.harness.stats import success_ci
 from stagegym.specs import TASKS, UnknownTaskError, get_spec
 
-__all__ = ["Summary", "SummaryRow", "collect_results", "print_table", "summarize", "write_report"]
+__all__ = [
+    "Summary",
+    "SummaryRow",
+    "above_bc_from",
+    "collect_results",
+    "print_table",
+    "summarize",
+    "write_report",
+]
 
 
 @dataclass
@@ -86,6 +95,12 @@ class SummaryRow:
     """Mean over seeds of the mean episode return."""
     hours_per_100k: float
     """Mean over seeds of wall-clock hours per 100k interactions."""
+    prior_mean: float = math.nan
+    """Mean over seeds of the policy prior's success rate at this step (the model-based
+    methods evaluate their prior beside the planner: ``pi_success_rate``; nan otherwise)."""
+    bc_mean: float = math.nan
+    """Mean over seeds of the phase-1 BC policy's success rate (``bc_eval`` of a method that
+    pretrains by BC, the same at every step; nan otherwise)."""
 
 
 @dataclass
@@ -96,6 +111,8 @@ class Summary:
     """One row per (method, task, shared step); rows without a step have ``step=None``."""
     notes: list[str] = field(default_factory=list)
     """Duplicates, unreadable files, seeds without a shared step."""
+    runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = field(default_factory=dict)
+    """``{(method, task name): {seed: results}}``: the per-seed curves behind the rows."""
 
     @property
     def final_rows(self) -> list[SummaryRow]:
@@ -160,10 +177,16 @@ def _mean(values: Iterable[Any]) -> float:
     return float(np.mean(finite)) if finite else float("nan")
 
 
+def _bc_success(results: dict[str, Any]) -> float | None:
+    bc = results.get("bc_eval")
+    return bc.get("success_rate") if isinstance(bc, dict) else None
+
+
 def _order(key: tuple[str, str]) -> tuple[int, str, int, str]:
     method, task = key
     methods, tasks = list(METHODS), [s.name for s in TASKS.values()]
-    return (methods.index(method) if method in methods else len(methods), method,
+    base = method.partition("@")[0]  # a variant sorts after its base method
+    return (methods.index(base) if base in methods else len(methods), method,
             tasks.index(task) if task in tasks else len(tasks), task)  # fmt: skip
 
 
@@ -172,20 +195,21 @@ def summarize(sweep_dir: str | Path, *, n_resamples: int = 10_000, seed: int = 0
     sweep_dir = Path(sweep_dir)
     groups, notes = collect_results(sweep_dir)
     planned = _planned(sweep_dir)
-    summary = Summary(notes=notes)
+    summary = Summary(notes=notes, runs=groups)
     for key in sorted(set(groups) | set(planned), key=_order):
         method, task = key
         by_seed = groups.get(key, {})
         complete = sum(bool(r["complete"]) for r in by_seed.values())
         total = max(planned.get(key, 0), len(by_seed))
         hours = _mean(r.get("hours_per_100k") for r in by_seed.values())
+        bc = _mean(_bc_success(r) for r in by_seed.values())
         curves = {s: {int(p["step"]): p for p in r["curve"]} for s, r in by_seed.items()}
         curves = {s: c for s, c in curves.items() if c}
         shared = sorted(set.intersection(*(set(c) for c in curves.values()))) if curves else []
         if curves and not shared:
             notes.append(f"{method} on {task}: seeds {sorted(curves)} share no evaluation step")
         common = {"method": method, "task": task, "seeds_complete": complete,
-                  "seeds_total": total, "hours_per_100k": hours}  # fmt: skip
+                  "seeds_total": total, "hours_per_100k": hours, "bc_mean": bc}  # fmt: skip
         if not shared:
             summary.rows.append(SummaryRow(step=None, final=True, seeds=0, success_mean=math.nan,
                                            ci_low=math.nan, ci_high=math.nan, ci_method="none",
@@ -211,6 +235,7 @@ def summarize(sweep_dir: str | Path, *, n_resamples: int = 10_000, seed: int = 0
                     ci_method=how,
                     max_stage_mean=_mean(p["max_stage"] for p in points),
                     return_mean=_mean(p["return"] for p in points),
+                    prior_mean=_mean(p.get("pi_success_rate") for p in points),
                     **common,
                 )
             )
@@ -237,14 +262,73 @@ def _csv(summary: Summary) -> str:
 
 
 _COLUMNS = ("method", "task", "seeds done", "step", "success", "95 % CI", "CI", "max stage",
-            "h / 100k")  # fmt: skip
+            "prior", "BC", "h / 100k")  # fmt: skip
 
 
 def _cells(row: SummaryRow) -> list[str]:
     interval = "-" if math.isnan(row.ci_low) else f"[{row.ci_low:.2f}, {row.ci_high:.2f}]"
     return [row.method, row.task, f"{row.seeds_complete}/{row.seeds_total}", _fmt(row.step),
             _fmt(row.success_mean, 2), interval, row.ci_method, _fmt(row.max_stage_mean, 2),
+            _fmt(row.prior_mean, 2).replace("nan", "-"), _fmt(row.bc_mean, 2).replace("nan", "-"),
             _fmt(row.hours_per_100k, 2)]  # fmt: skip
+
+
+def above_bc_from(curve: list[dict[str, Any]], bc_success: float) -> int | None:
+    """The first evaluation step from which every later evaluation's success is at least
+    ``bc_success`` (None: the last one is below it).
+
+    Example:
+        >>> curve = [{"step": s, "success_rate": r} for s, r in [(1, .5), (2, .2), (3, .4)]]
+        >>> above_bc_from(curve, 0.4), above_bc_from(curve, 0.5)
+        (3, None)
+    """
+    first = None
+    for point in sorted(curve, key=lambda p: int(p["step"])):
+        if float(point["success_rate"]) >= bc_success:
+            first = int(point["step"]) if first is None else first
+        else:
+            first = None
+    return first
+
+
+def _seed_tables(summary: Summary) -> list[str]:
+    """Markdown: per task, every seed's curve (planner success, the prior's in brackets),
+    its BC policy's success and the step from which the planner stays at or above it."""
+    lines: list[str] = []
+    for task in dict.fromkeys(task for _, task in summary.runs):
+        keys = sorted((k for k in summary.runs if k[1] == task), key=_order)
+        steps = sorted({int(p["step"]) for k in keys for r in summary.runs[k].values()
+                        for p in r["curve"]})  # fmt: skip
+        if not steps:
+            continue
+        head = ["run", *(f"{s / 1000:g}k" if s >= 1000 else str(s) for s in steps), "BC",
+                ">= BC from"]  # fmt: skip
+        lines += ["", f"### {task}: every seed", "",
+                  "Success rate at each evaluation; in brackets the policy prior's, for the "
+                  "methods that plan. BC: the phase-1 BC policy's success; >= BC from: the "
+                  "step from which every evaluation is at or above it.", "",
+                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
+        for method, _ in keys:
+            for seed, results in sorted(summary.runs[(method, task)].items()):
+                by_step = {int(p["step"]): p for p in results["curve"]}
+                cells = [f"{method} s{seed}"]
+                for step in steps:
+                    point = by_step.get(step)
+                    if point is None:
+                        cells.append("")
+                        continue
+                    cell = f"{float(point['success_rate']):.1f}"
+                    if point.get("pi_success_rate") is not None:
+                        cell += f" ({float(point['pi_success_rate']):.1f})"
+                    cells.append(cell)
+                bc = _bc_success(results)
+                since = None if bc is None else above_bc_from(results["curve"], float(bc))
+                if bc is None:
+                    cells += ["-", "-"]
+                else:
+                    cells += [f"{float(bc):.1f}", "never" if since is None else str(since)]
+                lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def _markdown(summary: Summary, sweep_dir: Path) -> str:
@@ -254,13 +338,15 @@ def _markdown(summary: Summary, sweep_dir: Path) -> str:
         "Success rate at the last evaluation step all seeds of a (method, task) share: mean "
         "over seeds with a 95 % confidence interval (percentile bootstrap over seeds, 10,000 "
         "resamples, with >= 2 seeds; Wilson interval over the evaluation episodes with one "
-        "seed). Max stage: mean highest stage reached; h / 100k: wall-clock hours per 100k "
-        "interactions (mean over seeds). Every step is in summary.csv.",
+        "seed). Max stage: mean highest stage reached; prior: the policy prior's success "
+        "(methods that plan); BC: the phase-1 BC policy's; h / 100k: wall-clock hours per "
+        "100k interactions (mean over seeds). Every step is in summary.csv.",
         "",
         "| " + " | ".join(_COLUMNS) + " |",
         "|" + "---|" * len(_COLUMNS),
     ]
     lines += ["| " + " | ".join(_cells(row)) + " |" for row in summary.final_rows]
+    lines += _seed_tables(summary)
     if summary.notes:
         lines += ["", "Notes:", "", *[f"- {note}" for note in summary.notes]]
     return "\n".join(lines) + "\n"

@@ -13,6 +13,11 @@ A spec file holds the fields of :class:`SweepSpec`; anything left out takes its 
       demo3: --model-size 5M --obs rgb
     jobs: 4
 
+A method may carry a variant label, ``demo3@anneal5k``: the method ``demo3`` with the flags
+of ``extra_args["demo3"]`` followed by those of ``extra_args["demo3@anneal5k"]`` (the later
+flag wins), in runs of its own (``<Task>-demo3_anneal5k-s<seed>``) and report rows of its
+own, so an ablation runs beside its base method in one sweep and one report.
+
 ``steps: paper`` is the DEMO3 paper's budget per backend (:data:`PAPER_BUDGETS`): 500k
 interactions on ManiSkill (100k on the humanoid tasks), 500k on Meta-World, 100k on
 robosuite, and a small budget on the built-in toy task.
@@ -47,6 +52,7 @@ __all__ = [
     "PlannedRun",
     "SpecError",
     "SweepSpec",
+    "base_method",
     "paper_budget",
     "parse_seeds",
     "resolve_tasks",
@@ -61,6 +67,8 @@ PAPER_BUDGETS: dict[str, int] = {
     "builtin": 10_000,  # the toy task is not in the paper: enough to see it learn
 }
 HUMANOID_BUDGET = 100_000
+#: characters a method variant's label may use (it becomes part of a folder name)
+_VARIANT_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
 #: evaluations per run when ``eval_every`` is left to the harness
 EVALS_PER_RUN = 20
 
@@ -75,6 +83,26 @@ def paper_budget(spec: TaskSpec) -> int:
     if "humanoid" in spec.tags:
         return HUMANOID_BUDGET
     return PAPER_BUDGETS[spec.backend]
+
+
+def base_method(name: str) -> str:
+    """The registered method of a sweep's method entry: ``name`` without its ``@variant``
+    label (checked: a registered method and a label of letters, digits, ``_ . -``).
+
+    Example:
+        >>> base_method("demo3@anneal5k"), base_method("sac+demos")
+        ('demo3', 'sac+demos')
+    """
+    base, at, label = name.partition("@")
+    if at and (not label or not set(label) <= _VARIANT_CHARS):
+        raise SpecError(
+            f"method {name!r}: a variant label after '@' is letters, digits, '_', '.' or '-'"
+        )
+    try:
+        get_method(base)
+    except KeyError as exc:
+        raise SpecError(str(exc)) from None
+    return base
 
 
 def resolve_tasks(selectors: Sequence[str]) -> list[TaskSpec]:
@@ -134,7 +162,8 @@ class PlannedRun:
     """One (method, task, seed) of a sweep with its resolved budget and folder."""
 
     method: str
-    """Method name (a key of :data:`stagegym.harness.methods.METHODS`)."""
+    """Method name (a key of :data:`stagegym.harness.methods.METHODS`), with its
+    ``@variant`` label if it has one."""
     task: str
     """Full task id."""
     seed: int
@@ -160,7 +189,7 @@ class PlannedRun:
         return self.runs_dir / self.name
 
     def command(self, *, resume: bool) -> list[str]:
-        return get_method(self.method).command(
+        return get_method(base_method(self.method)).command(
             task=self.task,
             seed=self.seed,
             steps=self.budget,
@@ -192,7 +221,8 @@ class SweepSpec:
     """
 
     methods: list[str] = field(default_factory=lambda: ["demo3"])
-    """Method names (``stagegym harness methods`` lists them)."""
+    """Method names (``stagegym harness methods`` lists them), each optionally with a
+    ``@variant`` label (see the module docstring)."""
     tasks: list[str] = field(default_factory=lambda: ["all"])
     """Task names or ids, ``all`` (the paper's 16), a backend name or a tag."""
     seeds: list[int] = field(default_factory=lambda: [1, 2, 3])
@@ -205,7 +235,8 @@ class SweepSpec:
     eval_episodes: int = 10
     """Episodes per evaluation (the paper's success rates are over 10)."""
     extra_args: dict[str, tuple[str, ...]] = field(default_factory=dict)
-    """Method name -> extra flags for its command (a shell-quoted string or a list)."""
+    """Method name -> extra flags for its command (a shell-quoted string or a list); a
+    variant's (``demo3@anneal5k``) come after its base method's."""
     jobs: int = 1
     """Runs at once on the local backend (each sets ``OMP_NUM_THREADS=1`` unless set)."""
     sweep_dir: str = "runs/sweep"
@@ -220,9 +251,11 @@ class SweepSpec:
             raise SpecError("methods: empty")
         for method in self.methods:
             try:
-                get_method(method)
-            except KeyError as exc:
+                base_method(method)
+            except SpecError as exc:
                 raise SpecError(f"methods: {exc}") from None
+        if len(set(self.methods)) != len(self.methods):
+            raise SpecError(f"methods: {self.methods} repeats a method")
         if not self.tasks:
             raise SpecError("tasks: empty")
         resolve_tasks(self.tasks)  # fails early on an unknown task
@@ -247,8 +280,8 @@ class SweepSpec:
         extra = {}
         for method, value in self.extra_args.items():
             try:
-                get_method(method)
-            except KeyError as exc:
+                base_method(method)
+            except SpecError as exc:
                 raise SpecError(f"extra_args: {exc}") from None
             extra[method] = _split_args(method, value)
         self.extra_args = extra
@@ -262,6 +295,10 @@ class SweepSpec:
         runs_dir = Path(self.sweep_dir) / "runs"
         runs = []
         for method in self.methods:
+            base = base_method(method)
+            extra = self.extra_args.get(base, ())
+            if method != base:
+                extra += self.extra_args.get(method, ())
             for task in resolve_tasks(self.tasks):
                 budget = self.budget(task)
                 eval_every = self.eval_every or task.horizon * max(
@@ -276,7 +313,7 @@ class SweepSpec:
                             budget=budget,
                             eval_every=int(eval_every),
                             eval_episodes=int(self.eval_episodes),
-                            extra=self.extra_args.get(method, ()),
+                            extra=extra,
                             runs_dir=runs_dir,
                         )
                     )

@@ -87,6 +87,31 @@ def test_report_files(sweep, capsys) -> None:
     assert not list(sweep.glob("*.tmp")) and not list(sweep.glob("*.partial"))
 
 
+def test_prior_bc_and_every_seed_in_the_report(tmp_path) -> None:
+    # a planning method: the prior's success beside the planner's, and its BC policy's
+    seeds = [([0.2, 0.6, 0.8], [0.1, 0.3, 0.5], 0.4), ([0.6, 0.2, 0.8], [0.2, 0.2, 0.4], 0.5)]
+    for seed, (rates, prior, bc) in enumerate(seeds, 1):
+        curve = [{**_point(1000 * (i + 1), [1] * round(10 * r) + [0] * round(10 - 10 * r)),
+                  "pi_success_rate": p}
+                 for i, (r, p) in enumerate(zip(rates, prior, strict=True))]  # fmt: skip
+        _run(tmp_path, f"ToyPickPlace-demo3_x-s{seed}", "demo3", seed, curve, budget=3000,
+             harness_method="demo3@x")  # fmt: skip
+        results = json.loads(
+            (tmp_path / f"runs/ToyPickPlace-demo3_x-s{seed}/results.json").read_text()
+        )
+        write_results(tmp_path / f"runs/ToyPickPlace-demo3_x-s{seed}",
+                      {**results, "bc_eval": {"success_rate": bc}})  # fmt: skip
+    summary = write_report(tmp_path, show=False, plots=False)
+    final = summary.final_rows[0]
+    assert final.method == "demo3@x" and final.step == 3000
+    assert final.prior_mean == pytest.approx(0.45) and final.bc_mean == pytest.approx(0.45)
+    md = (tmp_path / "summary.md").read_text()
+    assert "| demo3@x | ToyPickPlace | 2/2 | 3000 | 0.80 |" in md
+    # seed 1 is at or above its BC (0.4) from 2k on, seed 2 (BC 0.5) only from 3k
+    assert "| demo3@x s1 | 0.2 (0.1) | 0.6 (0.3) | 0.8 (0.5) | 0.4 | 2000 |" in md
+    assert "| demo3@x s2 | 0.6 (0.2) | 0.2 (0.2) | 0.8 (0.4) | 0.5 | 3000 |" in md
+
+
 def test_planned_runs_without_results_and_bad_files(tmp_path) -> None:
     (tmp_path / "sweep.json").write_text(json.dumps(
         {"methods": ["ppo"], "tasks": ["ToyPickPlace"], "seeds": "1-2"}))  # fmt: skip

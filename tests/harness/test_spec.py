@@ -214,3 +214,23 @@ def test_committed_sweep_specs_build_valid_configs(path: Path) -> None:
         else:
             cfg, _ = parse_config(sb3_parser(), BaselineConfig, argv)
             assert cfg.method == name
+
+
+def test_method_variants_run_beside_their_base_method(tmp_path, capsys) -> None:
+    extra = {"demo3": "--obs state", "demo3@anneal5k": "--anneal-steps 5000"}
+    spec = SweepSpec(methods=["demo3", "demo3@anneal5k"], tasks=["ToyPickPlace"], seeds=[1],
+                     steps=400, sweep_dir=str(tmp_path), extra_args=extra)  # fmt: skip
+    base, variant = spec.plan()
+    assert (base.name, variant.name) == ("ToyPickPlace-demo3-s1", "ToyPickPlace-demo3_anneal5k-s1")
+    assert base.extra == ("--obs", "state")
+    assert variant.extra == ("--obs", "state", "--anneal-steps", "5000")  # the variant's last
+    command = variant.command(resume=False)
+    assert command[2] == "demo3_agent.train" and "ToyPickPlace-demo3_anneal5k-s1" in command
+    for bad, match in [("demo3@", "variant label"), ("demo3@a/b", "variant label"),
+                       ("demo4@x", "unknown method 'demo4'")]:  # fmt: skip
+        with pytest.raises(SpecError, match=match):
+            SweepSpec(methods=[bad])
+    with pytest.raises(SpecError, match="repeats a method"):
+        SweepSpec(methods=["sac", "sac"])
+    with pytest.raises(SpecError, match=r"extra_args.*unknown method"):
+        SweepSpec(methods=["sac"], extra_args={"sacc@x": "--obs state"})
