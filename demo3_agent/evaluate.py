@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import torch
 
 import stagegym
@@ -43,31 +44,44 @@ __all__ = ["POLICIES", "build_parser", "evaluate_run", "load_run", "main"]
 POLICIES = ("planner", "prior")
 
 
+def _locate(path: str | Path) -> tuple[Path, Path]:
+    """The run folder and the checkpoint file of a run folder or checkpoint ``path``."""
+    path = Path(path)
+    if path.is_dir():
+        return path, path / "checkpoint.pt"
+    if path.is_file():
+        return path.parent, path
+    raise CheckpointError(f"{path}: no such run folder or checkpoint file")
+
+
+def _read_config(path: str | Path) -> Demo3Config:
+    config_file = _locate(path)[0] / "config.json"
+    with reading(config_file, "run config (config.json, written by demo3_agent.train)"):
+        return Demo3Config.from_dict(read_json(config_file))
+
+
 def load_run(
-    path: str | Path, *, device: str | None = None
+    path: str | Path, *, device: str | None = None, env: gym.Env | None = None
 ) -> tuple[Demo3Config, Demo3Agent, dict[str, Any], Path]:
     """The config, the agent (on ``device``; ``None``: the run's) and the loop state of the
     DEMO3 run folder or checkpoint file ``path``, and the checkpoint file read. Any problem
-    is a :class:`~stagegym.checkpoints.CheckpointError` naming the file."""
-    path = Path(path)
-    if path.is_dir():
-        run_dir, checkpoint = path, path / "checkpoint.pt"
-    elif path.is_file():
-        run_dir, checkpoint = path.parent, path
-    else:
-        raise CheckpointError(f"{path}: no such run folder or checkpoint file")
-    config_file = run_dir / "config.json"
-    with reading(config_file, "run config (config.json, written by demo3_agent.train)"):
-        cfg = Demo3Config.from_dict(read_json(config_file))
+    is a :class:`~stagegym.checkpoints.CheckpointError` naming the file.
+
+    ``env``: an env of the run's task to read the observation shapes from (the agent keeps
+    the keys of the run's ``obs`` mode, so an env with extra cameras will do); ``None``: one
+    is made from the config and closed."""
+    checkpoint = _locate(path)[1]
+    cfg = _read_config(path)
     if device is not None:
         cfg.device = device
-    env = training.make_env(cfg)
+    shapes_env = training.make_env(cfg) if env is None else env
     try:
         spec = stagegym.get_spec(cfg.task)
-        agent = Demo3Agent(cfg, agent_obs_shapes(env, cfg), env.action_space.shape[0],
-                           spec.num_stages)  # fmt: skip
+        agent = Demo3Agent(cfg, agent_obs_shapes(shapes_env, cfg),
+                           shapes_env.action_space.shape[0], spec.num_stages)  # fmt: skip
     finally:
-        env.close()
+        if env is None:
+            shapes_env.close()
     if not checkpoint.exists() and previous_path(checkpoint).exists():
         raise CheckpointError(
             f"{checkpoint}: checkpoint missing; pass {previous_path(checkpoint)} to evaluate "
@@ -97,16 +111,18 @@ def evaluate_run(
     ``checkpoint`` and ``video`` (the path written, or ``None``)."""
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
-    cfg, agent, state, checkpoint = load_run(path, device=device)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+    cfg = _read_config(path)
     spec = stagegym.get_spec(cfg.task)
-    episodes = cfg.eval_episodes if episodes is None else int(episodes)
-    seed = training.eval_seed(cfg) if seed is None else int(seed)
-    # a state run's env has no cameras: the video renders them beside the agent's keys
+    # one env for the agent's shapes and the episodes; a state run's has no cameras, so
+    # for a video it renders them beside the agent's keys
     cameras = {"obs_mode": "rgb+state", "cameras": spec.cameras}
     env = training.make_env(cfg, **(cameras if video is not None and cfg.obs == "state" else {}))
     try:
+        cfg, agent, state, checkpoint = load_run(path, device=device, env=env)
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        episodes = cfg.eval_episodes if episodes is None else int(episodes)
+        seed = training.eval_seed(cfg) if seed is None else int(seed)
         result = evaluate(agent, env, episodes, seed, plan=policy == "planner",
                           video_path=None if video is None else Path(video))  # fmt: skip
     finally:
