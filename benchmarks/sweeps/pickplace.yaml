@@ -4,6 +4,8 @@
 # interactions per DEMO3 run on one core (toy figures; the simulators add their step cost),
 # the 24 runs need about 16 core-hours; a rerun resumes whatever has been done.
 # Run: stagegym harness run --spec benchmarks/sweeps/pickplace.yaml --report
+# (seed by seed for early readable reports: --tasks MetaWorldPickPlace --seeds 1, then 2-3;
+# checkpoints every 1,000 interactions, so a run ended with its session loses little)
 methods: [demo3, tdmpc2, modem, sac+demos]
 tasks: [MetaWorldPickPlace, PickPlace]
 seeds: 1-3
@@ -17,12 +19,15 @@ extra_args:
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
     --bc-steps 4000 --bc-eval-every 1000 --save-video false --device cpu --threads 1
+    --checkpoint-every 1000
   modem: >-
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
     --bc-steps 4000 --bc-eval-every 1000 --save-video false --device cpu --threads 1
+    --checkpoint-every 1000
   tdmpc2: >-
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
     --save-video false --device cpu --threads 1
+    --checkpoint-every 1000
   sac+demos: --obs state --learning-starts 500
