@@ -27,17 +27,32 @@ import numpy as np
 
 from stagegym.atomic import atomic_open
 from stagegym.checkpoints import reading
-from stagegym.reward import max_stage_labels
+from stagegym.reward import max_stage_labels, steps_to_next_stage
 from stagegym.sampling import draw_from_pools, sample_slices
 
 __all__ = ["EpisodeBuffer", "sample_stage_states"]
 
 
 class EpisodeBuffer:
-    """Whole episodes in memory, FIFO beyond ``capacity`` transitions."""
+    """Whole episodes in memory, FIFO beyond ``capacity`` transitions.
 
-    def __init__(self, capacity: int, seed: int | None = None, keys: Sequence[str] | None = None):
+    ``disc_window``: for the class-balanced discriminator examples
+    (:func:`sample_stage_states`), a state is a positive of its stage only within this many
+    steps before its episode passes the stage, and a negative otherwise (0: every state of an
+    episode that later passes the stage is a positive, the paper's labels).
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        seed: int | None = None,
+        keys: Sequence[str] | None = None,
+        disc_window: int = 0,
+    ):
+        if int(disc_window) < 0:
+            raise ValueError(f"disc_window must be >= 0, got {disc_window}")
         self.capacity = int(capacity)
+        self.disc_window = int(disc_window)
         self.keys = None if keys is None else list(keys)
         self._episodes: list[dict[str, Any]] = []
         self._steps = 0
@@ -68,6 +83,8 @@ class EpisodeBuffer:
             )
         label = max_stage_labels(reward).astype(np.float32)
         stage, positive = reward.astype(np.int64), label > reward
+        if self.disc_window:
+            positive &= steps_to_next_stage(reward) <= self.disc_window
         stage_steps = {
             (int(k), bool(p)): np.flatnonzero((stage == k) & (positive == p))
             for k, p in set(zip(stage.tolist(), positive.tolist(), strict=True))
@@ -155,7 +172,8 @@ def sample_stage_states(
     """Class-balanced discriminator examples pooled over ``buffers`` (demos and replay).
 
     For each stage ``k < num_stages``: ``per_class`` states reached at stage ``k`` in
-    episodes that later passed it (positives) and ``per_class`` in episodes that did not
+    episodes that later passed it (positives; with a buffer's ``disc_window``, only the
+    states that many steps or fewer before it passed) and ``per_class`` of the others
     (negatives), drawn with replacement; a class with no example is left out. Returns the
     obs keys ``(B, ...)``, ``stage`` ``(B,)`` and ``label`` (``True`` for positives).
 

@@ -295,6 +295,16 @@ class Demo3Config:
     """Train the discriminators on class-balanced batches (up to ``batch_size / 2``
     positives and as many negatives per stage, drawn from demos and replay, as the public
     code does) instead of the world-model batch; ``None``: from ``schedule``."""
+    disc_window: int = 0
+    """With ``disc_balanced``: a state is a positive of its stage's discriminator only within
+    this many steps before its episode passes the stage; the episode's earlier states of that
+    stage become negatives (0: every state of an episode that passes the stage is a positive,
+    the paper's maximum-stage labels).
+    Why: measured on ToyPickPlace (state, seed 3 at 10k, the last 40 episodes), the paper's
+    labels make the stage-0 discriminator tell passing from failing episodes at every distance
+    from the block (mean tanh(delta_0) +0.73 against -0.99 at 0.3-0.5 from it, +0.01 right
+    beside it in passing episodes): it recognises the episode's block and goal, which do not
+    change before the grasp, rather than progress towards the next stage."""
     disc_encoder_grad: bool | None = None
     """Let the discriminators' loss train the encoder, as the paper's total loss does
     (Section 3.3); the public code trains them on detached latents with their own
@@ -381,6 +391,8 @@ class Demo3Config:
             raise ValueError(f"bc_loss must be 'nll' or 'mse', got {self.bc_loss!r}")
         if self.seed_steps < 0:
             raise ValueError(f"seed_steps must be >= 0, got {self.seed_steps}")
+        if self.disc_window < 0:
+            raise ValueError(f"disc_window must be >= 0, got {self.disc_window}")
         if self.model_size not in MODEL_SIZES:
             raise ValueError(
                 f"model_size must be one of {list(MODEL_SIZES)}, got {self.model_size!r}"

@@ -251,8 +251,11 @@ class Trainer:
         """The demo buffer and the replay; the demos enter the replay too (once, sampled
         uniformly) without ``demo_oversampling``."""
         cfg = self.cfg
-        self.demo_buffer = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=self.keys)
-        self.replay = EpisodeBuffer(cfg.buffer_size, seed=cfg.seed + 2, keys=self.keys)
+        window = cfg.disc_window
+        self.demo_buffer = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=self.keys,
+                                         disc_window=window)  # fmt: skip
+        self.replay = EpisodeBuffer(cfg.buffer_size, seed=cfg.seed + 2, keys=self.keys,
+                                    disc_window=window)  # fmt: skip
         self.demo_episodes: list[dict[str, Any]] = []
         if cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward:
             self.demo_episodes = load_demos(cfg, self.keys, image_size)

@@ -40,7 +40,12 @@ if TYPE_CHECKING:
     from stagegym.reward.discriminators import StageDiscriminators, dense_reward
     from stagegym.reward.encoders import StageEncoder
     from stagegym.reward.learner import StageRewardLearner
-    from stagegym.reward.stages import MAX_BETA, check_beta, max_stage_labels
+    from stagegym.reward.stages import (
+        MAX_BETA,
+        check_beta,
+        max_stage_labels,
+        steps_to_next_stage,
+    )
 
 __all__ = [
     "MAX_BETA",
@@ -54,6 +59,7 @@ __all__ = [
     "demo_split",
     "dense_reward",
     "max_stage_labels",
+    "steps_to_next_stage",
 ]
 
 _HOMES = {
@@ -68,6 +74,7 @@ _HOMES = {
     "demo_split": "data",
     "dense_reward": "discriminators",
     "max_stage_labels": "stages",
+    "steps_to_next_stage": "stages",
 }
 
 

@@ -22,7 +22,7 @@ import numpy as np
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["MAX_BETA", "check_beta", "max_stage_labels"]
+__all__ = ["MAX_BETA", "check_beta", "max_stage_labels", "steps_to_next_stage"]
 
 #: the largest ``beta`` for which the stage bands ``[k - beta, k + beta]`` cannot overlap
 MAX_BETA = 1.0 / 3.0
@@ -77,3 +77,33 @@ def max_stage_labels(rewards: ArrayT) -> ArrayT:
     if arr.ndim == 0:
         raise ValueError("max_stage_labels needs at least one time axis, got a scalar")
     return np.flip(np.maximum.accumulate(np.flip(arr, -1), axis=-1), -1).copy()
+
+
+def steps_to_next_stage(rewards: np.ndarray) -> np.ndarray:
+    """For each step ``t`` of one trajectory's stage rewards ``(T,)``: ``t' - t`` for the first
+    later step ``t'`` whose reward is higher than ``r_t`` (the episode passes ``t``'s stage
+    ``t' - t`` steps on), or ``T`` (never within the trajectory).
+
+    With :func:`max_stage_labels` it tells the states just before a stage transition from
+    the earlier ones of the same trajectory, which are labelled alike (``s_t > r_t``).
+
+    Example:
+        >>> steps_to_next_stage(np.array([0, 0, 1, 0, 2, 2]))
+        array([2, 1, 2, 1, 6, 6])
+    """
+    reward = np.asarray(rewards).astype(np.int64)
+    if reward.ndim != 1:
+        raise ValueError(f"steps_to_next_stage takes one trajectory (T,), got {reward.shape}")
+    steps = len(reward)
+    out = np.full(steps, steps, np.int64)
+    if steps == 0:
+        return out
+    # scanning backwards, first_after[s]: the earliest later step with reward s
+    first_after = np.full(int(reward.max()) + 1, -1, np.int64)
+    for t in range(steps - 1, -1, -1):
+        later = first_after[reward[t] + 1 :]
+        later = later[later >= 0]
+        if len(later):
+            out[t] = int(later.min()) - t
+        first_after[reward[t]] = t
+    return out

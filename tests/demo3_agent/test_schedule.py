@@ -182,3 +182,23 @@ def test_bc_noise_and_pessimism_switches_are_off_in_the_paper_presets() -> None:
         assert not (cfg.mppi_prior_init or cfg.mppi_eval_mean)
     cfg = Demo3Config(task="x")
     assert cfg.bc_noise > 0 and cfg.mppi_pessimism and cfg.mppi_bc_anchor
+
+
+def test_disc_window_keeps_only_the_states_just_before_a_transition_positive() -> None:
+    from demo3_agent.buffer import sample_stage_states
+
+    # stage 0 for 8 steps, then 1 for 8, then success: states t = 0..7 are stage 0
+    episode = _demo_like_episode(np.random.default_rng(0))
+    paper, windowed = EpisodeBuffer(100, seed=0), EpisodeBuffer(100, seed=0, disc_window=3)
+    paper.add(episode)
+    windowed.add(episode)
+    assert paper._stage_examples()[(0, True)][:, 1].tolist() == list(range(8))
+    assert (0, False) not in paper._stage_examples()  # every stage-0 state passes later
+    # the last 3 stage-0 states are 3, 2, 1 steps before the grasp; the others are negatives
+    assert windowed._stage_examples()[(0, True)][:, 1].tolist() == [5, 6, 7]
+    assert windowed._stage_examples()[(0, False)][:, 1].tolist() == [0, 1, 2, 3, 4]
+    batch = sample_stage_states([windowed], 4, 2, np.random.default_rng(0))
+    assert sorted(set(batch["label"][batch["stage"] == 0].tolist())) == [False, True]
+    with pytest.raises(ValueError, match="disc_window"):
+        Demo3Config(task="x", disc_window=-1)
+    assert Demo3Config(task="x").disc_window == 0  # the paper's labels unless asked
