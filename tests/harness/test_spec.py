@@ -14,7 +14,13 @@ from stagegym.cli import main
 from stagegym.evaluation import write_results
 from stagegym.harness.methods import METHODS, Method, get_method, register_method
 from stagegym.harness.runner import run_sweep
-from stagegym.harness.spec import SpecError, SweepSpec, paper_budget, resolve_tasks
+from stagegym.harness.spec import (
+    SpecError,
+    SweepSpec,
+    base_method,
+    paper_budget,
+    resolve_tasks,
+)
 from stagegym.specs import TASKS, get_spec
 
 YAML = """
@@ -205,9 +211,11 @@ def test_committed_sweep_specs_build_valid_configs(path: Path) -> None:
     from stagegym.harness.methods import get_method
 
     spec = SweepSpec.from_file(path)
-    for name in spec.methods:
+    # one planned run per method (a variant's flags are its base method's, then its own)
+    for run in {run.method: run for run in spec.plan()}.values():
+        name = base_method(run.method)
         method = get_method(name)
-        argv = [*method.fixed_args, "--task", "ToyPickPlace", *spec.extra_args.get(name, ())]
+        argv = [*method.fixed_args, "--task", "ToyPickPlace", *run.extra]
         if method.family == "demo3":
             cfg, _ = parse_config(demo3_parser(), Demo3Config, argv)
             assert cfg.mode == name
