@@ -4,6 +4,7 @@ rule, and the console scripts of ``pyproject.toml``."""
 from __future__ import annotations
 
 import importlib
+import re
 import tomllib
 from pathlib import Path
 
@@ -104,3 +105,19 @@ def test_console_scripts_resolve():
     for target in scripts.values():
         module, _, name = target.partition(":")
         assert callable(getattr(importlib.import_module(module), name))
+
+
+def test_probe_tables_the_learned_term_by_steps_before_the_transition(tmp_path, capsys):
+    from demo3_agent.probe import main as probe_main
+
+    cfg = Demo3Config(**TINY, mode="demo3", obs="state", steps=110, seed_steps=100,
+                      bc_steps=5, bc_eval_every=5, eval_every=110, eval_episodes=1,
+                      save_video=False, run_dir=str(tmp_path), run_name="tiny")  # fmt: skip
+    train(cfg, progress=False)
+    assert probe_main([str(tmp_path / "tiny"), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "the last 2 online episodes, 10 demos" in out
+    assert "stage 0:" in out and "stage 1:" in out
+    # the shipped demos all pass stage 0, some within 1-2 steps of their grasp
+    row = next(line for line in out.splitlines() if "passes in 1-2" in line)
+    assert re.search(r"[+-]\d\.\d\d \(\s*\d+\)$", row), row
