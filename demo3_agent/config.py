@@ -279,7 +279,11 @@ class Demo3Config:
     same rule with alpha0 = 1 / T (T = 30k ManiSkill, 20k Meta-World, 5k robosuite).
     ``None``: from ``schedule``."""
     anneal_steps: int = 0
-    """Annealing horizon T (> 0 overrides ``alpha0`` with 1 / T)."""
+    """Annealing horizon T (> 0 overrides ``alpha0`` with 1 / T). Measured on ToyPickPlace
+    (state, 10 demos, 3 seeds, 10k interactions): T = 5000 gives 0.97 [0.90, 1.00] success
+    at 10k against 0.73 [0.60, 0.90] with the paper's alpha0 = 5e-5, which still lets BC
+    take half the actions at 10k; not yet the default, pending the simulator tasks (the
+    public code: 5k robosuite, 20k Meta-World, 30k ManiSkill)."""
     pi_bc_coef: float | None = None
     """Weight of a behaviour-cloning term (squared error of the prior's mean action) on the
     demo part of every policy-prior update. Without it the prior forgets BC within a few
