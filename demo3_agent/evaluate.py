@@ -38,7 +38,7 @@ from stagegym import training
 from stagegym.checkpoints import CheckpointError, previous_path, read_json, reading
 from stagegym.dataclass_cli import training_errors
 
-__all__ = ["POLICIES", "build_parser", "evaluate_run", "load_run", "main"]
+__all__ = ["POLICIES", "build_parser", "evaluate_run", "load_run", "main", "read_run_config"]
 
 #: what acts in the episodes: MPPI over the world model, or the policy prior alone
 POLICIES = ("planner", "prior")
@@ -54,7 +54,9 @@ def _locate(path: str | Path) -> tuple[Path, Path]:
     raise CheckpointError(f"{path}: no such run folder or checkpoint file")
 
 
-def _read_config(path: str | Path) -> Demo3Config:
+def read_run_config(path: str | Path) -> Demo3Config:
+    """The :class:`Demo3Config` of the run folder or checkpoint ``path`` (its folder's
+    ``config.json``); a problem is a :class:`~stagegym.checkpoints.CheckpointError`."""
     config_file = _locate(path)[0] / "config.json"
     with reading(config_file, "run config (config.json, written by demo3_agent.train)"):
         return Demo3Config.from_dict(read_json(config_file))
@@ -71,7 +73,7 @@ def load_run(
     the keys of the run's ``obs`` mode, so an env with extra cameras will do); ``None``: one
     is made from the config and closed."""
     checkpoint = _locate(path)[1]
-    cfg = _read_config(path)
+    cfg = read_run_config(path)
     if device is not None:
         cfg.device = device
     shapes_env = training.make_env(cfg) if env is None else env
@@ -111,7 +113,7 @@ def evaluate_run(
     ``checkpoint`` and ``video`` (the path written, or ``None``)."""
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
-    cfg = _read_config(path)
+    cfg = read_run_config(path)
     spec = stagegym.get_spec(cfg.task)
     # one env for the agent's shapes and the episodes; a state run's has no cameras, so
     # for a video it renders them beside the agent's keys

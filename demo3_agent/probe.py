@@ -27,9 +27,10 @@ import torch
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.evaluate import load_run
+from demo3_agent.evaluate import load_run, read_run_config
 from demo3_agent.trainer import agent_obs_shapes, load_demos
 from stagegym import training
+from stagegym.core import is_image_key
 from stagegym.reward import steps_to_next_stage
 
 __all__ = ["BUCKETS", "learned_terms", "main", "probe"]
@@ -56,15 +57,16 @@ def probe(run_dir: str | Path, episodes: int = 40) -> str:
     """The tables for the DEMO3 run folder ``run_dir`` (its checkpoint's discriminators, its
     last ``episodes`` online episodes and its demos), as text."""
     run_dir = Path(run_dir)
-    cfg, agent, state, _ = load_run(run_dir)
-    torch.set_num_threads(1)
-    online = EpisodeBuffer.load_episodes(run_dir / "episodes")[-episodes:]
-    env = training.make_env(cfg)
-    try:
-        keys = list(agent_obs_shapes(env, cfg))
+    env = training.make_env(read_run_config(run_dir))
+    try:  # one env for the agent's shapes and the demos' image size, as the trainer has
+        cfg, agent, state, _ = load_run(run_dir, env=env)
+        shapes = agent_obs_shapes(env, cfg)
     finally:
         env.close()
-    demos = load_demos(cfg, keys, cfg.image_size if cfg.obs != "state" else None)
+    torch.set_num_threads(1)
+    online = EpisodeBuffer.load_episodes(run_dir / "episodes")[-episodes:]
+    image_size = next((shape[0] for key, shape in shapes.items() if is_image_key(key)), None)
+    demos = load_demos(cfg, list(shapes), image_size)
     lines = [f"{run_dir} at step {state['step']}: the last {len(online)} online episodes, "
              f"{len(demos)} demos; mean tanh(delta_k) (count)"]  # fmt: skip
     table = {}
