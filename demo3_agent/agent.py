@@ -407,16 +407,28 @@ class Demo3Agent:
         return out
 
     @torch.no_grad()
-    def learned_reward(self, obs: Mapping[str, np.ndarray], stage: np.ndarray) -> np.ndarray:
-        """The dense reward ``r + beta tanh(delta_r(h(o)))`` of a batch of observations
-        (for plots): ``obs`` values ``(T, ...)``, ``stage`` ``(T,)``."""
+    def _stage_logits(
+        self, obs: Mapping[str, np.ndarray], stage: np.ndarray
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The stages as a tensor and ``delta_r(h(o))`` of a batch of observations."""
         self.model.eval()
         with self._autocast():
             z = self.model.encode(self._to_torch(obs, 1)).float()
         stage_t = torch.as_tensor(stage, device=self.device).long()
         logits = self.model.discriminators.logits(z, stage_t)
         self.model.train()
+        return stage_t, logits
+
+    def learned_reward(self, obs: Mapping[str, np.ndarray], stage: np.ndarray) -> np.ndarray:
+        """The dense reward ``r + beta tanh(delta_r(h(o)))`` of a batch of observations
+        (for plots): ``obs`` values ``(T, ...)``, ``stage`` ``(T,)``."""
+        stage_t, logits = self._stage_logits(obs, stage)
         return dense_reward(stage_t.float(), logits, self.num_stages, self.cfg.beta).cpu().numpy()
+
+    def learned_term(self, obs: Mapping[str, np.ndarray], stage: np.ndarray) -> np.ndarray:
+        """``tanh(delta_r(h(o)))``, the learned term before its ``beta`` (0 at the last stage),
+        of a batch of observations: ``obs`` values ``(T, ...)``, ``stage`` ``(T,)``."""
+        return torch.tanh(self._stage_logits(obs, stage)[1]).cpu().numpy()
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:

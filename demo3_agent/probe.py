@@ -45,12 +45,8 @@ def learned_terms(
     """Per step ``t`` of ``episode``: its stage ``r_t``, steps until it passes that stage
     (``T`` if never) and ``tanh(delta_{r_t}(z_{t+1}))`` (0 at the last stage)."""
     reward = np.asarray(episode["reward"]).astype(np.int64)
-    obs = {k: torch.as_tensor(np.asarray(v)[1:]) for k, v in episode["obs"].items()
-           if k in agent.obs_keys}  # fmt: skip
-    with torch.no_grad():
-        z = agent.model.encode(obs).float()
-        term = torch.tanh(agent.model.discriminators.logits(z, torch.as_tensor(reward)))
-    return reward, steps_to_next_stage(reward), term.numpy()
+    reached = {key: np.asarray(states)[1:] for key, states in episode["obs"].items()}
+    return reward, steps_to_next_stage(reward), agent.learned_term(reached, reward)
 
 
 def probe(run_dir: str | Path, episodes: int = 40) -> str:
