@@ -26,10 +26,12 @@ extra_args:
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
     --bc-steps 4000 --bc-eval-every 1000 --save-video false --device cpu --threads 1
+    --checkpoint-every 1000
   tdmpc2: >-
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
     --save-video false --device cpu --threads 1
+    --checkpoint-every 1000
   sac: --obs state --learning-starts 500
   sac+demos: --obs state --learning-starts 500
   demo3@anneal5k: --anneal-steps 5000
