@@ -11,14 +11,14 @@ Example:
     >>> cfg = Demo3Config(task="StageGym/ToyPickPlace-v0", mode="tdmpc2")
     >>> cfg.learned_reward, cfg.pretrain, cfg.demo_oversampling
     (False, False, False)
-    >>> Demo3Config(task="x", model_size="1M").latent_dim
+    >>> Demo3Config(task="ToyPickPlace", model_size="1M").latent_dim
     128
-    >>> cfg = Demo3Config(task="x", mode="modem")
+    >>> cfg = Demo3Config(task="ToyPickPlace", mode="modem")
     >>> cfg.seed_policy, cfg.seed_steps, cfg.seed_burst, cfg.learned_reward
     ('bc', 1000, True, False)
-    >>> Demo3Config(task="x", mode="tdmpc2", schedule="paper").seed_policy
+    >>> Demo3Config(task="ToyPickPlace", mode="tdmpc2", schedule="paper").seed_policy
     'random'
-    >>> cfg = Demo3Config(task="x", preset="cpu", batch_size=256)
+    >>> cfg = Demo3Config(task="ToyPickPlace", preset="cpu", batch_size=256)
     >>> cfg.obs, cfg.mlp_dim, cfg.num_samples, cfg.bc_steps, cfg.batch_size
     ('state', 128, 128, 4000, 256)
 """
@@ -32,7 +32,16 @@ from typing import Any
 from stagegym.dataclass_cli import dataclass_from_dict
 from stagegym.reward.stages import check_beta
 
-__all__ = ["MODEL_SIZES", "SCHEDULES", "SIZE_PRESETS", "Demo3Config", "horizon_discount"]
+__all__ = [
+    "ANNEAL_STEPS",
+    "MODEL_SIZES",
+    "RESUMABLE_FIELDS",
+    "SCHEDULES",
+    "SIZE_PRESETS",
+    "Demo3Config",
+    "horizon_discount",
+    "task_anneal_steps",
+]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
 MODEL_SIZES: dict[str, dict[str, int]] = {
@@ -73,19 +82,38 @@ SIZE_PRESETS: dict[str, dict[str, Any]] = {
 #: TD-MPC2's max(1000, 5 episodes) = 1000 steps with a burst, as the paper's TD-MPC2 does,
 #: and TD-MPC2's own planner (the ``mppi_*`` remedies are for demo-derived data).
 SCHEDULES: dict[str, dict[str, Any]] = {
-    "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 1.0,
+    "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
+                 "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
                  "bc_loss": "nll", "mppi_prior_init": True, "bc_noise": 0.3, "mppi_eval_mean": True,
                  "mppi_bc_anchor": True, "mppi_pessimism": True},
-    "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "pi_bc_coef": 0.0,
+    "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "anneal_steps": 0,
+              "pi_bc_coef": 0.0,
               "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
               "bc_loss": "nll", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
-    "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "pi_bc_coef": 0.0,
+    "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
+               "pi_bc_coef": 0.0,
                "disc_gate": 0, "disc_balanced": True, "disc_encoder_grad": False,
                "bc_loss": "mse", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
 }  # fmt: skip
+#: linear annealing horizons by simulator (``SCHEDULES[...]["anneal_steps"] == "task"``): the
+#: public DEMO3 code's 30k ManiSkill, 20k Meta-World and 5k robosuite; 5k on the built-in task,
+#: measured there (``Demo3Config.anneal_steps``); Gymnasium-Robotics, unmeasured, takes
+#: Meta-World's (single-arm tabletop tasks of 100-280 steps).
+ANNEAL_STEPS: dict[str, int] = {
+    "maniskill": 30_000,
+    "metaworld": 20_000,
+    "robosuite": 5_000,
+    "builtin": 5_000,
+    "robotics": 20_000,
+}
+#: the fields a ``--resume`` may change (budget, logging, hardware); every other field is the
+#: run's identity, which a resume must repeat (``stagegym.training.check_same_run``)
+RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
+                              "save_video", "device", "bf16", "threads", "run_dir", "run_name",
+                              "extra"})  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "bc_loss", "bc_noise",
@@ -94,6 +122,19 @@ _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder
 DISCOUNT_DENOM, DISCOUNT_MIN, DISCOUNT_MAX = 5, 0.95, 0.995
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
 RANDOM_SEED_STEPS = 1000
+
+
+def task_anneal_steps(task: str) -> int:
+    """The linear annealing horizon of ``task``'s simulator (``ANNEAL_STEPS``); an unknown id
+    raises :class:`stagegym.UnknownTaskError` with suggestions.
+
+    Example:
+        >>> task_anneal_steps("MetaWorldPickPlace"), task_anneal_steps("StageGym/PickPlace-v0")
+        (20000, 30000)
+    """
+    from stagegym.specs import get_spec
+
+    return ANNEAL_STEPS[get_spec(task).backend]
 
 
 def horizon_discount(episode_length: int) -> float:
@@ -248,10 +289,11 @@ class Demo3Config:
     schedule: str = "stagegym"
     """Phase-2 schedule preset that fills the schedule switches left at ``None`` below:
     ``stagegym`` (the default, chosen by measurement on ToyPickPlace: BC-policy seeding
-    and a world-model burst, the policy prior's BC term, the learned term gated, balanced
-    discriminator batches), ``paper`` (Algorithm 1 as written: no seeding, alpha0 = 5e-5,
-    live learned term, the world-model batch for the discriminators) or ``public`` (the
-    public DEMO3 code: 16k BC-policy seeding steps + a burst, linear annealing, balanced
+    and a world-model burst, linear annealing over the task's simulator's horizon, the
+    policy prior's BC term, the learned term gated, balanced discriminator batches),
+    ``paper`` (Algorithm 1 as written: no seeding, alpha0 = 5e-5, live learned term, the
+    world-model batch for the discriminators) or ``public`` (the
+    public DEMO3 code: 16k BC-policy seeding steps + a burst, its linear annealing, balanced
     discriminator batches, MSE BC; its UTD 0.25 and 100k BC iterations are the ``utd`` and
     ``bc_steps`` flags). See ``SCHEDULES``."""
     seed_steps: int | None = None
@@ -275,15 +317,17 @@ class Demo3Config:
     """Discriminator learning rate."""
     alpha0: float | None = None
     """Annealing: P(plan) = min(1, alpha0 * t) at interaction t, else the frozen BC policy
-    acts (the paper: 5e-5). The public code's linear horizon P(BC) = (T - t) / T is the
-    same rule with alpha0 = 1 / T (T = 30k ManiSkill, 20k Meta-World, 5k robosuite).
-    ``None``: from ``schedule``."""
-    anneal_steps: int = 0
-    """Annealing horizon T (> 0 overrides ``alpha0`` with 1 / T). Measured on ToyPickPlace
-    (state, 10 demos, 3 seeds, 10k interactions): T = 5000 gives 0.97 [0.90, 1.00] success
-    at 10k against 0.73 [0.60, 0.90] with the paper's alpha0 = 5e-5, which still lets BC
-    take half the actions at 10k; not yet the default, pending the simulator tasks (the
-    public code: 5k robosuite, 20k Meta-World, 30k ManiSkill)."""
+    acts (the paper: 5e-5). Used when ``anneal_steps`` resolves to 0; given explicitly (and
+    ``anneal_steps`` left at ``None``) it is the rule. ``None``: from ``schedule``."""
+    anneal_steps: int | None = None
+    """Linear annealing horizon T, the public code's P(BC) = (T - t) / T, i.e. ``alpha0`` =
+    1 / T; 0: the ``alpha0`` rule. ``None``: 0 without ``pretrain``, else from ``schedule``:
+    ``stagegym`` and ``public`` take the task's simulator's horizon (``ANNEAL_STEPS``: 30k
+    ManiSkill, 20k Meta-World, 5k robosuite and the built-in task), ``paper`` 0 (alpha0 =
+    5e-5). Chosen by measurement on
+    ToyPickPlace (state, 10 demos, 3 seeds, 10k interactions): T = 5000 gives 0.97 [0.90,
+    1.00] success at 10k against 0.73 [0.60, 0.90] with alpha0 = 5e-5, which still lets BC
+    take half the actions at 10k (``benchmarks/results/toy-issue12``)."""
     pi_bc_coef: float | None = None
     """Weight of a behaviour-cloning term (squared error of the prior's mean action) on the
     demo part of every policy-prior update. Without it the prior forgets BC within a few
@@ -383,12 +427,22 @@ class Demo3Config:
             self.seed_steps = RANDOM_SEED_STEPS if random_seeding else preset["seed_steps"]
         if self.seed_burst is None:
             self.seed_burst = True if self.seed_policy == "random" else preset["seed_burst"]
+        if self.anneal_steps is None:
+            # an explicit alpha0 is the rule; without a BC policy nothing anneals
+            if self.alpha0 is not None or not self.pretrain:
+                self.anneal_steps = 0
+            elif preset["anneal_steps"] == "task":
+                self.anneal_steps = task_anneal_steps(self.task)
+            else:
+                self.anneal_steps = int(preset["anneal_steps"])
         for key in _SWITCHES:
             if getattr(self, key) is None:
                 # the planner remedies answer demo-derived data: without pretraining (plain
                 # TD-MPC2, random seeding) the planner is TD-MPC2's own
                 own = key.startswith("mppi_") and not self.pretrain
                 setattr(self, key, SCHEDULES["paper"][key] if own else preset[key])
+        if self.anneal_steps < 0:
+            raise ValueError(f"anneal_steps must be >= 0, got {self.anneal_steps}")
         if self.anneal_steps > 0:
             self.alpha0 = 1.0 / self.anneal_steps
         if self.bc_loss not in ("nll", "mse"):
@@ -443,6 +497,11 @@ class Demo3Config:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    @classmethod
+    def identity_fields(cls) -> tuple[str, ...]:
+        """The fields that make a run what it is: all but ``RESUMABLE_FIELDS``."""
+        return tuple(f.name for f in dataclasses.fields(cls) if f.name not in RESUMABLE_FIELDS)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Demo3Config:

@@ -10,7 +10,9 @@ policy, or random actions without pretraining), optionally runs a burst of
 stage discriminators (``Demo3Config.schedule`` sets how).
 
 A resumed trainer continues from the last checkpoint, exactly: its agent, its step and
-episode count, its evaluation curve. The agent is checkpointed at episode ends (every
+episode count, its evaluation curve; its configuration must repeat the run's in every field
+but the budget, logging and hardware ones (``config.RESUMABLE_FIELDS``), else a
+``ValueError`` names the fields. The agent is checkpointed at episode ends (every
 ``checkpoint_every`` steps, after phase 1 and at the end of the budget) and every finished
 episode is written to ``episodes/`` at once, but what a killed run did after its checkpoint
 (episodes, log rows, evaluations) belongs to an agent that is gone: it is dropped and done
@@ -208,6 +210,8 @@ class Trainer:
         self.episodes_dir = self.run_dir / "episodes"
         checkpoints = [self.checkpoint_file, self.run_dir / "checkpoint.prev.pt"]
         training.refuse_earlier_run(self.run_dir, [*checkpoints, self.episodes_dir], resume)
+        if resume:
+            training.check_same_run(cfg, self.run_dir, Demo3Config.identity_fields())
         write_json(self.run_dir / "config.json", cfg.to_dict())
         if cfg.threads:
             torch.set_num_threads(cfg.threads)

@@ -147,11 +147,13 @@ class TrainingFailure:
 @contextlib.contextmanager
 def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure]:
     """Report the run-folder problems a user can meet (another trainer holds the folder, an
-    earlier run there without ``--resume``, no readable checkpoint) as ``<prog>: error:
-    <message>`` and exit status 1 instead of a traceback, and the trainers' own warnings
-    (:class:`~stagegym.runlock.RunWarning`: a stale lock, a fallback checkpoint) as ``<prog>:
-    warning: <message>``. The body's exception is swallowed: check the yielded failure."""
+    earlier run there without ``--resume``, a ``--resume`` of a different run, no readable
+    checkpoint) as ``<prog>: error: <message>`` and exit status 1 instead of a traceback, and
+    the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a stale lock, a
+    fallback checkpoint) as ``<prog>: warning: <message>``. The body's exception is
+    swallowed: check the yielded failure."""
     from stagegym.checkpoints import CheckpointError
+    from stagegym.errors import DifferentRunError
     from stagegym.runlock import RunLockedError, RunWarning
 
     failure = TrainingFailure()
@@ -174,7 +176,7 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
         warnings.showwarning = show_warning
         try:
             yield failure
-        except (RunLockedError, CheckpointError, FileExistsError) as exc:
+        except (RunLockedError, CheckpointError, DifferentRunError, FileExistsError) as exc:
             print(f"{parser.prog}: error: {exc}", file=sys.stderr)
             failure.code = 1
 

@@ -34,6 +34,7 @@ __all__ = [
     "DemoMismatchError",
     "DemoNotFoundError",
     "DemoReplayError",
+    "DifferentRunError",
     "HarnessError",
     "MujocoGLError",
     "RendererForkError",
@@ -152,6 +153,11 @@ class RunLockedError(StageGymError, RuntimeError):
 
 class CheckpointError(StageGymError, RuntimeError):
     """A checkpoint or run file that cannot be read; the message names the file."""
+
+
+class DifferentRunError(StageGymError, ValueError):
+    """``--resume`` with a configuration that differs from the run's ``config.json`` in a
+    field that makes the run what it is; the message names each field, then and now."""
 
 
 class ResultsError(StageGymError, ValueError):

@@ -41,6 +41,7 @@ import stagegym
 from stagegym.atomic import discard, stale_temp_files, temp_path
 from stagegym.checkpoints import commit, read_json
 from stagegym.dataclass_cli import parse_config, training_errors
+from stagegym.errors import DifferentRunError
 
 __all__ = [
     "RunClock",
@@ -150,9 +151,9 @@ def refuse_earlier_run(run_dir: Path, traces: Iterable[Path], resume: bool) -> N
 
 
 def check_same_run(cfg: TrainingConfig, run_dir: Path, identity: Sequence[str]) -> None:
-    """On ``--resume``: a ``ValueError`` naming each ``identity`` field in which ``cfg``
-    differs from the run's ``config.json`` (a field newer than that file counts as its
-    default). No ``config.json`` (the run never started) passes."""
+    """On ``--resume``: a :class:`~stagegym.errors.DifferentRunError` naming each ``identity``
+    field in which ``cfg`` differs from the run's ``config.json`` (a field newer than that
+    file counts as its default). No ``config.json`` (the run never started) passes."""
     path = run_dir / "config.json"
     if not path.exists():
         return
@@ -165,7 +166,7 @@ def check_same_run(cfg: TrainingConfig, run_dir: Path, identity: Sequence[str]) 
         if k in identity and earlier.get(k, defaults[k]) != v
     }
     if diff:
-        raise ValueError(
+        raise DifferentRunError(
             f"--resume: {run_dir} holds a different run: "
             + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
         )

@@ -3,10 +3,13 @@
 # interactions, the CPU-sized agent of toy.yaml. Not yet run to the end: at ~4 min per 1,000
 # interactions per DEMO3 run on one core (toy figures; the simulators add their step cost),
 # the 24 runs need about 16 core-hours; a rerun resumes whatever has been done.
+# demo3 and modem anneal linearly over the simulator's horizon (the default: 20k Meta-World,
+# 30k ManiSkill); @paper is the paper's alpha0 = 5e-5 (the default until session 8: seed 1
+# of both on Meta-World ran under it first).
 # Run: stagegym harness run --spec benchmarks/sweeps/pickplace.yaml --report
 # (seed by seed for early readable reports: --tasks MetaWorldPickPlace --seeds 1, then 2-3;
 # checkpoints every 1,000 interactions, so a run ended with its session loses little)
-methods: [demo3, tdmpc2, modem, sac+demos]
+methods: [demo3, tdmpc2, modem, sac+demos, demo3@paper, modem@paper]
 tasks: [MetaWorldPickPlace, PickPlace]
 seeds: 1-3
 steps: 20000
@@ -31,3 +34,5 @@ extra_args:
     --save-video false --device cpu --threads 1
     --checkpoint-every 1000
   sac+demos: --obs state --learning-starts 500
+  demo3@paper: --anneal-steps 0
+  modem@paper: --anneal-steps 0

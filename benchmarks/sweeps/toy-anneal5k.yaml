@@ -2,6 +2,9 @@
 # DEMO3 code's linear annealing over 5k interactions (its robosuite value), P(BC acts) =
 # (5000 - t) / 5000, instead of the paper's alpha0 = 5e-5 (P(plan) = 0.5 at 10k).
 # Run: stagegym harness run --spec benchmarks/sweeps/toy-anneal5k.yaml --report
+# Kept as the record of how ToyPickPlace-demo3-s* were made (session 7, as demo3@anneal5k);
+# since session 8 linear annealing over 5k is the default on this task, and toy.yaml's demo3
+# is the same configuration.
 # (resumes: a rerun skips complete runs and continues the others from their checkpoints)
 methods: [demo3]
 tasks: [ToyPickPlace]

@@ -1,12 +1,13 @@
 # The issue-12 sweep on the built-in task: DEMO3 against TD-MPC2, MoDem, SAC and SAC with the
 # demos in its replay buffer, 3 seeds, state observations, 10 shipped demos, 10k interactions.
 # Run: stagegym harness run --spec benchmarks/sweeps/toy.yaml --report
-# The demo3@... variants are issue 12's ablations of the schedule (one change each to demo3):
-# anneal5k, the public code's linear annealing over 5k interactions (its robosuite value)
-# instead of the paper's alpha0 = 5e-5; window10, discriminator positives only the 10 states
-# before their episode passes the stage (--disc-window).
+# demo3 and modem run the default schedule, whose linear annealing over 5k interactions on
+# this task (the public code's robosuite horizon) was measured here first as demo3@anneal5k.
+# The @... variants are issue 12's ablations (one change each): paper, the paper's annealing
+# alpha0 = 5e-5 (the default until session 8); window10, on the paper's annealing,
+# discriminator positives only the 10 states before their episode passes the stage.
 # (resumes: a rerun skips complete runs and continues the others from their checkpoints)
-methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@anneal5k, demo3@window10]
+methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@paper, modem@paper, demo3@window10]
 tasks: [ToyPickPlace]
 seeds: 1-3
 steps: 10000
@@ -34,5 +35,6 @@ extra_args:
     --checkpoint-every 1000
   sac: --obs state --learning-starts 500
   sac+demos: --obs state --learning-starts 500
-  demo3@anneal5k: --anneal-steps 5000
-  demo3@window10: --disc-window 10
+  demo3@paper: --anneal-steps 0
+  modem@paper: --anneal-steps 0
+  demo3@window10: --anneal-steps 0 --disc-window 10

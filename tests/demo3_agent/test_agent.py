@@ -110,7 +110,14 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     assert f"error: {run} holds an earlier run: pass --resume" in capsys.readouterr().err
     with pytest.raises(FileExistsError, match="--resume"):
         train(Demo3Config(**{**TINY, "run_dir": str(tmp_path), "run_name": "toy"}))
-    assert main([*common, "--steps=200", "--resume"]) == 0
+    # a resume that would change what the run is: refused, naming the fields, run untouched
+    assert main([*common, "--steps=200", "--resume", "--anneal-steps=100", "--beta=0.2"]) == 1
+    err = capsys.readouterr().err
+    assert f"error: --resume: {run} holds a different run: " in err
+    assert "beta was 0.3333333333333333, now 0.2, alpha0 was 0.0002, now 0.01, " in err
+    assert "anneal_steps was 5000, now 100" in err
+    assert json.loads((run / "config.json").read_text())["anneal_steps"] == 5000
+    assert main([*common, "--steps=200", "--resume", "--threads=1"]) == 0  # budget, hardware
     results = json.loads((run / "results.json").read_text())
     assert results["steps"] == 200 and len(results["curve"]) == 2
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 2

@@ -81,7 +81,7 @@ def test_presets_fill_what_is_not_given():
     assert {k: getattr(smoke, k) for k in SIZE_PRESETS["smoke"]} == SIZE_PRESETS["smoke"]
     assert Demo3Config.from_dict(cpu.to_dict()) == cpu  # a saved config loads as it ran
     with pytest.raises(ValueError, match="preset must be one of"):
-        Demo3Config(task="x", preset="huge")
+        Demo3Config(task="ToyPickPlace", preset="huge")
 
 
 def test_explicit_flags_win_over_the_preset():
@@ -91,7 +91,7 @@ def test_explicit_flags_win_over_the_preset():
     # 256 and rgb are the paper's defaults: given explicitly, they still win over cpu's
     assert (cfg.batch_size, cfg.obs, cfg.bc_steps, cfg.mlp_dim) == (256, "rgb", 0, 384)
     assert (cfg.num_samples, cfg.latent_dim) == (128, 128)  # the rest from the preset
-    smoke = Demo3Config(task="x", preset="smoke", seed_steps=0, model_size="5M")
+    smoke = Demo3Config(task="ToyPickPlace", preset="smoke", seed_steps=0, model_size="5M")
     assert smoke.seed_steps == 0  # 0 given is not "unset"
     assert (smoke.latent_dim, smoke.mlp_dim) == (512, 512)  # a model size given sets widths
     with pytest.raises(SystemExit):

@@ -12,8 +12,9 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.config import SCHEDULES, Demo3Config
+from demo3_agent.config import ANNEAL_STEPS, SCHEDULES, Demo3Config
 from demo3_agent.train import main
+from stagegym import UnknownTaskError, get_spec
 
 
 def _demo_like_episode(rng: np.random.Generator) -> dict:
@@ -25,26 +26,51 @@ def _demo_like_episode(rng: np.random.Generator) -> dict:
 
 
 def test_presets_fill_only_the_switches_left_unset() -> None:
-    cfg = Demo3Config(task="x")
+    cfg = Demo3Config(task="ToyPickPlace")
     preset = SCHEDULES["stagegym"]
     assert (cfg.seed_policy, cfg.seed_steps, cfg.seed_burst) == ("bc", preset["seed_steps"], True)
     assert cfg.pi_bc_coef == preset["pi_bc_coef"] > 0 and cfg.disc_gate == preset["disc_gate"]
-    paper = Demo3Config(task="x", schedule="paper")
+    paper = Demo3Config(task="ToyPickPlace", schedule="paper")
     assert (paper.seed_steps, paper.pi_bc_coef, paper.disc_gate, paper.alpha0) == (0, 0, 0, 5e-5)
-    assert Demo3Config(task="x", schedule="public").seed_steps == 16_000
-    assert Demo3Config(task="x", schedule="paper", pi_bc_coef=2.0).pi_bc_coef == 2.0
+    assert Demo3Config(task="ToyPickPlace", schedule="public").seed_steps == 16_000
+    assert Demo3Config(task="ToyPickPlace", schedule="paper", pi_bc_coef=2.0).pi_bc_coef == 2.0
     # random seeding (no BC policy) is TD-MPC2's 1000 steps and a burst under every preset
     for schedule in SCHEDULES:
-        tdmpc2 = Demo3Config(task="x", mode="tdmpc2", schedule=schedule)
+        tdmpc2 = Demo3Config(task="ToyPickPlace", mode="tdmpc2", schedule=schedule)
         assert (tdmpc2.seed_policy, tdmpc2.seed_steps, tdmpc2.seed_burst) == ("random", 1000, True)
         assert not (tdmpc2.mppi_prior_init or tdmpc2.mppi_pessimism or tdmpc2.mppi_eval_mean)
-    assert Demo3Config(task="x", anneal_steps=20_000).alpha0 == pytest.approx(5e-5)
+    assert Demo3Config(task="ToyPickPlace", anneal_steps=20_000).alpha0 == pytest.approx(5e-5)
     with pytest.raises(ValueError, match="schedule"):
-        Demo3Config(task="x", schedule="fast")
+        Demo3Config(task="ToyPickPlace", schedule="fast")
     with pytest.raises(ValueError, match="needs pretrain"):
-        Demo3Config(task="x", mode="tdmpc2", seed_policy="bc")
+        Demo3Config(task="ToyPickPlace", mode="tdmpc2", seed_policy="bc")
     with pytest.raises(ValueError, match="bc_loss"):
-        Demo3Config(task="x", bc_loss="l1")
+        Demo3Config(task="ToyPickPlace", bc_loss="l1")
+
+
+def test_annealing_follows_the_tasks_simulator_unless_told() -> None:
+    """``stagegym`` and ``public`` anneal linearly over the simulator's horizon (the public
+    code's 30k / 20k / 5k; 5k measured on the built-in task), ``paper`` by alpha0 = 5e-5; an
+    explicit ``anneal_steps`` or ``alpha0`` wins."""
+    for task, steps in [("ToyPickPlace", 5000), ("MetaWorldPickPlace", 20_000),
+                        ("PickPlace", 30_000), ("RobosuiteLift", 5000)]:  # fmt: skip
+        for schedule in ("stagegym", "public"):
+            cfg = Demo3Config(task=task, schedule=schedule)
+            assert (cfg.anneal_steps, cfg.alpha0) == (steps, pytest.approx(1 / steps))
+        assert ANNEAL_STEPS[get_spec(task).backend] == steps
+    paper = Demo3Config(task="MetaWorldPickPlace", schedule="paper")
+    assert (paper.anneal_steps, paper.alpha0) == (0, 5e-5)
+    assert Demo3Config(task="PickPlace", anneal_steps=0).alpha0 == 5e-5  # the alpha0 rule
+    assert Demo3Config(task="PickPlace", mode="tdmpc2").anneal_steps == 0  # no BC policy
+    told = Demo3Config(task="PickPlace", alpha0=1.0)
+    assert (told.anneal_steps, told.alpha0) == (0, 1.0)
+    assert Demo3Config(task="PickPlace", alpha0=1.0, anneal_steps=100).alpha0 == 0.01
+    # the resolved values are what config.json keeps: a reloaded config is the same run
+    assert Demo3Config.from_dict(told.to_dict()) == told
+    with pytest.raises(UnknownTaskError, match="ToyPickPlac"):
+        Demo3Config(task="ToyPickPlac")
+    with pytest.raises(ValueError, match="anneal_steps"):
+        Demo3Config(task="ToyPickPlace", anneal_steps=-1)
 
 
 def test_the_prior_bc_term_keeps_the_prior_on_the_demo_actions() -> None:
@@ -107,9 +133,10 @@ def test_disc_encoder_grad_decides_whether_the_discriminators_train_the_encoder(
             float((a.detach() - b).abs().max()) for a, b in zip(after, before, strict=True)
         )
     assert moved[False] == 0.0 and moved[True] > 0.0, moved
-    assert Demo3Config(task="x", schedule="public").disc_encoder_grad is False
-    assert Demo3Config(task="x", schedule="paper").disc_encoder_grad is True
-    assert Demo3Config(task="x").disc_encoder_grad is False  # measured: detached learns faster
+    assert Demo3Config(task="ToyPickPlace", schedule="public").disc_encoder_grad is False
+    assert Demo3Config(task="ToyPickPlace", schedule="paper").disc_encoder_grad is True
+    # measured: detached learns faster
+    assert Demo3Config(task="ToyPickPlace").disc_encoder_grad is False
 
 
 def test_the_warm_start_is_only_used_right_after_a_plan() -> None:
@@ -177,10 +204,10 @@ def test_an_untrained_planner_anchored_on_bc_acts_like_bc() -> None:
 
 def test_bc_noise_and_pessimism_switches_are_off_in_the_paper_presets() -> None:
     for schedule in ("paper", "public"):
-        cfg = Demo3Config(task="x", schedule=schedule)
+        cfg = Demo3Config(task="ToyPickPlace", schedule=schedule)
         assert not (cfg.bc_noise or cfg.mppi_pessimism or cfg.mppi_bc_anchor)
         assert not (cfg.mppi_prior_init or cfg.mppi_eval_mean)
-    cfg = Demo3Config(task="x")
+    cfg = Demo3Config(task="ToyPickPlace")
     assert cfg.bc_noise > 0 and cfg.mppi_pessimism and cfg.mppi_bc_anchor
 
 
@@ -200,5 +227,5 @@ def test_disc_window_keeps_only_the_states_just_before_a_transition_positive() -
     batch = sample_stage_states([windowed], 4, 2, np.random.default_rng(0))
     assert sorted(set(batch["label"][batch["stage"] == 0].tolist())) == [False, True]
     with pytest.raises(ValueError, match="disc_window"):
-        Demo3Config(task="x", disc_window=-1)
-    assert Demo3Config(task="x").disc_window == 0  # the paper's labels unless asked
+        Demo3Config(task="ToyPickPlace", disc_window=-1)
+    assert Demo3Config(task="ToyPickPlace").disc_window == 0  # the paper's labels unless asked
