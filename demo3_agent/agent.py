@@ -170,14 +170,21 @@ class Demo3Agent:
             q = self.model.Q_value(z, action)
         return value + discount * q.float()
 
-    def _prior_trajectory(self, z: torch.Tensor) -> torch.Tensor:
-        """The prior's mean actions ``(H, A)`` along the model's rollout from ``z`` ``(1, L)``."""
-        actions = []
-        for _ in range(self.cfg.horizon):
-            action, _ = self.model.policy(z, deterministic=True)
-            actions.append(action[0].float())
-            z = self.model.next(z, action)
-        return torch.stack(actions)
+    def _prior_rollouts(self, z: torch.Tensor, samples: int, mean_row: bool) -> torch.Tensor:
+        """Actions ``(H, rows, A)`` of the policy prior along the model's rollouts from ``z``
+        ``(1, L)``: ``samples`` sampled trajectories, after them (``mean_row``) the prior's
+        mean-action trajectory, all in one batch."""
+        rows = samples + int(mean_row)
+        actions = torch.empty(self.cfg.horizon, rows, self.action_dim, device=self.device)
+        zp = z.repeat(rows, 1)
+        for t in range(self.cfg.horizon):
+            action, info = self.model.policy(zp)
+            if mean_row:
+                action = torch.cat([action[:samples], info["mean"][samples:]])
+            actions[t] = action
+            if t < self.cfg.horizon - 1:
+                zp = self.model.next(zp, actions[t])
+        return actions
 
     def _plan(
         self, z: torch.Tensor, *, eval_mode: bool, anchor: torch.Tensor | None = None
@@ -185,20 +192,16 @@ class Demo3Agent:
         """MPPI from latent ``z`` ``(1, L)``; ``anchor``: a first action to centre on."""
         cfg, horizon, adim = self.cfg, self.cfg.horizon, self.action_dim
         n_pi = cfg.num_pi_trajs
-        if n_pi > 0:
-            pi_actions = torch.empty(horizon, n_pi, adim, device=self.device)
-            zp = z.repeat(n_pi, 1)
-            for t in range(horizon - 1):
-                pi_actions[t], _ = self.model.policy(zp)
-                zp = self.model.next(zp, pi_actions[t])
-            pi_actions[-1], _ = self.model.policy(zp)
+        if n_pi > 0 or cfg.mppi_prior_init:
+            rollouts = self._prior_rollouts(z, n_pi, cfg.mppi_prior_init)
+            pi_actions = rollouts[:, :n_pi]
         z = z.repeat(cfg.num_samples, 1)
         mean = torch.zeros(horizon, adim, device=self.device)
         std = torch.full((horizon, adim), cfg.max_std, device=self.device)
         if cfg.mppi_prior_init:
             # search near the prior's trajectory (continuing the last plan where there is
             # one), not around 0 with std 2: far-off samples are what the model overrates
-            mean = self._prior_trajectory(z[:1])
+            mean = rollouts[:, -1].clone()
             std.fill_(cfg.mppi_prior_std)
         if anchor is not None:  # the frozen BC policy's action on the real observation
             mean[0] = anchor
@@ -260,6 +263,17 @@ class Demo3Agent:
         self.bc_optim.step()
         return {"bc/loss": float(loss.detach())}
 
+    def _encode_both(
+        self, slices: Mapping[str, torch.Tensor], states: Mapping[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The latents of ``slices`` (``(H, B, ...)``) and of ``states`` (``(n, ...)``) from one
+        encoder call on their rows together (rows are encoded independently)."""
+        key = next(iter(slices))
+        lead, n = slices[key].shape[:2], states[key].shape[0]
+        rows = {k: torch.cat([v.flatten(0, 1), states[k]]) for k, v in slices.items()}
+        z = self.model.encode(rows)
+        return z[:-n].reshape(*lead, -1), z[-n:]
+
     def update(
         self,
         batch: Mapping[str, np.ndarray],
@@ -280,6 +294,10 @@ class Demo3Agent:
         obs = {k: data[k] for k in self.obs_keys}
         action, stage = data["action"].float(), data["reward"].float()
         on_batch_disc = cfg.learned_reward and not disc_batch
+        disc_obs = {}
+        if cfg.learned_reward and disc_batch:
+            disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
+                        for k in self.obs_keys}  # fmt: skip
         with self._autocast():
             if on_batch_disc:
                 # the discriminators' loss trains the encoder on the reached states too
@@ -289,17 +307,22 @@ class Demo3Agent:
             else:
                 z0 = m.encode({k: v[0] for k, v in obs.items()})
                 with torch.no_grad():
-                    next_z = m.encode({k: v[1:] for k, v in obs.items()})
+                    if disc_obs and not cfg.disc_encoder_grad:
+                        # one encoder pass for both no-grad batches: half the calls
+                        next_z, disc_z = self._encode_both({k: v[1:] for k, v in obs.items()},
+                                                           disc_obs)  # fmt: skip
+                        disc_z = disc_z.float()
+                    else:
+                        next_z = m.encode({k: v[1:] for k, v in obs.items()})
         metrics: dict[str, float] = {}
         if cfg.learned_reward:
             if on_batch_disc:
                 disc_stage, disc_label = stage.long(), data["stage_label"].long()
             else:
                 assert disc_batch is not None
-                disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
-                            for k in self.obs_keys}  # fmt: skip
-                with self._autocast(), torch.set_grad_enabled(bool(cfg.disc_encoder_grad)):
-                    disc_z = m.encode(disc_obs).float()
+                if cfg.disc_encoder_grad:
+                    with self._autocast():
+                        disc_z = m.encode(disc_obs).float()
                 disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
                 disc_label = torch.as_tensor(disc_batch["label"], device=self.device)
             disc_loss = m.discriminators.loss(disc_z, disc_stage, disc_label)

@@ -192,21 +192,25 @@ def sample_stage_states(
     indexes = [b._stage_examples() for b in buffers]
     for k in range(num_stages):
         for positive in (True, False):
-            pools = [(b, ix[(k, positive)]) for b, ix in zip(buffers, indexes, strict=True)
+            pools = [(i, ix[(k, positive)]) for i, ix in enumerate(indexes)
                      if len(ix.get((k, positive), ()))]  # fmt: skip
             if not pools:
                 continue
             sizes = np.array([len(rows) for _, rows in pools])
             which, offsets = draw_from_pools(sizes, per_class, rng)
-            picks.extend(
-                (pools[w][0], *pools[w][1][o]) for w, o in zip(which, offsets, strict=True)
-            )
+            drawn = np.empty((per_class, 3), np.int64)  # (buffer, episode, t) per draw
+            for w, (i, rows) in enumerate(pools):
+                mine = which == w
+                drawn[mine, 0], drawn[mine, 1:] = i, rows[offsets[mine]]
+            picks.append(drawn)
             stages.append(np.full(per_class, k, np.float32))
             labels.append(np.full(per_class, positive))
     if not picks:
         return {}
     keys = list(buffers[0]._episodes[0]["obs"]) if len(buffers[0]) else []
-    out = {key: np.stack([b._episodes[e]["obs"][key][t + 1] for b, e, t in picks]) for key in keys}
+    rows = np.concatenate(picks).tolist()  # Python ints index lists faster than numpy's
+    episodes = [b._episodes for b in buffers]
+    out = {key: np.stack([episodes[i][e]["obs"][key][t + 1] for i, e, t in rows]) for key in keys}
     out["stage"] = np.concatenate(stages)
     out["label"] = np.concatenate(labels)
     return out
