@@ -49,6 +49,8 @@ the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps.
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
 import json
 import os
 import shlex
@@ -134,6 +136,27 @@ RECORDED_MS = {"state-1M": (125.0, 169.0), "state-5M": (420.0, 412.0), "pixel-5M
 _clock: Callable[[], float] = time.perf_counter
 
 
+def parse_mode(text: str) -> tuple[str, dict[str, Any]]:
+    """``MODE[:FIELD=VALUE[:FIELD=VALUE...]]``: an agent mode and ``Demo3Config`` fields to
+    change for its row (``demo3:disc_per_class=16``).
+
+    Example:
+        >>> parse_mode("demo3:disc_per_class=16:bf16=True"), parse_mode("modem")
+        (('demo3', {'disc_per_class': 16, 'bf16': True}), ('modem', {}))
+    """
+    mode, *fields = text.split(":")
+    variant: dict[str, Any] = {}
+    for field in fields:
+        key, sep, value = field.partition("=")
+        if not sep or not key:
+            raise ValueError(f"mode {text!r}: expected FIELD=VALUE after ':', got {field!r}")
+        try:
+            variant[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            variant[key] = value
+    return mode, variant
+
+
 # ---------------------------------------------------------------------- random data
 def _obs_pool(shapes: dict[str, tuple[int, ...]], rng: np.random.Generator) -> list[dict]:
     """A few episodes' worth of random observations, shared by all episodes (saves memory)."""
@@ -163,17 +186,26 @@ class ModeBench:
     """One mode's agent, demo buffer and replay, built as ``demo3_agent.train`` builds them."""
 
     def __init__(
-        self, config: BenchConfig, mode: str, bf16: bool, replay_episodes: int, seed: int = 0
+        self,
+        config: BenchConfig,
+        mode: str,
+        bf16: bool,
+        replay_episodes: int,
+        seed: int = 0,
+        variant: dict[str, Any] | None = None,
     ):
+        variant = variant or {}
         cfg = Demo3Config(
             task="StageGym/ToyPickPlace-v0",
             mode=mode,
             device="cpu",
             bf16=bf16,
             seed=seed + 1,
-            **config.overrides,
+            **{**config.overrides, **variant},
         )
-        self.mode, self.cfg = mode, cfg
+        self.cfg = cfg
+        # the row's name: the mode, and a variant's fields after it
+        self.mode = ":".join([mode, *(f"{k}={v}" for k, v in variant.items())])
         rng = np.random.default_rng(seed)
         pool = _obs_pool(config.shapes, rng)
         self.agent = Demo3Agent(cfg, config.shapes, config.action_dim, NUM_STAGES)
@@ -207,7 +239,7 @@ class ModeBench:
         if self.balanced:
             buffers = [b for b in (self.demos, self.replay) if len(b)]
             disc_batch = sample_stage_states(
-                buffers, cfg.batch_size // 2, NUM_STAGES, self.disc_rng
+                buffers, cfg.disc_examples_per_class, NUM_STAGES, self.disc_rng
             )
         sampled = _clock()
         self.agent.update(batch, num_demo=num_demo, disc_batch=disc_batch)
@@ -330,7 +362,10 @@ class Row:
 
 def time_config(name: str, args: argparse.Namespace, python: Path | None) -> list[Row]:
     config = CONFIGS[name]
-    benches = [ModeBench(config, mode, args.bf16, args.replay_episodes) for mode in args.modes]
+    benches = [
+        ModeBench(config, mode, args.bf16, args.replay_episodes, variant=variant)
+        for mode, variant in map(parse_mode, args.modes)
+    ]
     if args.bf16 and not benches[0].agent.autocast:
         print(f"{name}: bf16 autocast is off here (needs AMX or CUDA): float32", file=sys.stderr)
     run_round_robin(benches, WARMUP, 0, {})
@@ -410,14 +445,14 @@ def format_row(row: Row) -> str:
     ratio = None if row.public_step is None or step is None else step / row.public_step
     hours = None if step is None else step * 100_000 / 3_600_000
     return (
-        f"{row.config:<10} {row.mode:<14} {row.update:>9.1f} {_fmt(row.sample, '.1f', 9)}"
+        f"{row.config:<10} {row.mode:<24} {row.update:>9.1f} {_fmt(row.sample, '.1f', 9)}"
         f" {_fmt(row.plan, '.1f', 8)} {_fmt(step, '.1f', 8)} {overhead or '-':>9}"
         f" {_fmt(ratio, '.2f', 11)} {_fmt(hours, '.2f', 7)}"
     )
 
 
 HEADER = (
-    f"{'config':<10} {'mode':<14} {'update ms':>9} {'sample ms':>9} {'plan ms':>8}"
+    f"{'config':<10} {'mode':<24} {'update ms':>9} {'sample ms':>9} {'plan ms':>8}"
     f" {'step ms':>8} {'vs tdmpc2':>9} {'ours/public':>11} {'h/100k':>7}"
 )
 
@@ -429,7 +464,12 @@ def main(argv: list[str] | None = None) -> int:
         default="state-1M,state-5M,pixel-5M",
         help=f"comma-separated, of {', '.join(CONFIGS)}",
     )
-    parser.add_argument("--modes", default=",".join(MODES), help="comma-separated agent modes")
+    parser.add_argument(
+        "--modes",
+        default=",".join(MODES),
+        help="comma-separated agent modes, each MODE[:FIELD=VALUE...] (e.g. "
+        "demo3:disc_per_class=16: a row of that mode with those Demo3Config fields)",
+    )
     parser.add_argument("--threads", type=int, default=2, help="torch threads (PLATFORM: 2)")
     parser.add_argument("--repeats", type=int, default=10, help="timed steps per mode")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast (ours only)")
@@ -460,8 +500,15 @@ def main(argv: list[str] | None = None) -> int:
     configs, args.modes = args.configs.split(","), args.modes.split(",")
     if unknown := [c for c in configs if c not in CONFIGS]:
         parser.error(f"unknown config(s) {unknown}: known {list(CONFIGS)}")
-    if unknown := [m for m in args.modes if m not in MODES]:
+    try:
+        parsed = [parse_mode(m) for m in args.modes]
+    except ValueError as err:
+        parser.error(str(err))
+    if unknown := [m for m, _ in parsed if m not in MODES]:
         parser.error(f"unknown mode(s) {unknown}: known {list(MODES)}")
+    fields = {f.name for f in dataclasses.fields(Demo3Config)}
+    if unknown := sorted({k for _, v in parsed for k in v} - fields):
+        parser.error(f"unknown Demo3Config field(s) {unknown} in --modes")
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     if args.reference is not None and args.cpu:
@@ -522,10 +569,11 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
     print(f"load at the end {os.getloadavg()[0]:.2f}")
     for row in rows:
-        if row.mode == "demo3" and row.overhead is not None:
+        if row.mode.split(":")[0] == "demo3" and row.overhead is not None:
             met = "yes" if row.overhead < TARGET_OVERHEAD else "NO"
+            label = "DEMO3" + row.mode[len("demo3") :]
             print(
-                f"{row.config}: DEMO3 over tdmpc2 {row.overhead:+.1f} % per env step "
+                f"{row.config}: {label} over tdmpc2 {row.overhead:+.1f} % per env step "
                 f"(the paper: 7 %; target < {TARGET_OVERHEAD:.0f} %: {met})"
             )
         if row.mode == "tdmpc2" and row.public_step is not None and row.plan is not None:

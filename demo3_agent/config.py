@@ -340,9 +340,16 @@ class Demo3Config:
     """Discriminator updates before the learned term enters the reward targets (0: live
     from the first update, with random discriminators); ``None``: from ``schedule``."""
     disc_balanced: bool | None = None
-    """Train the discriminators on class-balanced batches (up to ``batch_size / 2``
-    positives and as many negatives per stage, drawn from demos and replay, as the public
-    code does) instead of the world-model batch; ``None``: from ``schedule``."""
+    """Train the discriminators on class-balanced batches (``disc_per_class`` positives and
+    as many negatives per stage, drawn from demos and replay, as the public code does)
+    instead of the world-model batch; ``None``: from ``schedule``."""
+    disc_per_class: int = 0
+    """With ``disc_balanced``: examples per class and stage in each discriminator batch, so
+    ``2 * N * disc_per_class`` encoded states per update (0: ``batch_size / 2``, how the
+    toy-task results were measured). The public code draws ``2 * batch_size`` states and cuts
+    each stage's classes to the smaller one, typically fewer than ``batch_size`` in all; at
+    ``batch_size / (2 N)`` ours encodes ``batch_size`` (``benchmarks/bench_agent.py`` times
+    both)."""
     disc_window: int = 0
     """With ``disc_balanced``: a state is a positive of its stage's discriminator only within
     this many steps before its episode passes the stage; the episode's earlier states of that
@@ -451,6 +458,8 @@ class Demo3Config:
             raise ValueError(f"seed_steps must be >= 0, got {self.seed_steps}")
         if self.disc_window < 0:
             raise ValueError(f"disc_window must be >= 0, got {self.disc_window}")
+        if self.disc_per_class < 0:
+            raise ValueError(f"disc_per_class must be >= 0, got {self.disc_per_class}")
         if self.model_size not in MODEL_SIZES:
             raise ValueError(
                 f"model_size must be one of {list(MODEL_SIZES)}, got {self.model_size!r}"
@@ -494,6 +503,11 @@ class Demo3Config:
         if self.run_name:
             return self.run_name
         return f"{self.task.split('/')[-1]}-{self.mode}-s{self.seed}"
+
+    @property
+    def disc_examples_per_class(self) -> int:
+        """``disc_per_class``, or ``batch_size / 2`` when it is 0."""
+        return self.disc_per_class or self.batch_size // 2
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -437,7 +437,7 @@ class Trainer:
         if cfg.learned_reward and cfg.disc_balanced:
             disc_batch = sample_stage_states(
                 [b for b in (self.demo_buffer, self.replay) if len(b)],
-                cfg.batch_size // 2,
+                cfg.disc_examples_per_class,
                 self.spec.num_stages,
                 self.disc_rng,
             )

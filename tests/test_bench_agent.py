@@ -63,6 +63,24 @@ def test_every_mode_timed(tiny: None, capsys: pytest.CaptureFixture[str]) -> Non
     assert "DEMO3 over tdmpc2" in out
 
 
+def test_a_mode_with_config_fields_is_a_row_of_its_own(
+    tiny: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--configs", "tiny", "--modes", "tdmpc2,demo3,demo3:disc_per_class=2", "--threads",
+            "1", "--repeats", "1", "--replay-episodes", "3"]  # fmt: skip
+    assert bench.main(argv) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[1] for line in out.splitlines() if line.startswith("tiny ")}
+    assert rows == {"tdmpc2", "demo3", "demo3:disc_per_class=2"}
+    assert "tiny: DEMO3:disc_per_class=2 over tdmpc2" in out
+    with pytest.raises(SystemExit):
+        bench.main([*argv[:2], "--modes", "demo3:disc_per_klass=2"])
+    assert "unknown Demo3Config field(s) ['disc_per_klass']" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main([*argv[:2], "--modes", "demo3:disc_per_class"])
+    assert "expected FIELD=VALUE" in capsys.readouterr().err
+
+
 def test_reference_runs_the_kit_with_our_settings(
     tiny: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -73,6 +73,14 @@ def test_annealing_follows_the_tasks_simulator_unless_told() -> None:
         Demo3Config(task="ToyPickPlace", anneal_steps=-1)
 
 
+def test_discriminator_examples_per_class() -> None:
+    assert Demo3Config(task="ToyPickPlace", batch_size=128).disc_examples_per_class == 64
+    cfg = Demo3Config(task="ToyPickPlace", batch_size=128, disc_per_class=16)
+    assert cfg.disc_examples_per_class == 16
+    with pytest.raises(ValueError, match="disc_per_class"):
+        Demo3Config(task="ToyPickPlace", disc_per_class=-1)
+
+
 def test_the_prior_bc_term_keeps_the_prior_on_the_demo_actions() -> None:
     """Without the term the prior drifts from the demo actions under Q-maximisation (the
     cause of a planner at 0 % beside a 50 % BC policy); with it, it stays close."""
