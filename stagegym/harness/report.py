@@ -267,10 +267,12 @@ _COLUMNS = ("method", "task", "seeds done", "step", "success", "95 % CI", "CI", 
 
 def _cells(row: SummaryRow) -> list[str]:
     interval = "-" if math.isnan(row.ci_low) else f"[{row.ci_low:.2f}, {row.ci_high:.2f}]"
-    return [row.method, row.task, f"{row.seeds_complete}/{row.seeds_total}", _fmt(row.step),
-            _fmt(row.success_mean, 2), interval, row.ci_method, _fmt(row.max_stage_mean, 2),
-            _fmt(row.prior_mean, 2).replace("nan", "-"), _fmt(row.bc_mean, 2).replace("nan", "-"),
-            _fmt(row.hours_per_100k, 2)]  # fmt: skip
+    how = "no evaluation yet" if row.step is None else row.ci_method
+    cells = [row.method, row.task, f"{row.seeds_complete}/{row.seeds_total}", _fmt(row.step),
+             _fmt(row.success_mean, 2), interval, how, _fmt(row.max_stage_mean, 2),
+             _fmt(row.prior_mean, 2), _fmt(row.bc_mean, 2),
+             _fmt(row.hours_per_100k, 2)]  # fmt: skip
+    return ["-" if cell == "nan" else cell for cell in cells]
 
 
 def above_bc_from(curve: list[dict[str, Any]], bc_success: float) -> int | None:

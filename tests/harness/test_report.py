@@ -121,6 +121,8 @@ def test_planned_runs_without_results_and_bad_files(tmp_path) -> None:
     (row,) = summary.rows
     assert (row.method, row.step, row.seeds_total, row.seeds_complete) == ("ppo", None, 2, 0)
     assert "not valid JSON" in summary.notes[0]
+    line = "| ppo | ToyPickPlace | 0/2 | - | - | - | no evaluation yet | - | - | - | - |"
+    assert line in (tmp_path / "summary.md").read_text()  # no nan in the table
     assert not (tmp_path / "success_ToyPickPlace.png").exists()
     with pytest.raises(FileNotFoundError, match="no sweep folder"):
         write_report(tmp_path / "missing")
