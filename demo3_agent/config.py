@@ -109,11 +109,12 @@ ANNEAL_STEPS: dict[str, int] = {
     "builtin": 5_000,
     "robotics": 20_000,
 }
-#: the fields a ``--resume`` may change (budget, logging, hardware); every other field is the
-#: run's identity, which a resume must repeat (``stagegym.training.check_same_run``)
+#: the fields a ``--resume`` may change (budget, logging, hardware, and ``preset``, whose
+#: values are compared field by field); every other field is the run's identity, which a
+#: resume must repeat (``stagegym.training.check_same_run``)
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
                               "save_video", "device", "bf16", "threads", "run_dir", "run_name",
-                              "extra"})  # fmt: skip
+                              "extra", "preset"})  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "bc_loss", "bc_noise",
