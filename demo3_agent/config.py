@@ -349,8 +349,9 @@ class Demo3Config:
     ``2 * N * disc_per_class`` encoded states per update (0: ``batch_size / 2``, how the
     toy-task results were measured). The public code draws ``2 * batch_size`` states and cuts
     each stage's classes to the smaller one, typically fewer than ``batch_size`` in all; at
-    ``batch_size / (2 N)`` ours encodes ``batch_size`` (``benchmarks/bench_agent.py`` times
-    both)."""
+    ``batch_size / (2 N)`` ours encodes ``batch_size``. Not a speed lever: at the toy config
+    DEMO3's step costs +12.3 / +12.1 / +11.9 % over tdmpc2 at 64 / 32 / 16 per class
+    (``benchmarks/bench_agent.py --modes ...,demo3:disc_per_class=16``)."""
     disc_window: int = 0
     """With ``disc_balanced``: a state is a positive of its stage's discriminator only within
     this many steps before its episode passes the stage; the episode's earlier states of that
