@@ -44,6 +44,7 @@ from stagegym.dataclass_cli import parse_config, training_errors
 from stagegym.errors import DifferentRunError
 
 __all__ = [
+    "DifferentRunError",
     "RunClock",
     "TrainingConfig",
     "check_same_run",

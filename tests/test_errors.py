@@ -18,6 +18,7 @@ OLD_HOMES = {
     "DemoMismatchError": "stagegym.demos.format",
     "DemoNotFoundError": "stagegym.demos.format",
     "DemoReplayError": "stagegym.demos.format",
+    "DifferentRunError": "stagegym.training",  # newer than stagegym.errors; raised there
     "HarnessError": "stagegym.harness.runner",
     "MujocoGLError": "stagegym.envs._mujoco",
     "RendererForkError": "stagegym.core",
@@ -38,6 +39,7 @@ BUILTIN_BASES = {
     "DemoFormatError": ValueError,
     "DemoMismatchError": ValueError,
     "DemoReplayError": RuntimeError,
+    "DifferentRunError": ValueError,  # check_same_run raised a bare ValueError before
     "HarnessError": RuntimeError,
     "MujocoGLError": RuntimeError,
     "RendererForkError": RuntimeError,
