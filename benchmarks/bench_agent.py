@@ -49,7 +49,6 @@ the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps.
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
 import json
 import os
@@ -71,6 +70,7 @@ from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
 from demo3_agent.trainer import sample_batch
 from stagegym.core import is_image_key
+from stagegym.dataclass_cli import parse_field_value
 
 EPISODE_LEN, NUM_STAGES, NUM_DEMOS, WARMUP = 100, 2, 25, 2
 TARGET_RATIO = 0.6  # ours (tdmpc2 mode) / public TD-MPC2 per env step (PLATFORM.md)
@@ -138,22 +138,23 @@ _clock: Callable[[], float] = time.perf_counter
 
 def parse_mode(text: str) -> tuple[str, dict[str, Any]]:
     """``MODE[:FIELD=VALUE[:FIELD=VALUE...]]``: an agent mode and ``Demo3Config`` fields to
-    change for its row (``demo3:disc_per_class=16``).
+    change for its row (``demo3:disc_per_class=16``), typed as the trainer's command line
+    types them (:func:`stagegym.dataclass_cli.parse_field_value`).
 
     Example:
-        >>> parse_mode("demo3:disc_per_class=16:bf16=True"), parse_mode("modem")
+        >>> parse_mode("demo3:disc_per_class=16:bf16=true"), parse_mode("modem")
         (('demo3', {'disc_per_class': 16, 'bf16': True}), ('modem', {}))
     """
-    mode, *fields = text.split(":")
+    mode, *pairs = text.split(":")
+    fields = {f.name: f for f in dataclasses.fields(Demo3Config)}
     variant: dict[str, Any] = {}
-    for field in fields:
-        key, sep, value = field.partition("=")
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"mode {text!r}: expected FIELD=VALUE after ':', got {field!r}")
-        try:
-            variant[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            variant[key] = value
+            raise ValueError(f"mode {text!r}: expected FIELD=VALUE after ':', got {pair!r}")
+        if key not in fields:
+            raise ValueError(f"unknown Demo3Config field(s) {[key]} in --modes")
+        variant[key] = parse_field_value(fields[key], value)
     return mode, variant
 
 
@@ -364,7 +365,7 @@ def time_config(name: str, args: argparse.Namespace, python: Path | None) -> lis
     config = CONFIGS[name]
     benches = [
         ModeBench(config, mode, args.bf16, args.replay_episodes, variant=variant)
-        for mode, variant in map(parse_mode, args.modes)
+        for mode, variant in args.parsed_modes
     ]
     if args.bf16 and not benches[0].agent.autocast:
         print(f"{name}: bf16 autocast is off here (needs AMX or CUDA): float32", file=sys.stderr)
@@ -501,14 +502,11 @@ def main(argv: list[str] | None = None) -> int:
     if unknown := [c for c in configs if c not in CONFIGS]:
         parser.error(f"unknown config(s) {unknown}: known {list(CONFIGS)}")
     try:
-        parsed = [parse_mode(m) for m in args.modes]
-    except ValueError as err:
+        args.parsed_modes = [parse_mode(m) for m in args.modes]
+    except (ValueError, argparse.ArgumentTypeError) as err:
         parser.error(str(err))
-    if unknown := [m for m, _ in parsed if m not in MODES]:
+    if unknown := [m for m, _ in args.parsed_modes if m not in MODES]:
         parser.error(f"unknown mode(s) {unknown}: known {list(MODES)}")
-    fields = {f.name for f in dataclasses.fields(Demo3Config)}
-    if unknown := sorted({k for _, v in parsed for k in v} - fields):
-        parser.error(f"unknown Demo3Config field(s) {unknown} in --modes")
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     if args.reference is not None and args.cpu:

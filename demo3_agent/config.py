@@ -293,10 +293,10 @@ class Demo3Config:
     and a world-model burst, linear annealing over the task's simulator's horizon, the
     policy prior's BC term, the learned term gated, balanced discriminator batches),
     ``paper`` (Algorithm 1 as written: no seeding, alpha0 = 5e-5, live learned term, the
-    world-model batch for the discriminators) or ``public`` (the
-    public DEMO3 code: 16k BC-policy seeding steps + a burst, its linear annealing, balanced
-    discriminator batches, MSE BC; its UTD 0.25 and 100k BC iterations are the ``utd`` and
-    ``bc_steps`` flags). See ``SCHEDULES``."""
+    world-model batch for the discriminators) or ``public`` (the public DEMO3 code: 16k
+    BC-policy seeding steps + a burst, its linear annealing, balanced discriminator batches,
+    MSE BC; its UTD 0.25 and 100k BC iterations are the ``utd`` and ``bc_steps`` flags). See
+    ``SCHEDULES``."""
     seed_steps: int | None = None
     """Seeding interactions before the first update (``None``: from ``preset`` where it sets
     them, ``smoke`` does, else from ``schedule``; with ``tdmpc2``'s random seeding TD-MPC2's
@@ -325,10 +325,10 @@ class Demo3Config:
     1 / T; 0: the ``alpha0`` rule. ``None``: 0 without ``pretrain``, else from ``schedule``:
     ``stagegym`` and ``public`` take the task's simulator's horizon (``ANNEAL_STEPS``: 30k
     ManiSkill, 20k Meta-World, 5k robosuite and the built-in task), ``paper`` 0 (alpha0 =
-    5e-5). Chosen by measurement on
-    ToyPickPlace (state, 10 demos, 3 seeds, 10k interactions): T = 5000 gives 0.97 [0.90,
-    1.00] success at 10k against 0.73 [0.60, 0.90] with alpha0 = 5e-5, which still lets BC
-    take half the actions at 10k (``benchmarks/results/toy-issue12``)."""
+    5e-5). Chosen by measurement on ToyPickPlace (state, 10 demos, 3 seeds, 10k
+    interactions): T = 5000 gives 0.97 [0.90, 1.00] success at 10k against 0.73 [0.60, 0.90]
+    with alpha0 = 5e-5, which still lets BC take half the actions at 10k
+    (``benchmarks/results/toy-issue12``)."""
     pi_bc_coef: float | None = None
     """Weight of a behaviour-cloning term (squared error of the prior's mean action) on the
     demo part of every policy-prior update. Without it the prior forgets BC within a few

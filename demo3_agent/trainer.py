@@ -12,14 +12,15 @@ stage discriminators (``Demo3Config.schedule`` sets how).
 A resumed trainer continues from the last checkpoint, exactly: its agent, its step and
 episode count, its evaluation curve; its configuration must repeat the run's in every field
 but the budget, logging and hardware ones (``config.RESUMABLE_FIELDS``), else a
-``ValueError`` names the fields. The agent is checkpointed at episode ends (every
-``checkpoint_every`` steps, after phase 1 and at the end of the budget) and every finished
-episode is written to ``episodes/`` at once, but what a killed run did after its checkpoint
-(episodes, log rows, evaluations) belongs to an agent that is gone: it is dropped and done
-again, so that ``results.json``'s curve and ``eval.csv`` hold every evaluation once, in
-order, and the CSV logs' step column increases (rows past the checkpoint's step are cut).
-The checkpoint before the latest is kept (``checkpoint.prev.pt``); a resume falls back to it,
-with a warning, when the latest is unreadable.
+:class:`~stagegym.errors.DifferentRunError` names the fields. The agent is checkpointed at
+episode ends (every ``checkpoint_every`` steps, after phase 1 and at the end of the budget)
+and every finished episode is written to ``episodes/`` at once, but what a killed run did
+after its checkpoint (episodes, log rows, evaluations) belongs to an agent that is gone: it
+is dropped and done again, so that ``results.json``'s curve and ``eval.csv`` hold every
+evaluation once, in order, and the CSV logs' step column increases (rows past the
+checkpoint's step are cut). The checkpoint before the latest is kept
+(``checkpoint.prev.pt``); a resume falls back to it, with a warning, when the latest is
+unreadable.
 """
 
 from __future__ import annotations
