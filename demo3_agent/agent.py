@@ -27,7 +27,8 @@ from torch.nn import functional as F
 from demo3_agent.config import Demo3Config
 from demo3_agent.math import soft_ce, two_hot_inv
 from demo3_agent.world_model import WorldModel
-from stagegym.reward import dense_reward
+from stagegym.reward import StageDiscriminators, dense_reward
+from stagegym.reward.discriminators import restack_optimizer_state
 from stagegym.wrappers import describe_device, resolve_device
 
 __all__ = ["Demo3Agent", "RunningScale", "resolve_device"]
@@ -471,7 +472,11 @@ class Demo3Agent:
             self.freeze_bc_policy()
             assert self.bc_model is not None
             self.bc_model.load_state_dict(state["bc_model"])
-        self.optim.load_state_dict(state["optim"])
+        optim = state["optim"]
+        if StageDiscriminators.is_per_stage_layout(state["model"], "discriminators."):
+            # a checkpoint from before the discriminators were stacked: group 2 is theirs
+            optim = restack_optimizer_state(optim, 2, self.model.discriminators.num_stages)
+        self.optim.load_state_dict(optim)
         self.pi_optim.load_state_dict(state["pi_optim"])
         self.bc_optim.load_state_dict(state["bc_optim"])
         self.scale.value = state["scale"].to(self.device)

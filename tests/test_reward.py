@@ -143,7 +143,7 @@ def test_discriminator_loss_without_trainable_samples_is_zero_and_backpropagates
 def test_logits_pick_each_samples_own_stage_and_zero_at_success() -> None:
     torch.manual_seed(1)
     disc = StageDiscriminators(feature_dim=4, num_stages=2, hidden_dim=32)
-    assert len(disc.nets) == 2 and disc.nets[0][0].out_features == 32
+    assert disc.hidden_weight.shape == (2, 4, 32) and disc.out_weight.shape == (2, 32, 1)
     z = torch.randn(5, 4)
     stage = torch.tensor([0, 1, 2, 1, 0])
     every = disc.all_logits(z)
@@ -153,6 +153,25 @@ def test_logits_pick_each_samples_own_stage_and_zero_at_success() -> None:
     assert float(picked[2].detach()) == 0.0
     with pytest.raises(ValueError, match="features of size 4"):
         disc.logits(torch.randn(5, 3), stage)
+
+
+def test_discriminators_are_per_stage_mlps_and_load_the_per_stage_layout() -> None:
+    # the stacked parameters are N independent Linear -> sigmoid -> Linear MLPs, drawn as
+    # N separate nn.Linear pairs were, and a checkpoint in that per-stage layout still loads
+    torch.manual_seed(3)
+    per_stage = [torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.Sigmoid(),
+                                     torch.nn.Linear(8, 1)) for _ in range(3)]  # fmt: skip
+    torch.manual_seed(3)
+    disc = StageDiscriminators(feature_dim=5, num_stages=3, hidden_dim=8)
+    z = torch.randn(7, 5)
+    expected = torch.cat([net(z) for net in per_stage], dim=-1)
+    torch.testing.assert_close(disc.all_logits(z), expected)
+    old_layout = {f"nets.{k}.{key}": value for k, net in enumerate(per_stage)
+                  for key, value in net.state_dict().items()}  # fmt: skip
+    loaded = StageDiscriminators(feature_dim=5, num_stages=3, hidden_dim=8)
+    loaded.load_state_dict(old_layout)
+    torch.testing.assert_close(loaded.all_logits(z), expected)
+    assert set(loaded.state_dict()) == {"hidden_weight", "hidden_bias", "out_weight", "out_bias"}
 
 
 def test_discriminators_learn_a_separable_problem() -> None:

@@ -36,7 +36,11 @@ from stagegym.reward.data import (
     episode_field,
     load_demos,
 )
-from stagegym.reward.discriminators import StageDiscriminators, dense_reward
+from stagegym.reward.discriminators import (
+    StageDiscriminators,
+    dense_reward,
+    restack_optimizer_state,
+)
 from stagegym.reward.encoders import StageEncoder
 from stagegym.reward.stages import max_stage_labels
 
@@ -422,10 +426,14 @@ class StageRewardLearner:
                 "reward checkpoint does not fit this learner: "
                 + ", ".join(f"{k}: checkpoint {a!r} vs here {b!r}" for k, (a, b) in diff.items())
             )
+        optimizer = state["optimizer"]
+        if StageDiscriminators.is_per_stage_layout(state["discriminators"]):
+            # saved before the discriminators were stacked: theirs lead the only group
+            optimizer = restack_optimizer_state(optimizer, 0, self.num_stages)
         self.discriminators.load_state_dict(state["discriminators"])
         if isinstance(self.encoder, nn.Module) and state["encoder"] is not None:
             self.encoder.load_state_dict(state["encoder"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        self.optimizer.load_state_dict(optimizer)
         self.num_updates = int(state["num_updates"])
         self.env_steps = int(state["env_steps"])
         self._since_update = int(state["since_update"])
