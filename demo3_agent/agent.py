@@ -33,6 +33,9 @@ from stagegym.wrappers import describe_device, resolve_device
 
 __all__ = ["Demo3Agent", "RunningScale", "resolve_device"]
 
+#: the discriminators' param group in ``Demo3Agent.optim``
+_DISC_GROUP = 2
+
 
 def _bf16_supported(device: torch.device) -> bool:
     if device.type == "cuda":
@@ -86,7 +89,7 @@ class Demo3Agent:
             [
                 {"params": m.encoders.parameters(), "lr": cfg.lr * cfg.enc_lr_scale},
                 {"params": [*m.dynamics.parameters(), *m.reward.parameters(), *m.Qs.parameters()]},
-                {"params": m.discriminators.parameters(), "lr": cfg.disc_lr},
+                {"params": m.discriminators.parameters(), "lr": cfg.disc_lr},  # _DISC_GROUP
             ],
             lr=cfg.lr,
         )
@@ -474,8 +477,9 @@ class Demo3Agent:
             self.bc_model.load_state_dict(state["bc_model"])
         optim = state["optim"]
         if StageDiscriminators.is_per_stage_layout(state["model"], "discriminators."):
-            # a checkpoint from before the discriminators were stacked: group 2 is theirs
-            optim = restack_optimizer_state(optim, 2, self.model.discriminators.num_stages)
+            # a checkpoint from before the discriminators were stacked
+            num_stages = self.model.discriminators.num_stages
+            optim = restack_optimizer_state(optim, _DISC_GROUP, num_stages)
         self.optim.load_state_dict(optim)
         self.pi_optim.load_state_dict(state["pi_optim"])
         self.bc_optim.load_state_dict(state["bc_optim"])
