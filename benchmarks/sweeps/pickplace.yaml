@@ -5,11 +5,14 @@
 # the 24 runs need about 16 core-hours; a rerun resumes whatever has been done.
 # demo3 and modem anneal linearly over the simulator's horizon (the default: 20k Meta-World,
 # 30k ManiSkill); @paper is the paper's alpha0 = 5e-5 (the default until session 8: seed 1
-# of both on Meta-World ran under it first).
+# of both on Meta-World ran under it first). @narrow searches 0.05 around the prior's trajectory
+# instead of 0.5 (session 9's probe of the default's seed-1 checkpoints at 9k-11k: the planner
+# at 0.0 with 0.5, 0.4 / 0.2 with 0.05, beside a BC policy at 0.3;
+# benchmarks/results/pickplace-issue12/probe_prior_std.txt).
 # Run: stagegym harness run --spec benchmarks/sweeps/pickplace.yaml --report
 # (seed by seed for early readable reports: --tasks MetaWorldPickPlace --seeds 1, then 2-3;
 # checkpoints every 1,000 interactions, so a run ended with its session loses little)
-methods: [demo3, tdmpc2, modem, sac+demos, demo3@paper, modem@paper]
+methods: [demo3, tdmpc2, modem, sac+demos, demo3@paper, modem@paper, demo3@narrow, modem@narrow]
 tasks: [MetaWorldPickPlace, PickPlace]
 seeds: 1-3
 steps: 20000
@@ -36,3 +39,5 @@ extra_args:
   sac+demos: --obs state --learning-starts 500
   demo3@paper: --anneal-steps 0
   modem@paper: --anneal-steps 0
+  demo3@narrow: --mppi-prior-std 0.05
+  modem@narrow: --mppi-prior-std 0.05
