@@ -91,9 +91,9 @@ class StageDiscriminators(nn.Module):
 
     The ``N`` MLPs are stored stacked (``hidden_weight`` is ``(N, feature_dim, hidden_dim)``)
     and run as one batched matmul per layer, so their cost does not grow with ``N`` in
-    kernel launches, and the loss needs no per-stage masking. They are initialised with the
-    draws, in the order, of ``N`` separate ``nn.Linear`` pairs, and a state dict in that older
-    per-stage layout (``nets.{k}.0.weight``, ...) still loads.
+    kernel launches, and the loss is one masked reduction, no loop over stages. They are
+    initialised with the draws, in the order, of ``N`` separate ``nn.Linear`` pairs, and a
+    state dict in that older per-stage layout (``nets.{k}.0.weight``, ...) still loads.
 
     Args:
         feature_dim: size of ``z`` (e.g. the encoder's output).
@@ -203,14 +203,14 @@ class StageDiscriminators(nn.Module):
         count = member.sum(0)
         per_stage = (bce * member).sum(0) / count.clamp(min=1.0)
         present = (count > 0).to(every.dtype)
-        # masks instead of a Python check per stage: no device sync, one kernel per step
+        # masks instead of a Python check per stage: no device sync
         return (per_stage * present).sum() / present.sum().clamp(min=1.0)
 
     def _from_per_stage_layout(
         self, state_dict: dict[str, torch.Tensor], prefix: str, *args: object
     ) -> None:
         """Convert a state dict saved with one ``nn.Sequential`` per stage, in place."""
-        if prefix + "nets.0.0.weight" not in state_dict:
+        if not self.is_per_stage_layout(state_dict, prefix):
             return
         per_stage = [state_dict.pop(f"{prefix}nets.{k}.{key}")
                      for k in range(self.num_stages) for key in _PER_STAGE_KEYS]  # fmt: skip
