@@ -5,9 +5,12 @@
 # this task (the public code's robosuite horizon) was measured here first as demo3@anneal5k.
 # The @... variants are issue 12's ablations (one change each): paper, the paper's annealing
 # alpha0 = 5e-5 (the default until session 8); window10, on the paper's annealing,
-# discriminator positives only the 10 states before their episode passes the stage.
+# discriminator positives only the 10 states before their episode passes the stage; narrow,
+# MPPI's initial std around the prior's trajectory 0.05 instead of 0.5 (pickplace.yaml's
+# Meta-World finding, checked here before it could become the default).
 # (resumes: a rerun skips complete runs and continues the others from their checkpoints)
-methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@paper, modem@paper, demo3@window10]
+methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@paper, modem@paper, demo3@window10,
+          demo3@narrow]
 tasks: [ToyPickPlace]
 seeds: 1-3
 steps: 10000
@@ -38,3 +41,4 @@ extra_args:
   demo3@paper: --anneal-steps 0
   modem@paper: --anneal-steps 0
   demo3@window10: --anneal-steps 0 --disc-window 10
+  demo3@narrow: --mppi-prior-std 0.05
