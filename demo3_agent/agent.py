@@ -377,9 +377,11 @@ class Demo3Agent:
         if num_demo and cfg.pi_bc_coef > 0 and cfg.pi_bc_encoder:
             # keep what makes the latent good for acting: the world-model losses alone
             # rewrite the BC-trained encoder within a few hundred updates (the prior's pi
-            # gradients from this term are discarded: _update_pi zeroes them first)
+            # gradients from this term would be discarded, so they are not computed at all)
+            m.pi.requires_grad_(False)
             with self._autocast():
                 demo_mean = m.policy(z0[:num_demo], deterministic=True)[0].float()
+            m.pi.requires_grad_(True)
             encoder_bc = F.mse_loss(demo_mean, action[0, :num_demo])
             total = total + cfg.pi_bc_coef * encoder_bc
             metrics["train/encoder_bc_loss"] = float(encoder_bc.detach())
