@@ -247,8 +247,14 @@ class Demo3Config:
     """Score MPPI's trajectories with the minimum over all Q-ensemble members instead of the
     mean of two random ones (TD-MPC2): pessimism where the members disagree, i.e. on actions
     unlike the data. ``None``: from ``schedule``."""
-    mppi_prior_std: float = 0.5
-    """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``)."""
+    mppi_prior_std: float = 0.05
+    """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
+    spread sets it from the second iteration on (within ``min_std``, ``max_std``). 0.05 by
+    measurement (0.5 until session 10, now the ``@wide`` sweep variants): on
+    MetaWorldPickPlace (seed 1, 20k interactions) the planner's evaluations averaged 0.29
+    success at 0.05 against 0.06 at 0.5 (BC policy 0.3), its training episodes 0.18 against
+    0.04; on ToyPickPlace 0.05 matched 0.5 (``benchmarks/results/*-issue12``). A young model
+    ranks actions only near its data: a wider search finds actions it overrates."""
     bc_noise: float | None = None
     """Std of Gaussian noise added to the frozen BC policy's actions in phase 2 (seeding and
     annealing), so that Q sees actions beside the BC ones and can rank them (deterministic

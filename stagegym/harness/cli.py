@@ -2,7 +2,8 @@
 
 ``stagegym harness run --spec sweep.yaml`` (or flags) trains methods x tasks x seeds,
 ``stagegym harness report SWEEP_DIR`` writes the tables and curves, ``stagegym harness
-methods`` lists the methods and the command each one runs.
+rename --spec sweep.yaml OLD_RUN=METHOD ...`` relabels runs after a default changed and
+``stagegym harness methods`` lists the methods and the command each one runs.
 """
 
 from __future__ import annotations
@@ -89,6 +90,24 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _move(text: str) -> tuple[str, str]:
+    old, sep, method = text.partition("=")
+    if not sep or not old or not method:
+        raise argparse.ArgumentTypeError(
+            f"expected OLD_RUN=METHOD (e.g. ToyPickPlace-demo3-s1=demo3@wide), got {text!r}"
+        )
+    return old, method
+
+
+def _cmd_rename(args: argparse.Namespace) -> int:
+    from stagegym.harness.rename import rename_runs
+    from stagegym.harness.spec import SweepSpec
+
+    spec = SweepSpec.from_file(args.spec, sweep_dir=args.sweep_dir)
+    rename_runs(spec, dict(args.moves), echo=print)
+    return 0
+
+
 def _cmd_methods(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -158,6 +177,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the png curves")
     p.add_argument("--width", type=int, default=None, help="console width")
     p.set_defaults(func=_guard(_cmd_report))
+
+    p = sub.add_parser(
+        "rename", help="give runs new method labels after a default changed (resumable there)"
+    )
+    p.add_argument("moves", nargs="+", type=_move, metavar="OLD_RUN=METHOD",
+                   help="a run folder's name under SWEEP/runs and its new method")  # fmt: skip
+    p.add_argument("--spec", required=True, help="the changed sweep spec (plans the new names)")
+    p.add_argument("--sweep-dir", default=None, help="the sweep folder (default: the spec's)")
+    p.set_defaults(func=_guard(_cmd_rename))
 
     p = sub.add_parser("methods", help="list the methods and the command each runs")
     p.add_argument("--width", type=int, default=None, help="console width")

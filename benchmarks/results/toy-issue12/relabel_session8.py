@@ -1,51 +1,21 @@
 """Session 8: the default annealing changed; relabel the runs made under the old default
 (paper alpha0) as @paper variants and the demo3@anneal5k runs (now the default) as demo3.
-Writes harness.json as the harness would for the new spec (stagegym.harness.runner._prepare).
-Kept as the record of what was done, once; it expects the pre-session-8 folder names:
+Kept as the record of what was done, once, with the session-8 specs (it expects the
+pre-session-8 folder names); since session 10 ``stagegym harness rename`` does the same
+from the command line:
 
     python benchmarks/results/toy-issue12/relabel_session8.py [SWEEPS_DIR (runs/sweeps)]
 """
 
-import json
-import shutil
 import sys
-from pathlib import Path
 
-from stagegym.atomic import write_json
+from stagegym.harness.rename import rename_runs
 from stagegym.harness.spec import SweepSpec
 
 
 def relabel(spec_file, sweep_dir, moves):
     spec = SweepSpec.from_file(spec_file, sweep_dir=sweep_dir)
-    runs = {(r.method, r.seed, r.task): r for r in spec.plan()}
-    for old, method, seed, task in moves:
-        run = runs[(method, seed, task)]
-        src = Path(sweep_dir) / "runs" / old
-        if not src.exists():
-            print("missing", src)
-            continue
-        if src != run.path:
-            assert not run.path.exists(), run.path
-            shutil.move(str(src), str(run.path))
-        before = json.loads((run.path / "harness.json").read_text())
-        write_json(
-            run.path / "harness.json",
-            {
-                "method": run.method,
-                "task": run.task,
-                "seed": run.seed,
-                "budget": run.budget,
-                "eval_every": run.eval_every,
-                "eval_episodes": run.eval_episodes,
-                "command": run.command(resume=True),
-                "relabelled": {
-                    "from": old,
-                    "method": before["method"],
-                    "command": before["command"],
-                },
-            },
-        )
-        print(old, "->", run.path.name)
+    rename_runs(spec, {old: method for old, method, _seed, _task in moves}, echo=print)
 
 
 def main(root: str) -> None:
