@@ -27,6 +27,7 @@ extra_args:
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
     --bc-steps 4000 --bc-eval-every 1000 --save-video false --device cpu --threads 1
+    --checkpoint-every 1000
   modem: >-
     --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256
     --num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128
