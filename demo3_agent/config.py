@@ -35,12 +35,14 @@ from stagegym.reward.stages import check_beta
 __all__ = [
     "ANNEAL_STEPS",
     "MODEL_SIZES",
+    "PRIOR_STD",
     "RESUMABLE_FIELDS",
     "SCHEDULES",
     "SIZE_PRESETS",
     "Demo3Config",
     "horizon_discount",
     "task_anneal_steps",
+    "task_prior_std",
 ]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
@@ -109,6 +111,17 @@ ANNEAL_STEPS: dict[str, int] = {
     "builtin": 5_000,
     "robotics": 20_000,
 }
+#: MPPI's initial std around the policy prior's trajectory by simulator
+#: (``Demo3Config.mppi_prior_std``), measured on MetaWorldPickPlace and ToyPickPlace; the
+#: other simulators, unmeasured, take Meta-World's (their models, like Meta-World's, stay
+#: young for many thousands of interactions on 4-8-D actions)
+PRIOR_STD: dict[str, float] = {
+    "maniskill": 0.05,
+    "metaworld": 0.05,
+    "robosuite": 0.05,
+    "builtin": 0.5,
+    "robotics": 0.05,
+}
 #: the fields a ``--resume`` may change (budget, logging, hardware, and ``preset``, whose
 #: values are compared field by field); every other field is the run's identity, which a
 #: resume must repeat (``stagegym.training.check_same_run``)
@@ -136,6 +149,19 @@ def task_anneal_steps(task: str) -> int:
     from stagegym.specs import get_spec
 
     return ANNEAL_STEPS[get_spec(task).backend]
+
+
+def task_prior_std(task: str) -> float:
+    """MPPI's initial std around the prior's trajectory on ``task``'s simulator
+    (``PRIOR_STD``); an unknown id raises :class:`stagegym.UnknownTaskError`.
+
+    Example:
+        >>> task_prior_std("MetaWorldPickPlace"), task_prior_std("ToyPickPlace")
+        (0.05, 0.5)
+    """
+    from stagegym.specs import get_spec
+
+    return PRIOR_STD[get_spec(task).backend]
 
 
 def horizon_discount(episode_length: int) -> float:
@@ -247,14 +273,17 @@ class Demo3Config:
     """Score MPPI's trajectories with the minimum over all Q-ensemble members instead of the
     mean of two random ones (TD-MPC2): pessimism where the members disagree, i.e. on actions
     unlike the data. ``None``: from ``schedule``."""
-    mppi_prior_std: float = 0.05
+    mppi_prior_std: float | None = None
     """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
-    spread sets it from the second iteration on (within ``min_std``, ``max_std``). 0.05 by
-    measurement (0.5 until session 10, now the ``@wide`` sweep variants): on
-    MetaWorldPickPlace (seed 1, 20k interactions) the planner's evaluations averaged 0.29
-    success at 0.05 against 0.06 at 0.5 (BC policy 0.3), its training episodes 0.18 against
-    0.04; on ToyPickPlace 0.05 matched 0.5 (``benchmarks/results/*-issue12``). A young model
-    ranks actions only near its data: a wider search finds actions it overrates."""
+    spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
+    the task's simulator's (``PRIOR_STD``): 0.05 on the simulators, 0.5 on the built-in task,
+    both by measurement (``benchmarks/results/*-issue12``): on MetaWorldPickPlace (seed 1,
+    20k interactions) the planner at 0.05 stays level with its BC policy (0.2-0.4 against
+    0.3 at every evaluation) where at 0.5 (the default until session 10, the ``@wide`` sweep
+    variants) it scores 0.0-0.1 for 12k interactions; on ToyPickPlace (3 seeds) 0.5 reaches
+    0.97 success at 10k against 0.87 at 0.05 (``@narrow``). A young model ranks actions only near its data, so a wide search finds
+    actions it overrates; the 2-D toy's model is accurate within a few thousand
+    interactions, and there the wider search pays."""
     bc_noise: float | None = None
     """Std of Gaussian noise added to the frozen BC policy's actions in phase 2 (seeding and
     annealing), so that Q sees actions beside the BC ones and can rank them (deterministic
@@ -450,6 +479,10 @@ class Demo3Config:
                 self.anneal_steps = task_anneal_steps(self.task)
             else:
                 self.anneal_steps = int(preset["anneal_steps"])
+        if self.mppi_prior_std is None:
+            self.mppi_prior_std = task_prior_std(self.task)
+        if self.mppi_prior_std <= 0:
+            raise ValueError(f"mppi_prior_std must be > 0, got {self.mppi_prior_std}")
         for key in _SWITCHES:
             if getattr(self, key) is None:
                 # the planner remedies answer demo-derived data: without pretraining (plain

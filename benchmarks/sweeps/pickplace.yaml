@@ -5,10 +5,10 @@
 # included), so the 24 runs need about 35 core-hours; a rerun resumes whatever has been done.
 # demo3 and modem anneal linearly over the simulator's horizon (the default: 20k Meta-World,
 # 30k ManiSkill) and search MPPI's first iteration 0.05 around the prior's trajectory (the
-# default since session 10, measured here first as @narrow; session 9's probe of the seed-1
-# checkpoints at 0.5: benchmarks/results/pickplace-issue12/probe_prior_std.txt). @wide is the
-# old 0.5; @paper the paper's alpha0 = 5e-5 (the default until session 8), run at 0.5 too.
-# `stagegym harness rename` gave the runs these labels (benchmarks/results/pickplace-issue12).
+# simulators' default since session 10, measured here first as @narrow; session 9's probe of
+# the seed-1 checkpoints at 0.5: benchmarks/results/pickplace-issue12/probe_prior_std.txt).
+# @wide is the old 0.5; @paper the paper's alpha0 = 5e-5 (the default until session 8), run
+# at 0.5 too. The runs made under the old defaults carry these labels (results README).
 # Run: stagegym harness run --spec benchmarks/sweeps/pickplace.yaml --report
 # (seed by seed for early readable reports: --tasks MetaWorldPickPlace --seeds 1, then 2-3;
 # checkpoints every 1,000 interactions, so a run ended with its session loses little)

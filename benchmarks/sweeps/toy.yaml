@@ -5,12 +5,12 @@
 # this task (the public code's robosuite horizon) was measured here first as demo3@anneal5k.
 # The @... variants are issue 12's ablations: paper, the paper's annealing alpha0 = 5e-5 (the
 # default until session 8); window10, on the paper's annealing, discriminator positives only
-# the 10 states before their episode passes the stage; wide, MPPI's initial std around the
-# prior's trajectory 0.5 (the default until session 10, when 0.05 became it: measured here as
-# demo3@narrow, and on Meta-World in pickplace.yaml). paper and window10 were run at 0.5, so
-# they carry it too. `stagegym harness rename` gave the runs these labels (results README).
+# the 10 states before their episode passes the stage; narrow, MPPI's initial std around the
+# prior's trajectory 0.05 instead of this task's 0.5 (the simulators' default since session 10,
+# measured on Meta-World in pickplace.yaml; 0.05 was every task's default for session 11's
+# runs, which `stagegym harness rename` then labelled @narrow).
 # (resumes: a rerun skips complete runs and continues the others from their checkpoints)
-methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@wide, modem@wide, demo3@paper,
+methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@narrow, modem@narrow, demo3@paper,
           modem@paper, demo3@window10]
 tasks: [ToyPickPlace]
 seeds: 1-3
@@ -40,8 +40,8 @@ extra_args:
     --checkpoint-every 1000
   sac: --obs state --learning-starts 500
   sac+demos: --obs state --learning-starts 500
-  demo3@wide: --mppi-prior-std 0.5
-  modem@wide: --mppi-prior-std 0.5
-  demo3@paper: --anneal-steps 0 --mppi-prior-std 0.5
-  modem@paper: --anneal-steps 0 --mppi-prior-std 0.5
-  demo3@window10: --anneal-steps 0 --disc-window 10 --mppi-prior-std 0.5
+  demo3@narrow: --mppi-prior-std 0.05
+  modem@narrow: --mppi-prior-std 0.05
+  demo3@paper: --anneal-steps 0
+  modem@paper: --anneal-steps 0
+  demo3@window10: --anneal-steps 0 --disc-window 10

@@ -12,7 +12,7 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.config import ANNEAL_STEPS, SCHEDULES, Demo3Config
+from demo3_agent.config import ANNEAL_STEPS, PRIOR_STD, SCHEDULES, Demo3Config
 from demo3_agent.train import main
 from stagegym import UnknownTaskError, get_spec
 
@@ -46,6 +46,22 @@ def test_presets_fill_only_the_switches_left_unset() -> None:
         Demo3Config(task="ToyPickPlace", mode="tdmpc2", seed_policy="bc")
     with pytest.raises(ValueError, match="bc_loss"):
         Demo3Config(task="ToyPickPlace", bc_loss="l1")
+
+
+def test_prior_std_follows_the_tasks_simulator_unless_told() -> None:
+    """MPPI's search width around the prior: 0.05 on the simulators (measured on
+    Meta-World: at 0.5 the planner fell to 0.0-0.1 beside a BC policy at 0.3), 0.5 on the
+    built-in task (measured: 0.97 against 0.87 at 10k); an explicit value wins, and the
+    resolved one is what config.json keeps."""
+    for task, std in [("ToyPickPlace", 0.5), ("MetaWorldPickPlace", 0.05), ("PickPlace", 0.05),
+                      ("RobosuiteLift", 0.05), ("FetchPickAndPlace", 0.05)]:  # fmt: skip
+        assert Demo3Config(task=task).mppi_prior_std == std
+    assert set(PRIOR_STD) == set(ANNEAL_STEPS)  # every simulator has both
+    assert Demo3Config(task="ToyPickPlace", mppi_prior_std=0.05).mppi_prior_std == 0.05
+    cfg = Demo3Config(task="MetaWorldPickPlace")
+    assert Demo3Config.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="mppi_prior_std must be > 0"):
+        Demo3Config(task="ToyPickPlace", mppi_prior_std=0.0)
 
 
 def test_annealing_follows_the_tasks_simulator_unless_told() -> None:
