@@ -281,9 +281,9 @@ class Demo3Config:
     20k interactions) the planner at 0.05 stays level with its BC policy (0.2-0.4 against
     0.3 at every evaluation) where at 0.5 (the default until session 10, the ``@wide`` sweep
     variants) it scores 0.0-0.1 for 12k interactions; on ToyPickPlace (3 seeds) 0.5 reaches
-    0.97 success at 10k against 0.87 at 0.05 (``@narrow``). A young model ranks actions only near its data, so a wide search finds
-    actions it overrates; the 2-D toy's model is accurate within a few thousand
-    interactions, and there the wider search pays."""
+    0.97 success at 10k against 0.87 at 0.05 (``@narrow``). A young model ranks actions only
+    near its data, so a wide search finds actions it overrates; the 2-D toy's model is
+    accurate within a few thousand interactions, and there the wider search pays."""
     bc_noise: float | None = None
     """Std of Gaussian noise added to the frozen BC policy's actions in phase 2 (seeding and
     annealing), so that Q sees actions beside the BC ones and can rank them (deterministic
