@@ -7,11 +7,12 @@ the default takes the plain name. :func:`rename_runs` moves each run folder to t
 would, keeping the old name, method and command under ``"renamed"`` (a list, one entry per
 rename), so the report groups it under its new label and a rerun resumes it there.
 
-Every move is checked before anything moves (the source exists, the new method is in the
-spec, no other run holds the new name), and the moves go through temporary names, so labels
-can be swapped in one call. The trainers' ``--resume`` still compares the recorded config
-field by field with the new method's flags, so a run given a label whose flags differ from
-its own stops with an error naming the field when it is resumed.
+Every move is checked before anything moves (the source exists and no trainer holds it, the
+new method is in the spec, no other run holds the new name), and the moves go through
+temporary names, so labels can be swapped in one call. The trainers' ``--resume`` still
+compares the recorded config field by field with the new method's flags, so a run given a
+label whose flags differ from its own stops with an error naming the field when it is
+resumed.
 
 Example:
     >>> import json, tempfile
@@ -39,8 +40,9 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from stagegym.atomic import write_json
-from stagegym.errors import HarnessError
+from stagegym.errors import HarnessError, RunLockedError
 from stagegym.harness.spec import PlannedRun, SweepSpec
+from stagegym.runlock import RunLock
 
 __all__ = ["rename_runs"]
 
@@ -77,6 +79,10 @@ def rename_runs(
         old = runs_dir / name
         if not old.is_dir():
             raise HarnessError(f"no run folder {old}")
+        try:  # a trainer writing the folder would go on writing under the old name
+            RunLock(old).acquire().release()
+        except RunLockedError as exc:
+            raise HarnessError(f"cannot rename {old.name}: {exc}") from None
         plan.append((old, _planned(spec, old, method)))
     sources = {old for old, _ in plan}
     targets = [run.path for _, run in plan]

@@ -14,6 +14,7 @@ from stagegym.harness.rename import rename_runs
 from stagegym.harness.report import summarize
 from stagegym.harness.runner import run_sweep
 from stagegym.harness.spec import SweepSpec
+from stagegym.runlock import RunLock
 
 TINY = ("--obs state --model-size 1M --latent-dim 32 --mlp-dim 64 --enc-dim 32 --num-q 2 "
         "--batch-size 32 --num-samples 32 --num-elites 8 --num-pi-trajs 4 --iterations 1 "
@@ -76,6 +77,29 @@ def test_rename_swaps_labels_and_the_runs_resume_under_them(tmp_path, capsys) ->
     ],
 )
 def test_rename_refuses_an_impossible_move_before_moving_anything(tmp_path, moves, message) -> None:
+    runs = _two_runs(tmp_path)
+    spec = SweepSpec.from_file(_spec_file(tmp_path, 100))
+    before = sorted(p.name for p in runs.iterdir())
+    with pytest.raises(HarnessError, match=message):
+        rename_runs(spec, moves)
+    assert sorted(p.name for p in runs.iterdir()) == before
+
+
+def test_rename_refuses_a_run_a_trainer_holds(tmp_path) -> None:
+    runs = _two_runs(tmp_path)
+    spec = SweepSpec.from_file(_spec_file(tmp_path, 100))
+    swap = {"ToyPickPlace-tdmpc2-s1": "tdmpc2@same", "ToyPickPlace-tdmpc2_same-s1": "tdmpc2"}
+    held = "cannot rename ToyPickPlace-tdmpc2_same-s1: .* is in use"
+    with RunLock(runs / "ToyPickPlace-tdmpc2_same-s1"), pytest.raises(HarnessError, match=held):
+        rename_runs(spec, swap)
+    assert sorted(p.name for p in runs.iterdir()) == sorted(swap)
+    rename_runs(spec, swap)  # released: the swap goes through
+    record = json.loads((runs / "ToyPickPlace-tdmpc2-s1" / "harness.json").read_text())
+    assert record["method"] == "tdmpc2"
+    assert record["renamed"][0]["from"] == "ToyPickPlace-tdmpc2_same-s1"
+
+
+def _two_runs(tmp_path):
     runs = tmp_path / "sweep" / "runs"
     for name, method in (("ToyPickPlace-tdmpc2-s1", "tdmpc2"),
                          ("ToyPickPlace-tdmpc2_same-s1", "tdmpc2@same")):  # fmt: skip
@@ -85,8 +109,4 @@ def test_rename_refuses_an_impossible_move_before_moving_anything(tmp_path, move
                 {"method": method, "task": "StageGym/ToyPickPlace-v0", "seed": 1, "command": []}
             )
         )
-    spec = SweepSpec.from_file(_spec_file(tmp_path, 100))
-    before = sorted(p.name for p in runs.iterdir())
-    with pytest.raises(HarnessError, match=message):
-        rename_runs(spec, moves)
-    assert sorted(p.name for p in runs.iterdir()) == before
+    return runs
