@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 
@@ -29,6 +29,7 @@ from stagegym.specs import get_spec
 __all__ = [
     "COMPACT_KWARGS",
     "GenerateResult",
+    "ReplayCounts",
     "VerifyResult",
     "evaluate_expert",
     "generate",
@@ -193,12 +194,30 @@ def evaluate_expert(
     return result
 
 
+class ReplayCounts(NamedTuple):
+    """What :func:`verify_replay` found: episodes replayed, how many reproduced their stage
+    rewards open loop, and how many reproduced them at all (open loop, or with the recorded
+    simulator states restored where the replay drifted, when ``resync``)."""
+
+    reproduced: int
+    replayed: int
+    open_loop: int
+
+
 def verify_replay(
-    path: str | os.PathLike[str], episodes: int | None = None, *, progress: bool = False
-) -> tuple[int, int]:
-    """(episodes whose actions, replayed open loop from their seed, reproduce the recorded
-    stage rewards, episodes replayed) for the file at ``path``: all of them, or the first
-    ``episodes``. Validates the file against the env it names first."""
+    path: str | os.PathLike[str],
+    episodes: int | None = None,
+    *,
+    progress: bool = False,
+    resync: bool = False,
+) -> ReplayCounts:
+    """Replay the file at ``path`` (all its episodes, or the first ``episodes``) from each
+    episode's seed and count those whose stage rewards reproduce: open loop (the actions
+    alone), and with ``resync`` an episode that drifts open loop but has recorded states is
+    replayed again restoring them where it drifts (the replay :func:`load` renders with).
+    Open-loop replay is bit-exact only on a machine like the recording one: contact-rich
+    scenes (the humanoids) diverge on another CPU's floating point. Validates the file
+    against the env it names first."""
     from tqdm.auto import tqdm
 
     from stagegym.demos.dataset import DemoDataset
@@ -207,15 +226,19 @@ def verify_replay(
     with DemoDataset(path) as ds:
         env = ds.make_env()
         count = len(ds) if episodes is None else min(episodes, len(ds))
+        open_loop = good = 0
         try:
             ds.validate(env)
-            good = sum(
-                replay_in_file(env, ds[i], path, mode="actions").rewards_match
-                for i in tqdm(range(count), desc=f"replay {Path(path).name}", disable=not progress)
-            )
+            for i in tqdm(range(count), desc=f"replay {Path(path).name}", disable=not progress):
+                episode = ds[i]
+                if replay_in_file(env, episode, path, mode="actions").rewards_match:
+                    open_loop += 1
+                    good += 1
+                elif resync and episode.states is not None:
+                    good += replay_in_file(env, episode, path, mode="states").rewards_match
         finally:
             env.close()
-        return good, count
+        return ReplayCounts(good, count, open_loop)
 
 
 @dataclass
@@ -229,6 +252,8 @@ class VerifyResult:
     replayed: int
     reproduced: int
     seconds: float
+    open_loop: int = 0
+    """Of the reproduced episodes, those that did so open loop (no state restored)."""
 
     @property
     def ok(self) -> bool:
@@ -246,7 +271,9 @@ def verify_shipped(
     file named by the manifest (hash checked), every episode ends successful, there are at
     least the paper's count, the file validates against ``gym.make(task)`` (compact
     observations) and each episode's actions, replayed from its seed, reproduce its stage
-    rewards (all episodes, or the first ``episodes``)."""
+    rewards (all episodes, or the first ``episodes``): open loop, or where that drifts on
+    this machine, with the recorded simulator states restored (``open_loop`` counts the
+    former)."""
     from stagegym.demos.dataset import load
 
     spec = get_spec(task)
@@ -256,15 +283,16 @@ def verify_shipped(
         successful = sum(ep.success and ep.rewards.max() >= ds.num_stages for ep in ds)
         total = len(ds)
         path = ds.path
-    good, replayed = verify_replay(path, episodes, progress=progress)
+    counts = verify_replay(path, episodes, progress=progress, resync=True)
     return VerifyResult(
         task=spec.id,
         episodes=total,
         required=ship_count(spec.id),
         successful=successful,
-        replayed=replayed,
-        reproduced=good,
+        replayed=counts.replayed,
+        reproduced=counts.reproduced,
         seconds=time.perf_counter() - start,
+        open_loop=counts.open_loop,
     )
 
 
@@ -292,7 +320,8 @@ def ship(
         count = ship_count(spec.id)
         path = folder / f"{spec.name}.hdf5"
         result = generate(spec.id, count, out=path, seed=seed, compact=True, progress=progress)
-        good, total = verify_replay(path)
+        # where it is made, a file must replay open loop (``resync`` off)
+        good, total, _ = verify_replay(path)
         if good != total:
             raise RuntimeError(
                 f"{path}: only {good} of {total} episodes reproduce their stage rewards when "
