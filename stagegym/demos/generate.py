@@ -195,9 +195,9 @@ def evaluate_expert(
 
 
 class ReplayCounts(NamedTuple):
-    """What :func:`verify_replay` found: episodes replayed, how many reproduced their stage
-    rewards open loop, and how many reproduced them at all (open loop, or with the recorded
-    simulator states restored where the replay drifted, when ``resync``)."""
+    """What :func:`verify_replay` found: how many episodes reproduced their stage rewards
+    (open loop, or with ``resync`` with the recorded simulator states restored where the
+    replay drifted), how many were replayed, and how many reproduced open loop."""
 
     reproduced: int
     replayed: int
