@@ -19,6 +19,9 @@ import argparse
 import json
 from pathlib import Path
 
+from stagegym.atomic import write_json
+from stagegym.evaluation import RESULTS_FILE
+from stagegym.harness.runner import RUN_FILE
 from stagegym.harness.spec import SweepSpec
 
 
@@ -38,9 +41,8 @@ def restore(spec_file: str, curves: Path, sweep_dir: Path, skip: set[str]) -> li
             continue
         target = sweep_dir / "archive" / run
         target.mkdir(parents=True, exist_ok=True)
-        (target / "results.json").write_text(path.read_text())
-        meta = {"method": labels[run], "restored_from": str(path)}
-        (target / "harness.json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_json(target / RESULTS_FILE, json.loads(path.read_text()))
+        write_json(target / RUN_FILE, {"method": labels[run], "restored_from": str(path)})
         done.append(run)
     return done
 

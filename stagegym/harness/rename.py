@@ -41,25 +41,26 @@ from pathlib import Path
 
 from stagegym.atomic import write_json
 from stagegym.errors import HarnessError, RunLockedError
+from stagegym.harness.runner import RUN_FILE, run_record
 from stagegym.harness.spec import PlannedRun, SweepSpec
 from stagegym.runlock import RunLock
 
 __all__ = ["rename_runs"]
 
-_RUN_FILE = "harness.json"  # stagegym.harness.runner.RUN_FILE (not imported: no cycle)
 
-
-def _planned(spec: SweepSpec, old: Path, method: str) -> PlannedRun:
-    """The spec's run for ``method`` at the seed and task ``old`` was made for."""
+def _planned(
+    spec: SweepSpec, planned: Mapping[tuple[str, int, str], PlannedRun], old: Path, method: str
+) -> PlannedRun:
+    """The spec's run (``planned``: its plan by method, seed and task) for ``method`` at the
+    seed and task ``old`` was made for."""
     try:
-        record = json.loads((old / _RUN_FILE).read_text())
+        record = json.loads((old / RUN_FILE).read_text())
         seed, task = int(record["seed"]), str(record["task"])
     except (OSError, ValueError, KeyError) as exc:
-        message = f"{old}: no readable {_RUN_FILE} with a seed and task ({exc})"
+        message = f"{old}: no readable {RUN_FILE} with a seed and task ({exc})"
         raise HarnessError(message) from exc
-    for run in spec.plan():
-        if (run.method, run.seed, run.task) == (method, seed, task):
-            return run
+    if (method, seed, task) in planned:
+        return planned[(method, seed, task)]
     raise HarnessError(
         f"{old.name} -> {method}: the spec plans no {method!r} run of {task} at seed {seed} "
         f"(its methods: {', '.join(spec.methods)}; its seeds: {spec.seeds})"
@@ -74,6 +75,7 @@ def rename_runs(
     returns the new folders in the order of ``moves``. Raises
     :class:`~stagegym.errors.HarnessError` before moving anything if a move is impossible."""
     runs_dir = Path(spec.sweep_dir) / "runs"
+    planned = {(run.method, run.seed, run.task): run for run in spec.plan()}
     plan: list[tuple[Path, PlannedRun]] = []
     for name, method in moves.items():
         old = runs_dir / name
@@ -83,7 +85,7 @@ def rename_runs(
             RunLock(old).acquire().release()
         except RunLockedError as exc:
             raise HarnessError(f"cannot rename {old.name}: {exc}") from None
-        plan.append((old, _planned(spec, old, method)))
+        plan.append((old, _planned(spec, planned, old, method)))
     sources = {old for old, _ in plan}
     targets = [run.path for _, run in plan]
     if len(set(targets)) != len(targets):
@@ -99,15 +101,13 @@ def rename_runs(
         staged.append((old, tmp, run))
     for old, tmp, run in staged:
         os.replace(tmp, run.path)
-        record = json.loads((run.path / _RUN_FILE).read_text())
+        record = json.loads((run.path / RUN_FILE).read_text())
         history = record.get("renamed", [])
         if "relabelled" in record:  # the session-8 script's single entry
             history = [record["relabelled"], *history]
         write_json(
-            run.path / _RUN_FILE,
-            {"method": run.method, "task": run.task, "seed": run.seed, "budget": run.budget,
-             "eval_every": run.eval_every, "eval_episodes": run.eval_episodes,
-             "command": run.command(resume=True),
+            run.path / RUN_FILE,
+            {**run_record(run, resume=True),
              "renamed": [*history, {"from": old.name, "method": record.get("method"),
                                     "command": record.get("command")}]},
         )  # fmt: skip

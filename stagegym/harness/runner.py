@@ -32,6 +32,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from stagegym.atomic import write_json
 from stagegym.errors import HarnessError  # re-exported for existing imports
@@ -45,6 +46,7 @@ __all__ = [
     "HarnessError",
     "RunOutcome",
     "existing_state",
+    "run_record",
     "run_sweep",
 ]
 
@@ -135,15 +137,18 @@ def _execute_remote(command: list[str], run_path: str, driver_python: str, cwd: 
     return execute(command, run_path, cwd=cwd if os.path.isdir(cwd) else None)
 
 
+def run_record(run: PlannedRun, *, resume: bool) -> dict[str, Any]:
+    """The ``harness.json`` of ``run`` (``RUN_FILE``): its method, task, seed, budget and the
+    command that trains it."""
+    return {"method": run.method, "task": run.task, "seed": run.seed, "budget": run.budget,
+            "eval_every": run.eval_every, "eval_episodes": run.eval_episodes,
+            "command": run.command(resume=resume)}  # fmt: skip
+
+
 def _prepare(run: PlannedRun, resume: bool) -> list[str]:
-    command = run.command(resume=resume)
-    write_json(
-        run.path / RUN_FILE,
-        {"method": run.method, "task": run.task, "seed": run.seed, "budget": run.budget,
-         "eval_every": run.eval_every, "eval_episodes": run.eval_episodes,
-         "command": command},
-    )  # fmt: skip
-    return command
+    record = run_record(run, resume=resume)
+    write_json(run.path / RUN_FILE, record)
+    return record["command"]
 
 
 def _finish(run: PlannedRun, returncode: int, seconds: float) -> RunOutcome:
