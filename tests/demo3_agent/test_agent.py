@@ -113,6 +113,27 @@ def test_a_checkpoint_with_per_stage_discriminators_still_resumes() -> None:
     assert resumed.update(batch) == after
 
 
+def test_optimizers_use_the_fused_adam_step_and_match_the_looped_one() -> None:
+    torch.manual_seed(0)
+    shapes = {"state": (10,)}
+    agent = Demo3Agent(Demo3Config(**TINY), shapes, action_dim=3, num_stages=2)
+    for optim in (agent.optim, agent.pi_optim, agent.bc_optim):
+        assert optim.defaults["fused"], optim
+    # the same update as PyTorch's per-tensor loop, to rounding
+    looped = copy.deepcopy(agent)
+    for optim in (looped.optim, looped.pi_optim, looped.bc_optim):
+        for group in optim.param_groups:
+            group["fused"] = None
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(np.random.default_rng(0), shapes) for _ in range(3))
+    batch = buf.sample(16, 3)
+    for learner in (agent, looped):
+        torch.manual_seed(1)
+        learner.update(batch)
+    for mine, theirs in zip(agent.model.parameters(), looped.model.parameters(), strict=True):
+        torch.testing.assert_close(mine, theirs, rtol=1e-5, atol=1e-6)
+
+
 def test_bc_fits_demo_actions() -> None:
     torch.manual_seed(0)
     cfg = Demo3Config(**{**TINY, "bc_lr": 3e-3})
