@@ -61,6 +61,7 @@ def test_every_mode_timed(tiny: None, capsys: pytest.CaptureFixture[str]) -> Non
     assert rows["tdmpc2"].split()[6] == "-"  # no overhead over itself
     assert rows["demo3"].split()[7] == "%"
     assert "DEMO3 over tdmpc2" in out
+    assert "DEMO3 over modem" in out  # the learned reward's own share
 
 
 def test_a_mode_with_config_fields_is_a_row_of_its_own(
