@@ -192,7 +192,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     tasks = _task_ids(args.ids) if args.ids else list(read_manifest()["datasets"])
     table = Table(title="shipped demos: load, validate, replay")
     columns = ("task", "episodes", "required", "successful", "replay reproduces", "open loop",
-               "s", "ok")  # fmt: skip
+               "stage +-1", "s", "ok")  # fmt: skip
     for column in columns:
         table.add_column(column, justify="right")
     failed = 0
@@ -206,6 +206,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
             str(r.successful),
             f"{r.reproduced}/{r.replayed}",
             f"{r.open_loop}/{r.replayed}",
+            f"{r.shifted}/{r.replayed}",
             f"{r.seconds:.0f}",
             "yes" if r.ok else "NO",
         )

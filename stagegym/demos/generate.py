@@ -28,6 +28,7 @@ from stagegym.specs import get_spec
 
 __all__ = [
     "COMPACT_KWARGS",
+    "VERIFY_STAGE_TOLERANCE",
     "GenerateResult",
     "ReplayCounts",
     "VerifyResult",
@@ -43,6 +44,10 @@ __all__ = [
 COMPACT_KWARGS: dict[str, Any] = {"obs_mode": "state", "cameras": ()}
 #: shipped episodes for tasks outside the paper (the paper's count otherwise)
 _DEFAULT_SHIP_COUNT = 10
+#: steps a shipped episode's stage may come early or late when replayed with its states
+#: restored (:func:`verify_shipped`): drift under the restore threshold moves a humanoid
+#: scene's stage by one step on another CPU (HumanoidTransportBox, session 11's machine)
+VERIFY_STAGE_TOLERANCE = 1
 
 
 @dataclass
@@ -197,11 +202,13 @@ def evaluate_expert(
 class ReplayCounts(NamedTuple):
     """What :func:`verify_replay` found: how many episodes reproduced their stage rewards
     (open loop, or with ``resync`` with the recorded simulator states restored where the
-    replay drifted), how many were replayed, and how many reproduced open loop."""
+    replay drifted), how many were replayed, how many reproduced open loop, and how many
+    of the state-restored ones only within ``stage_tolerance`` steps."""
 
     reproduced: int
     replayed: int
     open_loop: int
+    shifted: int = 0
 
 
 def verify_replay(
@@ -210,14 +217,16 @@ def verify_replay(
     *,
     progress: bool = False,
     resync: bool = False,
+    stage_tolerance: int = 0,
 ) -> ReplayCounts:
     """Replay the file at ``path`` (all its episodes, or the first ``episodes``) from each
     episode's seed and count those whose stage rewards reproduce: open loop (the actions
     alone), and with ``resync`` an episode that drifts open loop but has recorded states is
-    replayed again restoring them where it drifts (the replay :func:`load` renders with).
-    Open-loop replay is bit-exact only on a machine like the recording one: contact-rich
-    scenes (the humanoids) diverge on another CPU's floating point. Validates the file
-    against the env it names first."""
+    replayed again restoring them where it drifts (the replay :func:`load` renders with);
+    that one counts when its stages come at most ``stage_tolerance`` steps early or late
+    (:func:`~stagegym.demos.replay.stage_shift`). Open-loop replay is bit-exact only on a
+    machine like the recording one: contact-rich scenes (the humanoids) diverge on another
+    CPU's floating point. Validates the file against the env it names first."""
     from tqdm.auto import tqdm
 
     from stagegym.demos.dataset import DemoDataset
@@ -226,7 +235,7 @@ def verify_replay(
     with DemoDataset(path) as ds:
         env = ds.make_env()
         count = len(ds) if episodes is None else min(episodes, len(ds))
-        open_loop = good = 0
+        open_loop = good = shifted = 0
         try:
             ds.validate(env)
             for i in tqdm(range(count), desc=f"replay {Path(path).name}", disable=not progress):
@@ -235,10 +244,12 @@ def verify_replay(
                     open_loop += 1
                     good += 1
                 elif resync and episode.states is not None:
-                    good += replay_in_file(env, episode, path, mode="states").rewards_match
+                    shift = replay_in_file(env, episode, path, mode="states").stage_shift
+                    good += shift <= stage_tolerance
+                    shifted += 0 < shift <= stage_tolerance
         finally:
             env.close()
-        return ReplayCounts(good, count, open_loop)
+        return ReplayCounts(good, count, open_loop, shifted)
 
 
 @dataclass
@@ -254,6 +265,9 @@ class VerifyResult:
     seconds: float
     open_loop: int = 0
     """Of the reproduced episodes, those that did so open loop (no state restored)."""
+    shifted: int = 0
+    """Of the reproduced episodes, those whose stages came a step early or late with the
+    states restored (:data:`VERIFY_STAGE_TOLERANCE`)."""
 
     @property
     def ok(self) -> bool:
@@ -283,7 +297,9 @@ def verify_shipped(
         successful = sum(ep.success and ep.rewards.max() >= ds.num_stages for ep in ds)
         total = len(ds)
         path = ds.path
-    counts = verify_replay(path, episodes, progress=progress, resync=True)
+    counts = verify_replay(
+        path, episodes, progress=progress, resync=True, stage_tolerance=VERIFY_STAGE_TOLERANCE
+    )
     return VerifyResult(
         task=spec.id,
         episodes=total,
@@ -293,6 +309,7 @@ def verify_shipped(
         reproduced=counts.reproduced,
         seconds=time.perf_counter() - start,
         open_loop=counts.open_loop,
+        shifted=counts.shifted,
     )
 
 
@@ -321,7 +338,7 @@ def ship(
         path = folder / f"{spec.name}.hdf5"
         result = generate(spec.id, count, out=path, seed=seed, compact=True, progress=progress)
         # where it is made, a file must replay open loop (``resync`` off)
-        good, total, _ = verify_replay(path)
+        good, total = verify_replay(path)[:2]
         if good != total:
             raise RuntimeError(
                 f"{path}: only {good} of {total} episodes reproduce their stage rewards when "

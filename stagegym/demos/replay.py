@@ -42,6 +42,7 @@ __all__ = [
     "replay_episode",
     "replay_in_file",
     "replay_kwargs",
+    "stage_shift",
 ]
 
 
@@ -67,6 +68,41 @@ class ReplayResult:
     @property
     def rewards_match(self) -> bool:
         return self.reward_mismatches == 0
+
+    @property
+    def stage_shift(self) -> float:
+        """How many steps early or late the replay's stages came (:func:`stage_shift`: 0
+        when the rewards match, ``inf`` when the two disagree beyond that). Drift under
+        ``state_atol`` in a contact-rich scene can move a stage's first step by one, even
+        with states restored."""
+        return stage_shift(self.rewards, np.asarray(self.episode.rewards, np.float32))
+
+
+def stage_shift(rewards: Any, recorded: Any, limit: int = 10) -> float:
+    """The smallest ``k`` such that each step's reward in either sequence is one of the
+    other's rewards of the ``k`` steps either side: 0 for an exact match, 1 where a stage
+    came one step early or late, ``inf`` past ``limit`` (say, a stage one of them never
+    shows near there).
+
+    Example:
+        >>> stage_shift([0, 0, 1, 1, 2], [0, 1, 1, 1, 2]), stage_shift([0, 1, 0], [0, 0, 0])
+        (1.0, inf)
+    """
+    ours, theirs = np.asarray(rewards, np.float64), np.asarray(recorded, np.float64)
+    if ours.shape != theirs.shape:
+        raise ValueError(f"{ours.shape[0]} replayed rewards against {theirs.shape[0]} recorded")
+
+    if np.allclose(ours, theirs):
+        return 0.0
+
+    def within(x: np.ndarray, y: np.ndarray, k: int) -> bool:
+        windows = np.lib.stride_tricks.sliding_window_view(np.pad(y, k, mode="edge"), 2 * k + 1)
+        return bool(np.all(np.any(np.abs(windows - x[:, None]) < 1e-6, axis=-1)))
+
+    for k in range(min(limit, len(theirs)) + 1):
+        if within(ours, theirs, k) and within(theirs, ours, k):
+            return float(k)
+    return float("inf")
 
 
 def replay_episode(

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import shutil
+
 import gymnasium as gym
+import h5py
 import numpy as np
 import pytest
 
 from stagegym.demos import load, render_file, replay_episode
-from stagegym.demos.replay import cache_dir, cached_render
+from stagegym.demos.generate import verify_replay
+from stagegym.demos.replay import cache_dir, cached_render, stage_shift
 
 from .helpers import TOY
 
@@ -126,3 +130,27 @@ def test_an_env_error_while_rendering_names_the_file_and_episode(
         render_file(toy_compact, tmp_path / "out.hdf5", progress=False)
     assert isinstance(caught.value.__cause__, RuntimeError)
     assert not (tmp_path / "out.hdf5").exists()
+
+
+def test_stage_shift_counts_steps_early_or_late_never_a_missing_stage():
+    assert stage_shift([0, 1, 1, 2], [0, 1, 1, 2]) == 0
+    assert stage_shift([0, 0, 1, 1, 2], [0, 1, 1, 1, 2]) == 1  # late
+    assert stage_shift([0, 1, 1, 2, 2], [0, 0, 1, 1, 2]) == 1  # early
+    assert stage_shift([0, 0, 0, 1, 1], [0, 1, 1, 1, 1]) == 2
+    assert stage_shift([0, 0, 2, 2], [0, 1, 2, 2]) == float("inf")  # stage 1 skipped
+    assert stage_shift([0, 1, 0, 0], [0, 0, 0, 0]) == float("inf")  # a stage never recorded
+
+
+def test_verify_counts_a_stage_one_step_off_only_within_the_tolerance(toy_file, tmp_path):
+    path = tmp_path / "shifted.hdf5"
+    shutil.copy(toy_file, path)
+    with h5py.File(path, "r+") as f:
+        rewards = f["data/demo_1/rewards"]
+        first = int(np.flatnonzero(rewards[:] >= 1)[0])
+        shifted = rewards[:]
+        shifted[first - 1] = shifted[first]  # the recording reached stage 1 a step earlier
+        rewards[...] = shifted
+    strict = verify_replay(path, resync=True)
+    assert (strict.reproduced, strict.replayed, strict.open_loop, strict.shifted) == (2, 3, 2, 0)
+    tolerant = verify_replay(path, resync=True, stage_tolerance=1)
+    assert (tolerant.reproduced, tolerant.open_loop, tolerant.shifted) == (3, 2, 1)
