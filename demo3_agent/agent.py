@@ -31,7 +31,7 @@ from stagegym.reward import StageDiscriminators, dense_reward
 from stagegym.reward.discriminators import restack_optimizer_state
 from stagegym.wrappers import describe_device, resolve_device
 
-__all__ = ["Demo3Agent", "RunningScale", "resolve_device"]
+__all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
 
 #: the discriminators' param group in ``Demo3Agent.optim``
 _DISC_GROUP = 2
