@@ -574,15 +574,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"{row.config}: {label} over tdmpc2 {row.overhead:+.1f} % per env step "
                 f"(the paper: 7 %; target < {TARGET_OVERHEAD:.0f} %: {met})"
             )
-        modem = next((r for r in rows if r.config == row.config and r.mode == "modem"), None)
-        if row.mode == "demo3" and modem is not None and row.plan and modem.plan:
+        if row.mode == "demo3" and row.plan:
             # MoDem is DEMO3 without the learned reward: same schedule, same planner
-            share = (row.update + row.plan) / (modem.update + modem.plan) - 1
-            print(
-                f"{row.config}: DEMO3 over modem {100 * share:+.1f} % per env step (the "
-                "learned reward's own cost: discriminators, their balanced batches, the "
-                "dense targets)"
-            )
+            modem = next((r for r in rows if r.config == row.config and r.mode == "modem"), None)
+            if modem is not None and modem.plan:
+                share = (row.update + row.plan) / (modem.update + modem.plan) - 1
+                print(
+                    f"{row.config}: DEMO3 over modem {100 * share:+.1f} % per env step, "
+                    "from the medians (the learned reward's own cost: discriminators, their "
+                    "balanced batches, the dense targets)"
+                )
         if row.mode == "tdmpc2" and row.public_step is not None and row.plan is not None:
             ratio = (row.update + row.plan) / row.public_step
             met = "yes" if ratio <= TARGET_RATIO else "NO"
