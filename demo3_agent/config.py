@@ -34,6 +34,7 @@ from stagegym.reward.stages import check_beta
 
 __all__ = [
     "ANNEAL_STEPS",
+    "BC_NOISE",
     "MODEL_SIZES",
     "PRIOR_STD",
     "RESUMABLE_FIELDS",
@@ -42,6 +43,7 @@ __all__ = [
     "Demo3Config",
     "horizon_discount",
     "task_anneal_steps",
+    "task_bc_noise",
     "task_prior_std",
 ]
 
@@ -87,8 +89,8 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
                  "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
-                 "bc_loss": "nll", "mppi_prior_init": True, "bc_noise": 0.3, "mppi_eval_mean": True,
-                 "mppi_bc_anchor": True, "mppi_pessimism": True},
+                 "bc_loss": "nll", "mppi_prior_init": True, "bc_noise": "task",
+                 "mppi_eval_mean": True, "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "anneal_steps": 0,
               "pi_bc_coef": 0.0,
               "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
@@ -121,6 +123,20 @@ PRIOR_STD: dict[str, float] = {
     "robosuite": 0.05,
     "builtin": 0.5,
     "robotics": 0.05,
+}
+#: std of the noise on the BC policy's actions in phase 2 by simulator (``Demo3Config.bc_noise``
+#: when ``SCHEDULES[...]["bc_noise"] == "task"``): 0.3, which the schedule was built with on
+#: ToyPickPlace (``toy-issue12/DEVELOPMENT.md``, R4) and has run with on Meta-World, whose
+#: demo actions spread 0.2-0.55 per dimension; ManiSkill's motion-planned arm actions spread
+#: 0.01-0.07, and there 0.3 wipes out the BC policy (PickPlace, session 13: it grasps in 0 of
+#: 10 episodes at 0.3, 4 at 0.1, 7 without noise; 16 of 30 at 0.05, 17 at 0.03), so it takes
+#: 0.05, the planner's search width there. robosuite and Gymnasium-Robotics, unmeasured, keep 0.3.
+BC_NOISE: dict[str, float] = {
+    "maniskill": 0.05,
+    "metaworld": 0.3,
+    "robosuite": 0.3,
+    "builtin": 0.3,
+    "robotics": 0.3,
 }
 #: the fields a ``--resume`` may change (budget, logging, hardware, and ``preset``, whose
 #: values are compared field by field); every other field is the run's identity, which a
@@ -162,6 +178,19 @@ def task_prior_std(task: str) -> float:
     from stagegym.specs import get_spec
 
     return PRIOR_STD[get_spec(task).backend]
+
+
+def task_bc_noise(task: str) -> float:
+    """The std of the noise on the BC policy's phase-2 actions on ``task``'s simulator
+    (``BC_NOISE``); an unknown id raises :class:`stagegym.UnknownTaskError`.
+
+    Example:
+        >>> task_bc_noise("MetaWorldPickPlace"), task_bc_noise("PickPlace")
+        (0.3, 0.05)
+    """
+    from stagegym.specs import get_spec
+
+    return BC_NOISE[get_spec(task).backend]
 
 
 def horizon_discount(episode_length: int) -> float:
@@ -287,7 +316,9 @@ class Demo3Config:
     bc_noise: float | None = None
     """Std of Gaussian noise added to the frozen BC policy's actions in phase 2 (seeding and
     annealing), so that Q sees actions beside the BC ones and can rank them (deterministic
-    BC data alone teaches it V(s), not Q(s, a)); ``None``: from ``schedule``."""
+    BC data alone teaches it V(s), not Q(s, a)); ``None``: from ``schedule``, whose
+    ``stagegym`` preset takes the simulator's (``BC_NOISE``: 0.05 on ManiSkill, where the
+    demos' arm actions are a few hundredths, 0.3 elsewhere)."""
     temperature: float = 0.5
     """MPPI softmax temperature."""
     log_std_min: float = -10.0
@@ -483,6 +514,8 @@ class Demo3Config:
             self.mppi_prior_std = task_prior_std(self.task)
         if self.mppi_prior_std <= 0:
             raise ValueError(f"mppi_prior_std must be > 0, got {self.mppi_prior_std}")
+        if self.bc_noise is None and preset["bc_noise"] == "task":
+            self.bc_noise = task_bc_noise(self.task)
         for key in _SWITCHES:
             if getattr(self, key) is None:
                 # the planner remedies answer demo-derived data: without pretraining (plain

@@ -12,7 +12,7 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.config import ANNEAL_STEPS, PRIOR_STD, SCHEDULES, Demo3Config
+from demo3_agent.config import ANNEAL_STEPS, BC_NOISE, PRIOR_STD, SCHEDULES, Demo3Config
 from demo3_agent.train import main
 from stagegym import UnknownTaskError, get_spec
 
@@ -62,6 +62,21 @@ def test_prior_std_follows_the_tasks_simulator_unless_told() -> None:
     assert Demo3Config.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="mppi_prior_std must be > 0"):
         Demo3Config(task="ToyPickPlace", mppi_prior_std=0.0)
+
+
+def test_bc_noise_follows_the_tasks_simulator_unless_told() -> None:
+    """The noise on the BC policy's phase-2 actions: 0.05 on ManiSkill, whose demos' arm
+    actions are a few hundredths (at 0.3 the PickPlace BC policy grasped in 0 of 10
+    episodes, without noise in 7), 0.3 elsewhere; an explicit value wins, the paper's and
+    the public code's schedules add none, and the resolved value is what config.json keeps."""
+    for task, noise in [("ToyPickPlace", 0.3), ("MetaWorldPickPlace", 0.3), ("PickPlace", 0.05),
+                        ("HumanoidPlaceApple", 0.05), ("RobosuiteLift", 0.3)]:  # fmt: skip
+        assert Demo3Config(task=task).bc_noise == noise
+    assert set(BC_NOISE) == set(ANNEAL_STEPS)
+    assert Demo3Config(task="PickPlace", bc_noise=0.3).bc_noise == 0.3
+    assert Demo3Config(task="PickPlace", schedule="paper").bc_noise == 0.0
+    cfg = Demo3Config(task="PickPlace")
+    assert Demo3Config.from_dict(cfg.to_dict()).bc_noise == 0.05
 
 
 def test_annealing_follows_the_tasks_simulator_unless_told() -> None:
