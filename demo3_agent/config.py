@@ -34,6 +34,7 @@ from stagegym.reward.stages import check_beta
 
 __all__ = [
     "ANNEAL_STEPS",
+    "BC_LOSS",
     "BC_NOISE",
     "MODEL_SIZES",
     "PRIOR_STD",
@@ -43,6 +44,7 @@ __all__ = [
     "Demo3Config",
     "horizon_discount",
     "task_anneal_steps",
+    "task_bc_loss",
     "task_bc_noise",
     "task_prior_std",
 ]
@@ -89,7 +91,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
                  "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
-                 "bc_loss": "nll", "mppi_prior_init": True, "bc_noise": "task",
+                 "bc_loss": "task", "mppi_prior_init": True, "bc_noise": "task",
                  "mppi_eval_mean": True, "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "anneal_steps": 0,
               "pi_bc_coef": 0.0,
@@ -138,6 +140,19 @@ BC_NOISE: dict[str, float] = {
     "builtin": 0.3,
     "robotics": 0.3,
 }
+#: phase 1's loss by simulator (``Demo3Config.bc_loss`` when ``SCHEDULES[...]["bc_loss"] ==
+#: "task"``): NLL, measured on ToyPickPlace's 10 demos (0.25 success where MSE overfit to
+#: 0.05-0.10, ``toy-issue12/DEVELOPMENT.md``), and MSE on ManiSkill, measured on PickPlace's
+#: 100 demos (the BC policy grasps in 7 of 10 episodes against NLL's 3: a saturated +-1
+#: gripper dominates the tanh likelihood, and the arm's actions are a few hundredths). The
+#: other simulators, unmeasured, keep NLL.
+BC_LOSS: dict[str, str] = {
+    "maniskill": "mse",
+    "metaworld": "nll",
+    "robosuite": "nll",
+    "builtin": "nll",
+    "robotics": "nll",
+}
 #: the fields a ``--resume`` may change (budget, logging, hardware, and ``preset``, whose
 #: values are compared field by field); every other field is the run's identity, which a
 #: resume must repeat (``stagegym.training.check_same_run``)
@@ -178,6 +193,19 @@ def task_prior_std(task: str) -> float:
     from stagegym.specs import get_spec
 
     return PRIOR_STD[get_spec(task).backend]
+
+
+def task_bc_loss(task: str) -> str:
+    """Phase 1's loss on ``task``'s simulator (``BC_LOSS``); an unknown id raises
+    :class:`stagegym.UnknownTaskError`.
+
+    Example:
+        >>> task_bc_loss("MetaWorldPickPlace"), task_bc_loss("PickPlace")
+        ('nll', 'mse')
+    """
+    from stagegym.specs import get_spec
+
+    return BC_LOSS[get_spec(task).backend]
 
 
 def task_bc_noise(task: str) -> float:
@@ -443,7 +471,9 @@ class Demo3Config:
     minutes), ``smoke`` 50 (a second or two)."""
     bc_loss: str | None = None
     """Phase 1 loss: ``nll`` (``-log pi(a|z)`` with the ``bc_min_log_std`` floor) or
-    ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``."""
+    ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``,
+    whose ``stagegym`` preset takes the simulator's (``BC_LOSS``: MSE on ManiSkill, NLL
+    elsewhere)."""
     bc_lr: float = 3e-4
     """Phase 1 learning rate (policy and encoder)."""
     bc_min_log_std: float = 0.0
@@ -516,6 +546,8 @@ class Demo3Config:
             raise ValueError(f"mppi_prior_std must be > 0, got {self.mppi_prior_std}")
         if self.bc_noise is None and preset["bc_noise"] == "task":
             self.bc_noise = task_bc_noise(self.task)
+        if self.bc_loss is None and preset["bc_loss"] == "task":
+            self.bc_loss = task_bc_loss(self.task)
         for key in _SWITCHES:
             if getattr(self, key) is None:
                 # the planner remedies answer demo-derived data: without pretraining (plain

@@ -7,16 +7,15 @@
 # 30k ManiSkill) and search MPPI's first iteration 0.05 around the prior's trajectory (the
 # simulators' default since session 10, measured here first as @narrow; session 9's probe of
 # the seed-1 checkpoints at 0.5: benchmarks/results/pickplace-issue12/probe_prior_std.txt).
-# @mse clones the demos with the public code's MSE loss (session 13's BC probe on ManiSkill
-# PickPlace: it grasps 7/10 against NLL's 3/10, benchmarks/results/pickplace-issue12/
-# probe_bc_maniskill/). @noisy: noise 0.3 on the BC policy's actions, ManiSkill's default
-# until session 13 (now 0.05). @wide is the old 0.5; @paper the paper's alpha0 = 5e-5 (the
-# default until session 8), run at 0.5 too. The runs made under the old defaults carry these
-# labels (results README).
+# @noisy is ManiSkill's DEMO3 until session 13: NLL BC and noise 0.3 on the BC policy's
+# actions (now MSE and 0.05 there: benchmarks/results/pickplace-issue12/probe_bc_maniskill/;
+# session 13's PickPlace run at those values, made as demo3@mse, is demo3 seed 1). @wide is
+# the old 0.5; @paper the paper's alpha0 = 5e-5 (the default until session 8), run at 0.5
+# too. The runs made under the old defaults carry these labels (results README).
 # Run: stagegym harness run --spec benchmarks/sweeps/pickplace.yaml --report
 # (seed by seed for early readable reports: --tasks MetaWorldPickPlace --seeds 1, then 2-3;
 # checkpoints every 1,000 interactions, so a run ended with its session loses little)
-methods: [demo3, tdmpc2, modem, sac+demos, demo3@mse, demo3@noisy, demo3@wide, modem@wide, demo3@paper, modem@paper]
+methods: [demo3, tdmpc2, modem, sac+demos, demo3@noisy, demo3@wide, modem@wide, demo3@paper, modem@paper]
 tasks: [MetaWorldPickPlace, PickPlace]
 seeds: 1-3
 steps: 20000
@@ -41,8 +40,7 @@ extra_args:
     --save-video false --device cpu --threads 1
     --checkpoint-every 1000
   sac+demos: --obs state --learning-starts 500
-  demo3@mse: --bc-loss mse
-  demo3@noisy: --bc-noise 0.3
+  demo3@noisy: --bc-loss nll --bc-noise 0.3
   demo3@wide: --mppi-prior-std 0.5
   modem@wide: --mppi-prior-std 0.5
   demo3@paper: --anneal-steps 0 --mppi-prior-std 0.5

@@ -12,7 +12,14 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.config import ANNEAL_STEPS, BC_NOISE, PRIOR_STD, SCHEDULES, Demo3Config
+from demo3_agent.config import (
+    ANNEAL_STEPS,
+    BC_LOSS,
+    BC_NOISE,
+    PRIOR_STD,
+    SCHEDULES,
+    Demo3Config,
+)
 from demo3_agent.train import main
 from stagegym import UnknownTaskError, get_spec
 
@@ -77,6 +84,21 @@ def test_bc_noise_follows_the_tasks_simulator_unless_told() -> None:
     assert Demo3Config(task="PickPlace", schedule="paper").bc_noise == 0.0
     cfg = Demo3Config(task="PickPlace")
     assert Demo3Config.from_dict(cfg.to_dict()).bc_noise == 0.05
+
+
+def test_bc_loss_follows_the_tasks_simulator_unless_told() -> None:
+    """Phase 1's loss: MSE on ManiSkill (its PickPlace BC policy grasps in 7 of 10 episodes
+    against NLL's 3), NLL elsewhere (on the built-in task's 10 demos MSE overfits); an
+    explicit value wins, the paper's schedule keeps NLL, the public code's MSE."""
+    for task, loss in [("ToyPickPlace", "nll"), ("MetaWorldPickPlace", "nll"), ("PickPlace", "mse"),
+                       ("StackCube", "mse"), ("RobosuiteLift", "nll")]:  # fmt: skip
+        assert Demo3Config(task=task).bc_loss == loss
+    assert set(BC_LOSS) == set(ANNEAL_STEPS)
+    assert Demo3Config(task="PickPlace", bc_loss="nll").bc_loss == "nll"
+    assert Demo3Config(task="PickPlace", schedule="paper").bc_loss == "nll"
+    assert Demo3Config(task="ToyPickPlace", schedule="public").bc_loss == "mse"
+    cfg = Demo3Config(task="PickPlace")
+    assert Demo3Config.from_dict(cfg.to_dict()).bc_loss == "mse"
 
 
 def test_annealing_follows_the_tasks_simulator_unless_told() -> None:
