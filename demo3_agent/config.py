@@ -169,6 +169,13 @@ DISCOUNT_DENOM, DISCOUNT_MIN, DISCOUNT_MAX = 5, 0.95, 0.995
 RANDOM_SEED_STEPS = 1000
 
 
+def _simulator(task: str) -> str:
+    """The backend of ``task`` (a registered id, bare or full), the key of the tables above."""
+    from stagegym.specs import get_spec
+
+    return get_spec(task).backend
+
+
 def task_anneal_steps(task: str) -> int:
     """The linear annealing horizon of ``task``'s simulator (``ANNEAL_STEPS``); an unknown id
     raises :class:`stagegym.UnknownTaskError` with suggestions.
@@ -177,9 +184,7 @@ def task_anneal_steps(task: str) -> int:
         >>> task_anneal_steps("MetaWorldPickPlace"), task_anneal_steps("StageGym/PickPlace-v0")
         (20000, 30000)
     """
-    from stagegym.specs import get_spec
-
-    return ANNEAL_STEPS[get_spec(task).backend]
+    return ANNEAL_STEPS[_simulator(task)]
 
 
 def task_prior_std(task: str) -> float:
@@ -190,9 +195,7 @@ def task_prior_std(task: str) -> float:
         >>> task_prior_std("MetaWorldPickPlace"), task_prior_std("ToyPickPlace")
         (0.05, 0.5)
     """
-    from stagegym.specs import get_spec
-
-    return PRIOR_STD[get_spec(task).backend]
+    return PRIOR_STD[_simulator(task)]
 
 
 def task_bc_loss(task: str) -> str:
@@ -203,9 +206,7 @@ def task_bc_loss(task: str) -> str:
         >>> task_bc_loss("MetaWorldPickPlace"), task_bc_loss("PickPlace")
         ('nll', 'mse')
     """
-    from stagegym.specs import get_spec
-
-    return BC_LOSS[get_spec(task).backend]
+    return BC_LOSS[_simulator(task)]
 
 
 def task_bc_noise(task: str) -> float:
@@ -216,9 +217,7 @@ def task_bc_noise(task: str) -> float:
         >>> task_bc_noise("MetaWorldPickPlace"), task_bc_noise("PickPlace")
         (0.3, 0.05)
     """
-    from stagegym.specs import get_spec
-
-    return BC_NOISE[get_spec(task).backend]
+    return BC_NOISE[_simulator(task)]
 
 
 def horizon_discount(episode_length: int) -> float:
