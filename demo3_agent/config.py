@@ -44,8 +44,6 @@ __all__ = [
     "Demo3Config",
     "horizon_discount",
     "task_anneal_steps",
-    "task_bc_loss",
-    "task_bc_noise",
     "task_prior_std",
 ]
 
@@ -159,6 +157,8 @@ BC_LOSS: dict[str, str] = {
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
                               "save_video", "device", "bf16", "threads", "run_dir", "run_name",
                               "extra", "preset"})  # fmt: skip
+#: the switches a preset may set to ``"task"``: their value is then the task's simulator's
+_BY_SIMULATOR: dict[str, dict[str, Any]] = {"bc_loss": BC_LOSS, "bc_noise": BC_NOISE}
 #: the switches ``schedule`` fills (besides the seeding ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "bc_loss", "bc_noise",
@@ -196,28 +196,6 @@ def task_prior_std(task: str) -> float:
         (0.05, 0.5)
     """
     return PRIOR_STD[_simulator(task)]
-
-
-def task_bc_loss(task: str) -> str:
-    """Phase 1's loss on ``task``'s simulator (``BC_LOSS``); an unknown id raises
-    :class:`stagegym.UnknownTaskError`.
-
-    Example:
-        >>> task_bc_loss("MetaWorldPickPlace"), task_bc_loss("PickPlace")
-        ('nll', 'mse')
-    """
-    return BC_LOSS[_simulator(task)]
-
-
-def task_bc_noise(task: str) -> float:
-    """The std of the noise on the BC policy's phase-2 actions on ``task``'s simulator
-    (``BC_NOISE``); an unknown id raises :class:`stagegym.UnknownTaskError`.
-
-    Example:
-        >>> task_bc_noise("MetaWorldPickPlace"), task_bc_noise("PickPlace")
-        (0.3, 0.05)
-    """
-    return BC_NOISE[_simulator(task)]
 
 
 def horizon_discount(episode_length: int) -> float:
@@ -543,16 +521,15 @@ class Demo3Config:
             self.mppi_prior_std = task_prior_std(self.task)
         if self.mppi_prior_std <= 0:
             raise ValueError(f"mppi_prior_std must be > 0, got {self.mppi_prior_std}")
-        if self.bc_noise is None and preset["bc_noise"] == "task":
-            self.bc_noise = task_bc_noise(self.task)
-        if self.bc_loss is None and preset["bc_loss"] == "task":
-            self.bc_loss = task_bc_loss(self.task)
         for key in _SWITCHES:
             if getattr(self, key) is None:
                 # the planner remedies answer demo-derived data: without pretraining (plain
                 # TD-MPC2, random seeding) the planner is TD-MPC2's own
                 own = key.startswith("mppi_") and not self.pretrain
-                setattr(self, key, SCHEDULES["paper"][key] if own else preset[key])
+                value = SCHEDULES["paper"][key] if own else preset[key]
+                if value == "task":
+                    value = _BY_SIMULATOR[key][_simulator(self.task)]
+                setattr(self, key, value)
         if self.anneal_steps < 0:
             raise ValueError(f"anneal_steps must be >= 0, got {self.anneal_steps}")
         if self.anneal_steps > 0:
