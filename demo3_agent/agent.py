@@ -181,7 +181,10 @@ class Demo3Agent:
         if self.cfg.mppi_pessimism:
             # the most pessimistic ensemble member: members disagree on actions unlike the
             # data, so the planner does not chase values the model merely extrapolated
-            q = two_hot_inv(self.model.Q(z, action), self.cfg.vmin, self.cfg.vmax).min(0).values
+            count, num_q = self.cfg.mppi_pessimism_members, self.cfg.num_q
+            members = torch.randperm(num_q)[:count].tolist() if 0 < count < num_q else None
+            logits = self.model.Q(z, action, members)
+            q = two_hot_inv(logits, self.cfg.vmin, self.cfg.vmax).min(0).values
         else:
             q = self.model.Q_value(z, action)
         return value + discount * q.float()

@@ -304,9 +304,14 @@ class Demo3Config:
     so that a planner whose model cannot rank actions yet acts like BC instead of worse, and
     moves away from it where the model's values say so. ``None``: from ``schedule``."""
     mppi_pessimism: bool | None = None
-    """Score MPPI's trajectories with the minimum over all Q-ensemble members instead of the
-    mean of two random ones (TD-MPC2): pessimism where the members disagree, i.e. on actions
-    unlike the data. ``None``: from ``schedule``."""
+    """Score MPPI's trajectories with the minimum over Q-ensemble members (all of them, or
+    ``mppi_pessimism_members``) instead of the mean of two random ones (TD-MPC2): pessimism
+    where the members disagree, i.e. on actions unlike the data. ``None``: from ``schedule``."""
+    mppi_pessimism_members: int = 0
+    """With ``mppi_pessimism``: the minimum over this many ensemble members drawn at random
+    per planning step; 0: over all ``num_q``. The score's terminal Q costs one head per
+    member (all 5: about 5 % of a CPU env step, ``benchmarks/bench_agent.py``); 2 costs
+    what TD-MPC2's mean of two does."""
     mppi_prior_std: float | None = None
     """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
     spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
@@ -542,6 +547,11 @@ class Demo3Config:
             raise ValueError(f"disc_window must be >= 0, got {self.disc_window}")
         if self.disc_per_class < 0:
             raise ValueError(f"disc_per_class must be >= 0, got {self.disc_per_class}")
+        if not 0 <= self.mppi_pessimism_members <= self.num_q:
+            raise ValueError(
+                f"mppi_pessimism_members must be in 0..num_q={self.num_q} (0: all), "
+                f"got {self.mppi_pessimism_members}"
+            )
         if self.model_size not in MODEL_SIZES:
             raise ValueError(
                 f"model_size must be one of {list(MODEL_SIZES)}, got {self.model_size!r}"

@@ -8,10 +8,11 @@
 # the 10 states before their episode passes the stage; narrow, MPPI's initial std around the
 # prior's trajectory 0.05 instead of this task's 0.5 (the simulators' default since session 10,
 # measured on Meta-World in pickplace.yaml; 0.05 was every task's default for session 11's
-# runs, which `stagegym harness rename` then labelled @narrow).
+# runs, which `stagegym harness rename` then labelled @narrow); pess2, MPPI's pessimistic score
+# as the minimum of 2 random Q members instead of all 5 (the cost of TD-MPC2's mean of 2).
 # (resumes: a rerun skips complete runs and continues the others from their checkpoints)
 methods: [demo3, tdmpc2, modem, sac, sac+demos, demo3@narrow, modem@narrow, demo3@paper,
-          modem@paper, demo3@window10]
+          modem@paper, demo3@window10, demo3@pess2]
 tasks: [ToyPickPlace]
 seeds: 1-3
 steps: 10000
@@ -45,3 +46,4 @@ extra_args:
   demo3@paper: --anneal-steps 0
   modem@paper: --anneal-steps 0
   demo3@window10: --anneal-steps 0 --disc-window 10
+  demo3@pess2: --mppi-pessimism-members 2

@@ -272,6 +272,29 @@ def test_bc_noise_and_pessimism_switches_are_off_in_the_paper_presets() -> None:
     assert cfg.bc_noise > 0 and cfg.mppi_pessimism and cfg.mppi_bc_anchor
 
 
+def test_pessimistic_score_takes_the_minimum_over_the_members_asked_for() -> None:
+    obs = {"state": np.linspace(-1, 1, 10).astype(np.float32)}
+    seen = {}
+    for count in (0, 2):
+        torch.manual_seed(0)
+        cfg = Demo3Config(**{**TINY, "num_q": 4}, mppi_pessimism_members=count)
+        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        q_heads, sizes = agent.model.Q, []
+
+        def spy(z, a, members=None, target=False, q_heads=q_heads, sizes=sizes):
+            out = q_heads(z, a, members, target=target)
+            sizes.append(out.shape[0])
+            return out
+
+        agent.model.Q = spy  # type: ignore[method-assign]
+        agent.act(obs, t0=True)
+        seen[count] = set(sizes)
+    # one terminal score per MPPI iteration: all 4 heads, or the 2 drawn
+    assert seen == {0: {4}, 2: {2}}, seen
+    with pytest.raises(ValueError, match="mppi_pessimism_members"):
+        Demo3Config(**{**TINY, "num_q": 2}, mppi_pessimism_members=3)
+
+
 def test_disc_window_keeps_only_the_states_just_before_a_transition_positive() -> None:
     from demo3_agent.buffer import sample_stage_states
 
