@@ -310,8 +310,9 @@ class Demo3Config:
     mppi_pessimism_members: int = 0
     """With ``mppi_pessimism``: the minimum over this many ensemble members drawn at random
     per planning step; 0: over all ``num_q``. The score's terminal Q costs one head per
-    member (all 5: about 5 % of a CPU env step, ``benchmarks/bench_agent.py``); 2 costs
-    what TD-MPC2's mean of two does."""
+    member (all 5: 2.2 ms, 3 % of an env step of the CPU sweep's agent on one core); 2 costs
+    what TD-MPC2's mean of two does, and learned as well on ToyPickPlace (2 seeds,
+    ``benchmarks/results/toy-issue12/pessimism/``)."""
     mppi_prior_std: float | None = None
     """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
     spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
