@@ -25,7 +25,7 @@ import torch
 from torch.nn import functional as F
 
 from demo3_agent.config import Demo3Config
-from demo3_agent.math import soft_ce, two_hot_inv
+from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
 from stagegym.reward import StageDiscriminators, dense_reward
 from stagegym.reward.discriminators import restack_optimizer_state
@@ -181,10 +181,7 @@ class Demo3Agent:
         if self.cfg.mppi_pessimism:
             # the most pessimistic ensemble member: members disagree on actions unlike the
             # data, so the planner does not chase values the model merely extrapolated
-            count, num_q = self.cfg.mppi_pessimism_members, self.cfg.num_q
-            members = torch.randperm(num_q)[:count].tolist() if 0 < count < num_q else None
-            logits = self.model.Q(z, action, members)
-            q = two_hot_inv(logits, self.cfg.vmin, self.cfg.vmax).min(0).values
+            q = self.model.Q_value(z, action, reduce="min", count=self.cfg.mppi_pessimism_members)
         else:
             q = self.model.Q_value(z, action)
         return value + discount * q.float()

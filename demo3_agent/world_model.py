@@ -120,11 +120,17 @@ class WorldModel(nn.Module):
         return net(torch.cat([z, a], -1), members)
 
     def Q_value(
-        self, z: torch.Tensor, a: torch.Tensor, *, target: bool = False, reduce: str = "avg"
+        self,
+        z: torch.Tensor,
+        a: torch.Tensor,
+        *,
+        target: bool = False,
+        reduce: str = "avg",
+        count: int = 2,
     ) -> torch.Tensor:
-        """Scalar Q ``(..., 1)`` from two random ensemble members (``avg`` or ``min``), as
-        TD-MPC2 does: only the two chosen heads are evaluated."""
-        members = torch.randperm(self.cfg.num_q)[:2].tolist()
+        """Scalar Q ``(..., 1)`` from ``count`` random ensemble members (``avg`` or ``min``;
+        two, as TD-MPC2 does; 0: every member): only the chosen heads are evaluated."""
+        members = torch.randperm(self.cfg.num_q)[:count].tolist() if count else None
         values = two_hot_inv(self.Q(z, a, members, target=target), self.cfg.vmin, self.cfg.vmax)
         return values.min(0).values if reduce == "min" else values.mean(0)
 
