@@ -13,7 +13,7 @@ evaluation shares, and the ``final`` row is the last of them, so each point aver
 same seeds.
 
 Writes ``summary.csv`` (every step), ``summary.md`` (the final rows, then every seed's
-curve with its BC policy's success) and
+success and highest-stage curves beside its BC policy's) and
 ``success_<Task>.png`` (success vs interactions, one line per method, shaded CI) into the
 sweep folder.
 
@@ -177,9 +177,14 @@ def _mean(values: Iterable[Any]) -> float:
     return float(np.mean(finite)) if finite else float("nan")
 
 
-def _bc_success(results: dict[str, Any]) -> float | None:
+def _bc_point(results: dict[str, Any]) -> dict[str, Any] | None:
+    """The phase-1 BC policy's evaluation of a run, if it has one."""
     bc = results.get("bc_eval")
-    return bc.get("success_rate") if isinstance(bc, dict) else None
+    return bc if isinstance(bc, dict) else None
+
+
+def _bc_success(results: dict[str, Any]) -> float | None:
+    return (_bc_point(results) or {}).get("success_rate")
 
 
 def _order(key: tuple[str, str]) -> tuple[int, str, int, str]:
@@ -293,9 +298,24 @@ def above_bc_from(curve: list[dict[str, Any]], bc_success: float) -> int | None:
     return first
 
 
+def _cell(point: dict[str, Any] | None, key: str) -> str:
+    """``point[key]`` to one decimal, the prior's (``pi_<key>``) in brackets where logged."""
+    if point is None or point.get(key) is None:
+        return ""
+    cell = f"{float(point[key]):.1f}"
+    if point.get(f"pi_{key}") is not None:
+        cell += f" ({float(point[f'pi_{key}']):.1f})"
+    return cell
+
+
+def _md_row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
 def _seed_tables(summary: Summary) -> list[str]:
-    """Markdown: per task, every seed's curve (planner success, the prior's in brackets),
-    its BC policy's success and the step from which the planner stays at or above it."""
+    """Markdown: per task, every seed's curve twice: its success (the prior's in brackets),
+    its BC policy's success and the step from which the planner stays at or above it; then
+    its mean highest stage, where a hard task shows progress before any episode succeeds."""
     lines: list[str] = []
     for task in dict.fromkeys(task for _, task in summary.runs):
         keys = sorted((k for k in summary.runs if k[1] == task), key=_order)
@@ -303,33 +323,39 @@ def _seed_tables(summary: Summary) -> list[str]:
                         for p in r["curve"]})  # fmt: skip
         if not steps:
             continue
-        head = ["run", *(f"{s / 1000:g}k" if s >= 1000 else str(s) for s in steps), "BC",
-                ">= BC from"]  # fmt: skip
-        lines += ["", f"### {task}: every seed", "",
-                  "Success rate at each evaluation; in brackets the policy prior's, for the "
-                  "methods that plan. BC: the phase-1 BC policy's success; >= BC from: the "
-                  "step from which every evaluation is at or above it.", "",
-                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
+        step_head = [f"{s / 1000:g}k" if s >= 1000 else str(s) for s in steps]
+        try:
+            of = f" (of {get_spec(task).num_stages})"
+        except UnknownTaskError:  # a task registered by the user outside the table
+            of = ""
+        success = [f"### {task}: every seed", "",
+                   "Success rate at each evaluation; in brackets the policy prior's, for the "
+                   "methods that plan. BC: the phase-1 BC policy's success; >= BC from: the "
+                   "step from which every evaluation is at or above it.", "",
+                   _md_row(["run", *step_head, "BC", ">= BC from"]),
+                   "|" + "---|" * (len(steps) + 3)]  # fmt: skip
+        stage = [f"### {task}: highest stage, every seed", "",
+                 f"Mean highest stage reached{of} over the evaluation episodes; in brackets "
+                 "the policy prior's. BC: the phase-1 BC policy's.", "",
+                 _md_row(["run", *step_head, "BC"]),
+                 "|" + "---|" * (len(steps) + 2)]  # fmt: skip
         for method, _ in keys:
             for seed, results in sorted(summary.runs[(method, task)].items()):
                 by_step = {int(p["step"]): p for p in results["curve"]}
-                cells = [f"{method} s{seed}"]
-                for step in steps:
-                    point = by_step.get(step)
-                    if point is None:
-                        cells.append("")
-                        continue
-                    cell = f"{float(point['success_rate']):.1f}"
-                    if point.get("pi_success_rate") is not None:
-                        cell += f" ({float(point['pi_success_rate']):.1f})"
-                    cells.append(cell)
-                bc = _bc_success(results)
-                since = None if bc is None else above_bc_from(results["curve"], float(bc))
-                if bc is None:
-                    cells += ["-", "-"]
+                name = f"{method} s{seed}"
+                bc_rate = _bc_success(results)
+                if bc_rate is None:
+                    tail = ["-", "-"]
                 else:
-                    cells += [f"{float(bc):.1f}", "never" if since is None else str(since)]
-                lines.append("| " + " | ".join(cells) + " |")
+                    since = above_bc_from(results["curve"], float(bc_rate))
+                    tail = [f"{float(bc_rate):.1f}", "never" if since is None else str(since)]
+                rates = [_cell(by_step.get(s), "success_rate") for s in steps]
+                stages = [_cell(by_step.get(s), "max_stage") for s in steps]
+                success.append(_md_row([name, *rates, *tail]))
+                stage.append(
+                    _md_row([name, *stages, _cell(_bc_point(results), "max_stage") or "-"])
+                )
+        lines += ["", *success, "", *stage]
     return lines
 
 
@@ -344,10 +370,10 @@ def _markdown(summary: Summary, sweep_dir: Path) -> str:
         "(methods that plan); BC: the phase-1 BC policy's; h / 100k: wall-clock hours per "
         "100k interactions (mean over seeds). Every step is in summary.csv.",
         "",
-        "| " + " | ".join(_COLUMNS) + " |",
+        _md_row(list(_COLUMNS)),
         "|" + "---|" * len(_COLUMNS),
     ]
-    lines += ["| " + " | ".join(_cells(row)) + " |" for row in summary.final_rows]
+    lines += [_md_row(_cells(row)) for row in summary.final_rows]
     lines += _seed_tables(summary)
     if summary.notes:
         lines += ["", "Notes:", "", *[f"- {note}" for note in summary.notes]]

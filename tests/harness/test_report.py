@@ -92,15 +92,17 @@ def test_prior_bc_and_every_seed_in_the_report(tmp_path) -> None:
     seeds = [([0.2, 0.6, 0.8], [0.1, 0.3, 0.5], 0.4), ([0.6, 0.2, 0.8], [0.2, 0.2, 0.4], 0.5)]
     for seed, (rates, prior, bc) in enumerate(seeds, 1):
         curve = [{**_point(1000 * (i + 1), [1] * round(10 * r) + [0] * round(10 - 10 * r)),
-                  "pi_success_rate": p}
+                  "pi_success_rate": p, "pi_max_stage": 2 * p}
                  for i, (r, p) in enumerate(zip(rates, prior, strict=True))]  # fmt: skip
         _run(tmp_path, f"ToyPickPlace-demo3_x-s{seed}", "demo3", seed, curve, budget=3000,
              harness_method="demo3@x")  # fmt: skip
         results = json.loads(
             (tmp_path / f"runs/ToyPickPlace-demo3_x-s{seed}/results.json").read_text()
         )
-        write_results(tmp_path / f"runs/ToyPickPlace-demo3_x-s{seed}",
-                      {**results, "bc_eval": {"success_rate": bc}})  # fmt: skip
+        bc_eval = {"success_rate": bc, "max_stage": 3 * bc}
+        write_results(
+            tmp_path / f"runs/ToyPickPlace-demo3_x-s{seed}", {**results, "bc_eval": bc_eval}
+        )
     summary = write_report(tmp_path, show=False, plots=False)
     final = summary.final_rows[0]
     assert final.method == "demo3@x" and final.step == 3000
@@ -110,6 +112,9 @@ def test_prior_bc_and_every_seed_in_the_report(tmp_path) -> None:
     # seed 1 is at or above its BC (0.4) from 2k on, seed 2 (BC 0.5) only from 3k
     assert "| demo3@x s1 | 0.2 (0.1) | 0.6 (0.3) | 0.8 (0.5) | 0.4 | 2000 |" in md
     assert "| demo3@x s2 | 0.6 (0.2) | 0.2 (0.2) | 0.8 (0.4) | 0.5 | 3000 |" in md
+    # then the same seeds' highest stage (of ToyPickPlace's 2), the prior's and BC's beside it
+    assert "### ToyPickPlace: highest stage, every seed" in md and "(of 2)" in md
+    assert "| demo3@x s1 | 1.0 (0.2) | 1.0 (0.6) | 1.0 (1.0) | 1.2 |" in md
 
 
 def test_planned_runs_without_results_and_bad_files(tmp_path) -> None:
