@@ -4,8 +4,8 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 # `make run`: the built-in task with freshly generated demos and a CPU-sized DEMO3 run (state
-# observations, a small world model and planner: about 10 minutes on 2 idle cores). TASK=, DEMOS=,
-# RUN_STEPS= and RUN_ARGS= change it (RUN_ARGS="" gives the agent's paper-sized defaults);
+# observations, a small world model and planner: about 10 minutes on 2 idle cores). TASK=,
+# DEMOS=, RUN_STEPS= and RUN_ARGS= change it (RUN_ARGS="" gives the agent's paper-sized defaults);
 # RUN_THREADS=1 on a machine busy with other work (2 torch threads slow badly on a shared core).
 TASK ?= ToyPickPlace
 DEMOS ?= 10
