@@ -311,9 +311,9 @@ class Demo3Config:
     """With ``mppi_pessimism``: the minimum over this many ensemble members drawn at random
     per planning step; 0: over all ``num_q``. The score's terminal Q costs one head per
     member (all 5: 2.2 ms, 3 % of an env step of the CPU sweep's agent on one core); 2 costs
-    what TD-MPC2's mean of two does, and learned about as well on ToyPickPlace (3 seeds:
-    level averaged over the run, lower on one seed at the end;
-    ``benchmarks/results/toy-issue12/pessimism/``)."""
+    what TD-MPC2's mean of two does; it learned about as well on ToyPickPlace (3 seeds, level
+    over the run; ``benchmarks/results/toy-issue12/pessimism/``) and MetaWorldPickPlace (3
+    seeds), worse on ManiSkill PickPlace (1 seed; ``benchmarks/results/pickplace-issue12/``)."""
     mppi_prior_std: float | None = None
     """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
     spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
