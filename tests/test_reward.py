@@ -155,9 +155,9 @@ def test_logits_pick_each_samples_own_stage_and_zero_at_success() -> None:
         disc.logits(torch.randn(5, 3), stage)
 
 
-def test_discriminators_are_per_stage_mlps_and_load_the_per_stage_layout() -> None:
+def test_discriminators_are_independent_per_stage_mlps() -> None:
     # the stacked parameters are N independent Linear -> sigmoid -> Linear MLPs, drawn as
-    # N separate nn.Linear pairs were, and a checkpoint in that per-stage layout still loads
+    # N separate nn.Linear pairs were
     torch.manual_seed(3)
     per_stage = [torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.Sigmoid(),
                                      torch.nn.Linear(8, 1)) for _ in range(3)]  # fmt: skip
@@ -166,12 +166,34 @@ def test_discriminators_are_per_stage_mlps_and_load_the_per_stage_layout() -> No
     z = torch.randn(7, 5)
     expected = torch.cat([net(z) for net in per_stage], dim=-1)
     torch.testing.assert_close(disc.all_logits(z), expected)
-    old_layout = {f"nets.{k}.{key}": value for k, net in enumerate(per_stage)
-                  for key, value in net.state_dict().items()}  # fmt: skip
-    loaded = StageDiscriminators(feature_dim=5, num_stages=3, hidden_dim=8)
-    loaded.load_state_dict(old_layout)
-    torch.testing.assert_close(loaded.all_logits(z), expected)
-    assert set(loaded.state_dict()) == {"hidden_weight", "hidden_bias", "out_weight", "out_bias"}
+    assert set(disc.state_dict()) == {"hidden_weight", "hidden_bias", "out_weight", "out_bias"}
+
+
+def test_deeper_discriminators_are_independent_per_stage_mlps() -> None:
+    disc = StageDiscriminators(5, 3, hidden_dim=8, activation=torch.nn.ReLU, num_layers=3)
+    z = torch.randn(7, 5)
+    for k in range(3):
+        h = torch.relu(z @ disc.hidden_weight[k] + disc.hidden_bias[k])
+        for layer in range(2):
+            h = torch.relu(h @ disc.inner_weight[layer, k] + disc.inner_bias[layer, k])
+        expected = (h @ disc.out_weight[k] + disc.out_bias[k])[:, 0]
+        torch.testing.assert_close(disc.all_logits(z)[:, k], expected)
+    with pytest.raises(ValueError, match="num_layers"):
+        StageDiscriminators(5, 3, num_layers=0)
+
+
+def test_a_soft_target_trains_towards_its_probability() -> None:
+    torch.manual_seed(0)
+    disc = StageDiscriminators(feature_dim=1, num_stages=1)
+    z = torch.zeros(64, 1)
+    stage = torch.zeros(64, dtype=torch.long)
+    target = torch.full((64,), 0.25)
+    opt = torch.optim.Adam(disc.parameters(), lr=5e-2)
+    for _ in range(300):
+        opt.zero_grad()
+        disc.loss(z, stage, target).backward()
+        opt.step()
+    assert abs(float(torch.sigmoid(disc.logits(z[:1], stage[:1]))) - 0.25) < 0.02
 
 
 def test_discriminators_learn_a_separable_problem() -> None:

@@ -12,12 +12,15 @@ import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from stagegym.reward.stages import MAX_BETA, check_beta
+from stagegym.reward.stages import MAX_BETA, TARGETS, check_beta
 
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["RewardConfig"]
+__all__ = ["ACTIVATIONS", "RewardConfig"]
+
+#: the discriminators' hidden activations by name (``torch.nn`` class names)
+ACTIVATIONS = {"relu": "ReLU", "sigmoid": "Sigmoid", "elu": "ELU"}
 
 
 @dataclass
@@ -52,8 +55,17 @@ class RewardConfig:
     """Samples per gradient step (the paper's 256)."""
     lr: float = 3e-4
     """Adam learning rate (the paper's 3e-4)."""
-    hidden_dim: int = 32
-    """Width of each stage discriminator's hidden layer (the paper's 32)."""
+    hidden_dim: int = 64
+    """Width of each stage discriminator's hidden layers (the paper: 32)."""
+    num_layers: int = 2
+    """Hidden layers of each stage discriminator (the paper: 1)."""
+    activation: str = "relu"
+    """The discriminators' hidden activation: ``relu`` or ``sigmoid`` (the paper's)."""
+    target: str = "progress"
+    """Discriminator targets (:func:`~stagegym.reward.stages.stage_targets`): ``progress``
+    or the paper's ``max_stage``."""
+    progress_discount: float = 0.9
+    """Per-step discount of the ``progress`` targets towards the next stage."""
     capacity: int = 100_000
     """Online buffer size in samples (memory pages are only used as it fills)."""
     train_encoder: bool | None = None
@@ -72,6 +84,17 @@ class RewardConfig:
         if not 0.0 <= self.demo_ratio <= 1.0:
             raise ValueError(f"demo_ratio must be in [0, 1], got {self.demo_ratio}")
         for name in ("update_every", "batch_size", "capacity"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}"
+            )
+        if self.target not in TARGETS:
+            raise ValueError(f"target must be one of {TARGETS}, got {self.target!r}")
+        if not 0.0 < self.progress_discount <= 1.0:
+            raise ValueError(f"progress_discount must be in (0, 1], got {self.progress_discount}")
+        for name in ("hidden_dim", "num_layers"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if int(self.gradient_steps) < 0:

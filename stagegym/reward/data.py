@@ -1,6 +1,6 @@
 """The data side of the learned reward: sample buffers, demo loading and batch mixing.
 
-- :class:`SampleBuffer`: a ring buffer of (observation, stage, maximum stage label) samples.
+- :class:`SampleBuffer`: a ring buffer of (observation, stage, discriminator target) samples.
 - :func:`load_demos`: demo episodes from a DemoDataset, a file, a task id or an iterable,
   refused early (:func:`check_demo_header`) when they were recorded on another task.
 - :func:`demo_split` and :func:`concat_batches`: a batch drawn ``demo_ratio`` from demos and
@@ -36,7 +36,10 @@ Batch = tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]
 
 
 class SampleBuffer:
-    """Ring buffer of (observation, stage, max stage label) samples, numpy on the host.
+    """Ring buffer of (observation, stage, discriminator target) samples, numpy on the host.
+
+    The target of a sample is its discriminator's training target in ``[0, 1]``
+    (:func:`~stagegym.reward.stages.stage_targets`).
 
     ``np.zeros`` maps pages lazily, so a large capacity costs memory only once it fills; when
     full, the oldest samples are overwritten.
@@ -48,10 +51,10 @@ class SampleBuffer:
     Example:
         >>> buffer = SampleBuffer({"state": ((2,), np.dtype(np.float32))}, capacity=3)
         >>> buffer.add({"state": np.arange(8, dtype=np.float32).reshape(4, 2)},
-        ...            stage=np.array([0, 0, 1, 1]), label=np.array([1, 1, 1, 1]))
+        ...            stage=np.array([0, 0, 1, 1]), target=np.array([0.5, 1, 0.5, 1]))
         >>> buffer.size, buffer.obs["state"][:, 0].tolist()  # the newest 3 of 4
         (3, [2.0, 4.0, 6.0])
-        >>> obs, stage, label = buffer.sample(np.random.default_rng(0), 5)
+        >>> obs, stage, target = buffer.sample(np.random.default_rng(0), 5)
         >>> obs["state"].shape, stage.shape
         ((5, 2), (5,))
     """
@@ -62,35 +65,35 @@ class SampleBuffer:
             k: np.zeros((self.capacity, *shape), dtype) for k, (shape, dtype) in layout.items()
         }
         self.stage = np.zeros(self.capacity, np.int16)
-        self.label = np.zeros(self.capacity, np.int16)
+        self.target = np.zeros(self.capacity, np.float32)
         self.size = 0
         self._next = 0
 
-    def add(self, obs: Mapping[str, np.ndarray], stage: np.ndarray, label: np.ndarray) -> None:
+    def add(self, obs: Mapping[str, np.ndarray], stage: np.ndarray, target: np.ndarray) -> None:
         """Store a batch of samples (one row per entry of ``stage``), overwriting the oldest."""
         n = len(stage)
         if n > self.capacity:  # keep the newest
             obs = {k: v[-self.capacity :] for k, v in obs.items()}
-            stage, label, n = stage[-self.capacity :], label[-self.capacity :], self.capacity
+            stage, target, n = stage[-self.capacity :], target[-self.capacity :], self.capacity
         idx = (self._next + np.arange(n)) % self.capacity
         for k, arr in self.obs.items():
             arr[idx] = obs[k]
         self.stage[idx] = stage
-        self.label[idx] = label
+        self.target[idx] = target
         self._next = int((self._next + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
     def sample(self, rng: np.random.Generator, n: int) -> Batch:
-        """``n`` samples drawn uniformly with replacement: (observations, stages, labels)."""
+        """``n`` samples drawn uniformly with replacement: (observations, stages, targets)."""
         idx = np.sort(rng.integers(0, self.size, n))  # sorted: friendlier memory access
-        return {k: v[idx] for k, v in self.obs.items()}, self.stage[idx], self.label[idx]
+        return {k: v[idx] for k, v in self.obs.items()}, self.stage[idx], self.target[idx]
 
     def grown(self, capacity: int) -> SampleBuffer:
         """A copy with room for ``capacity`` samples, holding the same ones."""
         new = SampleBuffer({k: (v.shape[1:], v.dtype) for k, v in self.obs.items()}, capacity)
         n = self.size
         if n:
-            new.add({k: v[:n] for k, v in self.obs.items()}, self.stage[:n], self.label[:n])
+            new.add({k: v[:n] for k, v in self.obs.items()}, self.stage[:n], self.target[:n])
         return new
 
     def state(self) -> dict[str, Any]:
@@ -99,7 +102,7 @@ class SampleBuffer:
         return {
             "obs": {k: torch.from_numpy(v[:n].copy()) for k, v in self.obs.items()},
             "stage": torch.from_numpy(self.stage[:n].copy()),
-            "label": torch.from_numpy(self.label[:n].copy()),
+            "target": torch.from_numpy(self.target[:n].copy()),
             "next": self._next,
         }
 
@@ -108,7 +111,9 @@ class SampleBuffer:
         self.size, self._next = 0, 0
         stage = state["stage"].numpy()
         if len(stage):
-            self.add({k: v.numpy() for k, v in state["obs"].items()}, stage, state["label"].numpy())
+            self.add(
+                {k: v.numpy() for k, v in state["obs"].items()}, stage, state["target"].numpy()
+            )
             self._next = int(state["next"]) % self.capacity
 
 

@@ -24,8 +24,7 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any, TypeVar
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -34,7 +33,7 @@ from torch.nn import functional as F
 
 from stagegym.reward.stages import MAX_BETA, check_beta
 
-__all__ = ["StageDiscriminators", "dense_reward", "restack_optimizer_state"]
+__all__ = ["StageDiscriminators", "dense_reward"]
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 
@@ -85,21 +84,23 @@ def dense_reward(stage: ArrayT, logits: ArrayT, num_stages: int, beta: float = M
 class StageDiscriminators(nn.Module):
     """One small MLP ``delta_k`` per stage ``k < N`` on a feature vector ``z``.
 
-    Each MLP is ``Linear(feature_dim, hidden_dim) -> activation -> Linear(hidden_dim, 1)``;
-    the paper's appendix prints ``hidden_dim=32`` with a sigmoid activation, the defaults
-    here. Stage ``N`` (success) needs no discriminator: its reward is exactly ``N``.
+    Each MLP is ``num_layers`` times ``Linear -> activation`` of width ``hidden_dim``, then
+    ``Linear(hidden_dim, 1)``; the paper's appendix prints one layer of 32 with a sigmoid
+    activation, the defaults here (:class:`~stagegym.reward.RewardConfig` and the DEMO3
+    agent choose wider, deeper ones by default). Stage ``N`` (success) needs no
+    discriminator: its reward is exactly ``N``.
 
     The ``N`` MLPs are stored stacked (``hidden_weight`` is ``(N, feature_dim, hidden_dim)``)
     and run as one batched matmul per layer, so their cost does not grow with ``N`` in
     kernel launches, and the loss is one masked reduction, no loop over stages. They are
-    initialised with the draws, in the order, of ``N`` separate ``nn.Linear`` pairs, and a
-    state dict in that older per-stage layout (``nets.{k}.0.weight``, ...) still loads.
+    initialised with the draws, in the order, of ``N`` separate ``nn.Linear`` pairs.
 
     Args:
         feature_dim: size of ``z`` (e.g. the encoder's output).
         num_stages: ``N``, the number of stages counting success.
         hidden_dim: width of each MLP.
-        activation: elementwise module class for the hidden layer.
+        activation: elementwise module class for the hidden layers.
+        num_layers: hidden layers per MLP.
 
     Example:
         >>> _ = torch.manual_seed(0)
@@ -121,8 +122,11 @@ class StageDiscriminators(nn.Module):
         num_stages: int,
         hidden_dim: int = 32,
         activation: type[nn.Module] = nn.Sigmoid,
+        num_layers: int = 1,
     ) -> None:
         super().__init__()
+        if num_layers < 1:
+            raise ValueError(f"num_layers must be >= 1, got {num_layers}")
         if num_stages < 1:
             raise ValueError(f"num_stages must be >= 1, got {num_stages}")
         if feature_dim < 1 or hidden_dim < 1:
@@ -132,22 +136,34 @@ class StageDiscriminators(nn.Module):
         self.feature_dim = int(feature_dim)
         self.num_stages = int(num_stages)
         self.hidden_dim = int(hidden_dim)
+        self.num_layers = int(num_layers)
         self.activation = activation()
         stages = [
             (_linear_init(feature_dim, hidden_dim), _linear_init(hidden_dim, 1))
             for _ in range(num_stages)
         ]
+        # layers 2.. of every stage's MLP, stacked (layer, stage, in, out); none for one layer
+        inner = [
+            [_linear_init(hidden_dim, hidden_dim) for _ in range(num_stages)]
+            for _ in range(self.num_layers - 1)
+        ]
+        if inner:
+            self.inner_weight = nn.Parameter(
+                torch.stack([torch.stack([w.t() for w, _ in layer]) for layer in inner])
+            )
+            self.inner_bias = nn.Parameter(
+                torch.stack([torch.stack([b for _, b in layer]).unsqueeze(1) for layer in inner])
+            )
         # stored transposed, (in, out), so that the forward is baddbmm(bias, x, weight)
         self.hidden_weight = nn.Parameter(torch.stack([h[0].t() for h, _ in stages]))
         self.hidden_bias = nn.Parameter(torch.stack([h[1] for h, _ in stages]).unsqueeze(1))
         self.out_weight = nn.Parameter(torch.stack([o[0].t() for _, o in stages]))
         self.out_bias = nn.Parameter(torch.stack([o[1] for _, o in stages]).unsqueeze(1))
-        self._register_load_state_dict_pre_hook(self._from_per_stage_layout)
 
     def extra_repr(self) -> str:
         return (
             f"feature_dim={self.feature_dim}, num_stages={self.num_stages}, "
-            f"hidden_dim={self.hidden_dim}"
+            f"hidden_dim={self.hidden_dim}, num_layers={self.num_layers}"
         )
 
     def all_logits(self, z: torch.Tensor) -> torch.Tensor:
@@ -160,6 +176,10 @@ class StageDiscriminators(nn.Module):
         lead = z.shape[:-1]
         x = z.reshape(1, -1, self.feature_dim).expand(self.num_stages, -1, -1)
         hidden = self.activation(torch.baddbmm(self.hidden_bias, x, self.hidden_weight))
+        for layer in range(self.num_layers - 1):
+            hidden = self.activation(
+                torch.baddbmm(self.inner_bias[layer], hidden, self.inner_weight[layer])
+            )
         out = torch.baddbmm(self.out_bias, hidden, self.out_weight)  # (N, B, 1)
         return out.squeeze(-1).t().reshape(*lead, self.num_stages)
 
@@ -179,11 +199,12 @@ class StageDiscriminators(nn.Module):
         """Mean over the stages present in the batch of each discriminator's BCE.
 
         ``delta_k`` is scored on the samples with ``stage == k`` against the target
-        ``label > k``, where ``label`` is the maximum stage label ``s_t``
+        ``label > k`` where ``label`` holds integer maximum stage labels ``s_t``
         (:func:`~stagegym.reward.stages.max_stage_labels`); a boolean ``label`` is taken as
-        the target itself. A stage with no samples in the batch is left out of the mean; a
-        batch with none below ``N`` gives a zero loss (still attached to the graph, so
-        ``backward()`` works).
+        the target itself, a floating one as a soft target in ``[0, 1]``
+        (:func:`~stagegym.reward.stages.stage_targets`). A stage with no samples in the
+        batch is left out of the mean; a batch with none below ``N`` gives a zero loss
+        (still attached to the graph, so ``backward()`` works).
         """
         stage = torch.as_tensor(stage, device=z.device).long()
         label = torch.as_tensor(label, device=z.device)
@@ -192,7 +213,10 @@ class StageDiscriminators(nn.Module):
                 "z, stage and label must share their batch shape; got "
                 f"{tuple(z.shape)}, {tuple(stage.shape)}, {tuple(label.shape)}"
             )
-        target = label if label.dtype == torch.bool else label > stage
+        if label.dtype == torch.bool or label.is_floating_point():
+            target = label
+        else:
+            target = label > stage
         every = self.all_logits(z).reshape(-1, self.num_stages)
         # one-hot over 0..N with the success column dropped: a sample at stage N trains nothing
         member = F.one_hot(stage.reshape(-1).clamp(0, self.num_stages), self.num_stages + 1)
@@ -205,83 +229,6 @@ class StageDiscriminators(nn.Module):
         present = (count > 0).to(every.dtype)
         # masks instead of a Python check per stage: no device sync
         return (per_stage * present).sum() / present.sum().clamp(min=1.0)
-
-    def _from_per_stage_layout(
-        self, state_dict: dict[str, torch.Tensor], prefix: str, *args: object
-    ) -> None:
-        """Convert a state dict saved with one ``nn.Sequential`` per stage, in place."""
-        if not self.is_per_stage_layout(state_dict, prefix):
-            return
-        per_stage = [state_dict.pop(f"{prefix}nets.{k}.{key}")
-                     for k in range(self.num_stages) for key in _PER_STAGE_KEYS]  # fmt: skip
-        stacked = _stack_per_stage(per_stage, self.num_stages)
-        for name, value in zip(_STACKED_NAMES, stacked, strict=True):
-            state_dict[prefix + name] = value
-
-    @staticmethod
-    def is_per_stage_layout(state_dict: Mapping[str, Any], prefix: str = "") -> bool:
-        """Whether ``state_dict`` holds discriminators in the earlier per-stage layout."""
-        return prefix + "nets.0.0.weight" in state_dict
-
-
-# the per-stage layout: nets.{k} = Sequential(Linear(D, H), activation, Linear(H, 1))
-_PER_STAGE_KEYS = ("0.weight", "0.bias", "2.weight", "2.bias")
-_STACKED_NAMES = ("hidden_weight", "hidden_bias", "out_weight", "out_bias")
-
-
-def _stack_per_stage(tensors: Sequence[torch.Tensor], num_stages: int) -> list[torch.Tensor]:
-    """Per-stage tensors ``[w1_0, b1_0, w2_0, b2_0, w1_1, ...]`` (``nn.Linear`` shapes, or
-    anything shaped like them, e.g. Adam's moments) as the four stacked parameters."""
-    if len(tensors) != 4 * num_stages:
-        raise ValueError(
-            f"expected 4 tensors per stage for {num_stages} stages, got {len(tensors)}"
-        )
-    slot = [tensors[i::4] for i in range(4)]
-    return [
-        torch.stack([w.t() for w in slot[0]]),
-        torch.stack(list(slot[1])).unsqueeze(1),
-        torch.stack([w.t() for w in slot[2]]),
-        torch.stack(list(slot[3])).unsqueeze(1),
-    ]
-
-
-def restack_optimizer_state(
-    state: Mapping[str, Any], group: int, num_stages: int, first: int = 0
-) -> dict[str, Any]:
-    """An optimiser state dict saved with per-stage discriminators, for the stacked ones.
-
-    The discriminators' ``4 * num_stages`` parameters are positions ``first ...`` of param
-    group ``group``; their per-parameter state (Adam's moments; the step count is shared)
-    is stacked like the weights, and every parameter is renumbered. Returns a new dict.
-    """
-    groups = [dict(g, params=list(g["params"])) for g in state["param_groups"]]
-    ids = groups[group]["params"][first : first + 4 * num_stages]
-    if len(ids) != 4 * num_stages:
-        raise ValueError(
-            f"param group {group} has no {4 * num_stages} discriminator parameters from "
-            f"position {first}"
-        )
-    old = state["state"]
-    # the per-parameter state of the four stacked parameters (none before a first step)
-    stacked: list[dict[str, Any]] = [{} for _ in _STACKED_NAMES]
-    for key, value in old.get(ids[0], {}).items():
-        if isinstance(value, torch.Tensor) and value.dim() > 0:
-            moments = _stack_per_stage([old[i][key] for i in ids], num_stages)
-            for slot, moment in zip(stacked, moments, strict=True):
-                slot[key] = moment
-        else:  # the step count, the same for every parameter of the group
-            for slot in stacked:
-                slot[key] = value
-    # renumber: every parameter keeps its state, the 4N per-stage ones become 4
-    entries = [[old.get(pid) for pid in g["params"]] for g in groups]
-    entries[group][first : first + 4 * num_stages] = [slot or None for slot in stacked]
-    new_state: dict[int, Any] = {}
-    index = 0
-    for g, states in zip(groups, entries, strict=True):
-        g["params"] = list(range(index, index + len(states)))
-        new_state.update({pid: st for pid, st in zip(g["params"], states, strict=True) if st})
-        index += len(states)
-    return {"state": new_state, "param_groups": groups}
 
 
 def _linear_init(in_features: int, out_features: int) -> tuple[torch.Tensor, torch.Tensor]:

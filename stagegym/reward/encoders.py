@@ -89,15 +89,17 @@ class StageEncoder(nn.Module):
     224 px Meta-World frames cost what 64 px ones do, in memory and per batch), scaled to
     ``[-0.5, 0.5]``, then go through three stride-2 3x3 convs and a linear layer. Vector
     keys are concatenated, standardised with running statistics (:meth:`update_normalizer`,
-    fed by the wrapper with every sample it stores) and go through a two-layer MLP. The
-    per-key embeddings are
-    concatenated and layer-normalised: ``feature_dim = embed_dim * groups``.
+    fed by the wrapper with every sample it stores) and, with ``vector_mlp``, go through a
+    two-layer MLP; the per-key embeddings are then concatenated and layer-normalised
+    (``feature_dim = embed_dim * groups``). Without images and without ``vector_mlp`` the
+    features are the standardised vector itself, which the discriminators read directly.
 
     Args:
         observation_space: the env's ``Dict`` observation space.
         keys: keys to encode (default: :func:`default_encoder_keys`).
         embed_dim: embedding size per image key and for the vector group.
         image_resize: largest image side fed to the conv net.
+        vector_mlp: embed the vector keys with an MLP (``None``: only beside images).
 
     Example:
         >>> import gymnasium as gym, stagegym
@@ -107,6 +109,9 @@ class StageEncoder(nn.Module):
         >>> batch = {k: torch.as_tensor(v)[None] for k, v in obs.items()}
         >>> enc(batch).shape, enc.feature_dim
         (torch.Size([1, 192]), 192)
+        >>> state = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state", cameras=())
+        >>> StageEncoder(state.observation_space).feature_dim  # proprio 5 + state 10, as is
+        15
     """
 
     def __init__(
@@ -116,6 +121,7 @@ class StageEncoder(nn.Module):
         *,
         embed_dim: int = 64,
         image_resize: int = 64,
+        vector_mlp: bool | None = None,
     ) -> None:
         super().__init__()
         if not isinstance(observation_space, spaces.Dict):
@@ -160,13 +166,22 @@ class StageEncoder(nn.Module):
             self.convs[k] = nn.Sequential(conv, nn.Linear(flat, embed_dim), nn.ELU())
         vector_dim = sum(observation_space[k].shape[0] for k in self.vector_keys)
         self.norm = _RunningNorm(vector_dim) if self.vector_keys else None
+        if vector_mlp is None:
+            vector_mlp = bool(self.image_keys)
         self.mlp = (
             nn.Sequential(nn.Linear(vector_dim, 128), nn.ELU(), nn.Linear(128, embed_dim), nn.ELU())
-            if self.vector_keys
+            if self.vector_keys and vector_mlp
             else None
         )
-        self.feature_dim = embed_dim * (len(self.image_keys) + int(bool(self.vector_keys)))
-        self.out_norm = nn.LayerNorm(self.feature_dim)
+        if self.mlp is None and not self.image_keys:
+            self.feature_dim = vector_dim
+            self.out_norm: nn.Module = nn.Identity()
+        else:
+            vector_out = (embed_dim if self.mlp is not None else vector_dim) * bool(
+                self.vector_keys
+            )
+            self.feature_dim = embed_dim * len(self.image_keys) + vector_out
+            self.out_norm = nn.LayerNorm(self.feature_dim)
 
     def stored_shape(self, key: str, shape: tuple[int, ...]) -> tuple[int, ...]:
         """The shape of ``key``'s observations after :meth:`preprocess`."""
@@ -201,7 +216,7 @@ class StageEncoder(nn.Module):
             if max(images.shape[1:3]) > self.image_resize:
                 images = self._downsample(images)
             parts.append(self.convs[k](images.permute(0, 3, 1, 2).float() / 255.0 - 0.5))
-        if self.mlp is not None and self.norm is not None:
-            vec = torch.cat([obs[k].float() for k in self.vector_keys], dim=-1)
-            parts.append(self.mlp(self.norm(vec)))
+        if self.norm is not None:
+            vec = self.norm(torch.cat([obs[k].float() for k in self.vector_keys], dim=-1))
+            parts.append(vec if self.mlp is None else self.mlp(vec))
         return self.out_norm(torch.cat(parts, dim=-1))

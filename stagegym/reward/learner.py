@@ -3,9 +3,10 @@
 The learner owns the encoder ``h``, the stage discriminators ``delta_k``
 (:mod:`stagegym.reward.discriminators`), the demo and online sample buffers
 (:mod:`stagegym.reward.data`) and the optimiser. It scores batches of observations
-(:meth:`StageRewardLearner.reward`), stores finished episodes labelled with their maximum
-stage labels (:meth:`~StageRewardLearner.add_episode`) and takes Adam steps on the
-discriminator loss every ``update_every`` env steps (:meth:`~StageRewardLearner.on_env_steps`).
+(:meth:`StageRewardLearner.reward`), stores finished episodes with their discriminator
+targets (:meth:`~StageRewardLearner.add_episode`,
+:func:`~stagegym.reward.stages.stage_targets`) and takes Adam steps on the discriminator loss
+every ``update_every`` env steps (:meth:`~StageRewardLearner.on_env_steps`).
 The Gymnasium wrappers (:mod:`stagegym.wrappers.discriminator`) drive it from envs.
 
 With ``seed=`` set, the network initialisation and the batch sampling are seeded (and the
@@ -27,7 +28,7 @@ from torch import nn
 
 from stagegym.atomic import atomic_path
 from stagegym.devices import resolve_device
-from stagegym.reward.config import RewardConfig
+from stagegym.reward.config import ACTIVATIONS, RewardConfig
 from stagegym.reward.data import (
     Batch,
     SampleBuffer,
@@ -36,17 +37,13 @@ from stagegym.reward.data import (
     episode_field,
     load_demos,
 )
-from stagegym.reward.discriminators import (
-    StageDiscriminators,
-    dense_reward,
-    restack_optimizer_state,
-)
+from stagegym.reward.discriminators import StageDiscriminators, dense_reward
 from stagegym.reward.encoders import StageEncoder
-from stagegym.reward.stages import max_stage_labels
+from stagegym.reward.stages import stage_targets
 
 __all__ = ["Encoder", "StageRewardLearner"]
 
-_FORMAT_VERSION = 1
+_FORMAT_VERSION = 2
 
 Encoder = nn.Module | Callable[[Mapping[str, torch.Tensor]], torch.Tensor]
 """What ``encoder=`` takes besides ``"default"``: a dict of batched tensors -> features."""
@@ -140,7 +137,11 @@ class StageRewardLearner:
                 self.encoder.to(self.device)
             self.feature_dim = self._probe_feature_dim()
             self.discriminators = StageDiscriminators(
-                self.feature_dim, self.num_stages, hidden_dim=config.hidden_dim
+                self.feature_dim,
+                self.num_stages,
+                hidden_dim=config.hidden_dim,
+                activation=getattr(nn, ACTIVATIONS[config.activation]),
+                num_layers=config.num_layers,
             ).to(self.device)
         params = list(self.discriminators.parameters())
         if self.train_encoder and isinstance(self.encoder, nn.Module):
@@ -184,7 +185,7 @@ class StageRewardLearner:
     def add_episode(
         self, observations: Mapping[str, np.ndarray], stages: np.ndarray, *, demo: bool = False
     ) -> None:
-        """Label one trajectory with its maximum stage labels and store it.
+        """Store one trajectory with its discriminator targets (``config.target``).
 
         ``observations[k]`` has one row per entry of ``stages``: the observation *whose* stage
         that is (the one after each step, not the reset observation).
@@ -200,7 +201,7 @@ class StageRewardLearner:
         where = "demo episode" if demo else "episode"
         self._check_obs(observations, len(stages), where)
         obs = self._prep({k: np.asarray(observations[k]) for k in self.keys})
-        labels = max_stage_labels(stages)
+        targets = stage_targets(stages, self.config.target, self.config.progress_discount)
         if isinstance(self.encoder, StageEncoder):
             self.encoder.update_normalizer(obs)
         if demo:
@@ -212,9 +213,9 @@ class StageRewardLearner:
                     self.demos = SampleBuffer(self._layout, capacity)
                 else:
                     self.demos = self.demos.grown(capacity)
-            self.demos.add(obs, stages, labels)
+            self.demos.add(obs, stages, targets)
         else:
-            self.online.add(obs, stages, labels)
+            self.online.add(obs, stages, targets)
 
     def add_demos(self, demos: Any, *, match: Mapping[str, Any] | None = None) -> int:
         """Store demo episodes (see ``demos=`` of the wrapper); returns how many were added.
@@ -342,30 +343,31 @@ class StageRewardLearner:
             batch = self._sample()
             if batch is None:
                 return {}
-            obs, stage, label = batch
+            obs, stage, target = batch
             self.discriminators.train()
             if self.train_encoder:
                 self.encoder.train()
             stage_t = torch.as_tensor(stage.astype(np.int64), device=self.device)
-            label_t = torch.as_tensor(label.astype(np.int64), device=self.device)
+            target_t = torch.as_tensor(target.astype(np.float32), device=self.device)
             z = self._encode(self._to_torch(obs), train=True)
-            loss = self.discriminators.loss(z, stage_t, label_t)
+            loss = self.discriminators.loss(z, stage_t, target_t)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
             self.num_updates += 1
             stats = {"loss": float(loss.detach())}
         if steps and stats:
-            stats.update(self._accuracy(z.detach(), stage_t, label_t))
+            stats.update(self._accuracy(z.detach(), stage_t, target_t))
             self.last_stats = stats
         return stats
 
     def _accuracy(
-        self, z: torch.Tensor, stage: torch.Tensor, label: torch.Tensor
+        self, z: torch.Tensor, stage: torch.Tensor, target: torch.Tensor
     ) -> dict[str, float]:
+        """Per stage, how often ``delta_k > 0`` agrees with ``target > 1/2``."""
         with torch.no_grad():
             pred = self.discriminators.logits(z, stage) > 0
-        target = label > stage
+        target = target > 0.5
         out = {}
         for k in range(self.num_stages):
             mask = stage == k
@@ -389,6 +391,11 @@ class StageRewardLearner:
             "feature_dim": self.feature_dim,
             "beta": self.beta,
             "default_encoder": isinstance(self.encoder, StageEncoder),
+            "hidden_dim": self.discriminators.hidden_dim,
+            "num_layers": self.discriminators.num_layers,
+            "activation": self.config.activation,
+            "target": self.config.target,
+            "progress_discount": self.config.progress_discount,
         }
 
     def state_dict(self, *, buffers: bool = False) -> dict[str, Any]:
@@ -427,9 +434,6 @@ class StageRewardLearner:
                 + ", ".join(f"{k}: checkpoint {a!r} vs here {b!r}" for k, (a, b) in diff.items())
             )
         optimizer = state["optimizer"]
-        if StageDiscriminators.is_per_stage_layout(state["discriminators"]):
-            # saved before the discriminators were stacked: theirs lead the only group
-            optimizer = restack_optimizer_state(optimizer, 0, self.num_stages)
         self.discriminators.load_state_dict(state["discriminators"])
         if isinstance(self.encoder, nn.Module) and state["encoder"] is not None:
             self.encoder.load_state_dict(state["encoder"])

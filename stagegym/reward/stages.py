@@ -22,7 +22,14 @@ import numpy as np
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["MAX_BETA", "check_beta", "max_stage_labels", "steps_to_next_stage"]
+__all__ = [
+    "MAX_BETA",
+    "TARGETS",
+    "check_beta",
+    "max_stage_labels",
+    "stage_targets",
+    "steps_to_next_stage",
+]
 
 #: the largest ``beta`` for which the stage bands ``[k - beta, k + beta]`` cannot overlap
 MAX_BETA = 1.0 / 3.0
@@ -107,3 +114,41 @@ def steps_to_next_stage(rewards: np.ndarray) -> np.ndarray:
             out[t] = int(later.min()) - t
         first_after[reward[t]] = t
     return out
+
+
+#: the discriminator targets (:func:`stage_targets`): ``progress`` (the default) or the
+#: paper's ``max_stage``
+TARGETS = ("progress", "max_stage")
+
+
+def stage_targets(
+    rewards: np.ndarray, target: str = "progress", discount: float = 0.9
+) -> np.ndarray:
+    """The stage discriminators' training targets in ``[0, 1]`` for one trajectory ``(T,)``.
+
+    ``max_stage`` is the paper's: ``1`` where the trajectory later leaves the step's stage
+    (``s_t > r_t``, :func:`max_stage_labels`), else ``0``. ``progress`` discounts those
+    positives by how far the transition is: ``discount ** (d_t - 1)`` with ``d_t`` the steps
+    to it (:func:`steps_to_next_stage`), so ``1`` on the step just before it and ``0`` where
+    the trajectory never leaves the stage. Trained with BCE, a discriminator then estimates
+    ``E[discount ** (d - 1)]``, which rises as a state nears the next stage, not only
+    whether its trajectory gets there.
+
+    Example:
+        >>> stage_targets(np.array([0, 0, 1, 1, 2]), discount=0.5)
+        array([0.5, 1. , 0.5, 1. , 0. ], dtype=float32)
+        >>> stage_targets(np.array([0, 0, 1, 1, 2]), "max_stage")
+        array([1., 1., 1., 1., 0.], dtype=float32)
+        >>> stage_targets(np.array([0, 1, 0, 0]), discount=0.5)  # the last two never leave 0
+        array([1., 0., 0., 0.], dtype=float32)
+    """
+    reward = np.asarray(rewards).astype(np.int64)
+    positive = max_stage_labels(reward) > reward
+    if target == "max_stage":
+        return positive.astype(np.float32)
+    if target != "progress":
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    if not 0.0 < discount <= 1.0:
+        raise ValueError(f"the progress discount must be in (0, 1], got {discount}")
+    steps = steps_to_next_stage(reward)
+    return np.where(positive, float(discount) ** (steps - 1.0), 0.0).astype(np.float32)

@@ -59,60 +59,6 @@ def test_update_changes_the_model_and_reports_namespaced_losses(shapes: dict) ->
     assert action.shape == (3,) and np.abs(action).max() <= 1
 
 
-def _per_stage_layout(state: dict) -> dict:
-    """``Demo3Agent.state_dict()`` as it was saved before the discriminators were stacked."""
-    state = copy.deepcopy(state)
-    model, optim = state["model"], state["optim"]
-    stacked = [model.pop(f"discriminators.{n}") for n in
-               ("hidden_weight", "hidden_bias", "out_weight", "out_bias")]  # fmt: skip
-
-    def per_stage(hw, hb, ow, ob):  # stacked -> [w1_0, b1_0, w2_0, b2_0, w1_1, ...]
-        return [t for k in range(hw.shape[0]) for t in (hw[k].t(), hb[k, 0], ow[k].t(), ob[k, 0])]
-
-    for i, tensor in enumerate(per_stage(*stacked)):
-        k, key = divmod(i, 4)
-        model[f"discriminators.nets.{k}.{('0.weight', '0.bias', '2.weight', '2.bias')[key]}"] = (
-            tensor
-        )
-    group = optim["param_groups"][2]
-    first, ids = group["params"][0], group["params"]
-    moments = {key: per_stage(*(optim["state"][i][key] for i in ids))
-               for key in ("exp_avg", "exp_avg_sq")}  # fmt: skip
-    step = optim["state"][first]["step"]
-    extra = len(moments["exp_avg"]) - 4
-    group["params"] = list(range(first, first + 4 + extra))
-    for i, pid in enumerate(group["params"]):
-        optim["state"][pid] = {"step": step.clone(), "exp_avg": moments["exp_avg"][i],
-                               "exp_avg_sq": moments["exp_avg_sq"][i]}  # fmt: skip
-    return state
-
-
-def test_a_checkpoint_with_per_stage_discriminators_still_resumes() -> None:
-    torch.manual_seed(0)
-    shapes = {"state": (10,)}
-    agent = Demo3Agent(Demo3Config(**TINY), shapes, action_dim=3, num_stages=2)
-    buf = EpisodeBuffer(1000, seed=0)
-    buf.extend(_episode(np.random.default_rng(0), shapes) for _ in range(3))
-    agent.update(buf.sample(16, 3))
-    old = _per_stage_layout(agent.state_dict())
-    assert "discriminators.nets.1.2.bias" in old["model"]
-    assert len(old["optim"]["param_groups"][2]["params"]) == 8
-    resumed = Demo3Agent(Demo3Config(**TINY), shapes, action_dim=3, num_stages=2)
-    resumed.load_state_dict(old)
-    for mine, theirs in zip(agent.model.parameters(), resumed.model.parameters(), strict=True):
-        torch.testing.assert_close(mine, theirs, rtol=0, atol=0)
-    expected, restored = agent.optim.state_dict(), resumed.optim.state_dict()
-    assert expected["param_groups"] == restored["param_groups"]
-    for pid, slots in expected["state"].items():
-        for key, value in slots.items():
-            torch.testing.assert_close(restored["state"][pid][key], value, rtol=0, atol=0)
-    batch = buf.sample(16, 3)
-    torch.manual_seed(1)
-    after = agent.update(batch)
-    torch.manual_seed(1)
-    assert resumed.update(batch) == after
-
-
 def test_optimizers_use_the_fused_adam_step_and_match_the_looped_one() -> None:
     torch.manual_seed(0)
     shapes = {"state": (10,)}

@@ -7,7 +7,6 @@ stage: the public DEMO3 release never switches this term on, so we check it does
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 from typing import Any
 
@@ -70,8 +69,9 @@ def rise(episode: Episode, stage: int, window: int = 2) -> float | None:
 def compare(
     env: gym.Env, expert: Policy, failures: dict[int, Policy], seeds: range
 ) -> dict[int, tuple[float, float, float, float]]:
-    """Per stage: (rise along successes, rise along failures, mean learned term along
-    successes, along failures), averaged over ``seeds``. ``failures[k]`` fails in stage k."""
+    """Per stage: (rise along successes, rise along failures, mean learned term over the
+    last 10 steps before successes leave the stage, mean along failures), averaged over
+    ``seeds``. ``failures[k]`` fails in stage k."""
     out = {}
     for stage, failing in failures.items():
         ok = [rollout(env, expert, s) for s in seeds]
@@ -80,7 +80,7 @@ def compare(
         assert not any(e.success for e in bad) and all(e.max_stage == stage for e in bad)
         rises_ok = [r for r in (rise(e, stage) for e in ok) if r is not None]
         rises_bad = [r for r in (rise(e, stage) for e in bad) if r is not None]
-        mean_ok = np.mean([e.attrs["learned"][e.rewards == stage].mean() for e in ok])
+        mean_ok = np.mean([e.attrs["learned"][e.rewards == stage][-10:].mean() for e in ok])
         mean_bad = np.mean([e.attrs["learned"][e.rewards == stage].mean() for e in bad])
         assert rises_ok and rises_bad
         out[stage] = (np.mean(rises_ok), np.mean(rises_bad), mean_ok, mean_bad)
@@ -219,42 +219,6 @@ def test_save_and_load_roundtrip(trained_toy, tmp_path) -> None:
     other = DiscriminatorRewardWrapper(gym.make(TOY, obs_mode="rgb+state"), seed=0)
     with pytest.raises(ValueError, match="keys"):
         other.load(path)
-
-
-def test_a_reward_checkpoint_with_per_stage_discriminators_still_loads(trained_toy) -> None:
-    # the layout saved before the discriminators were stacked: nets.{k}.{0,2}.{weight,bias},
-    # their Adam moments as 4 entries per stage at the head of the optimiser's only group
-    state = copy.deepcopy(trained_toy.learner.state_dict())
-    stacked = [state["discriminators"].pop(n)
-               for n in ("hidden_weight", "hidden_bias", "out_weight", "out_bias")]  # fmt: skip
-
-    def per_stage(hw, hb, ow, ob):
-        return [t for k in range(len(hw)) for t in (hw[k].t(), hb[k, 0], ow[k].t(), ob[k, 0])]
-
-    names = [f"nets.{k}.{key}" for k in range(len(stacked[0]))
-             for key in ("0.weight", "0.bias", "2.weight", "2.bias")]  # fmt: skip
-    state["discriminators"] = dict(zip(names, per_stage(*stacked), strict=True))
-    optim = state["optimizer"]
-    group = optim["param_groups"][0]
-    moments = {key: per_stage(*(optim["state"][i][key] for i in group["params"][:4]))
-               for key in ("exp_avg", "exp_avg_sq")}  # fmt: skip
-    step = optim["state"][0]["step"]
-    rest = [optim["state"][i] for i in group["params"][4:]]
-    slots = [{"step": step, "exp_avg": a, "exp_avg_sq": b}
-             for a, b in zip(moments["exp_avg"], moments["exp_avg_sq"], strict=True)]  # fmt: skip
-    optim["state"] = dict(enumerate(slots + rest))
-    group["params"] = list(range(len(slots) + len(rest)))
-    fresh = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), seed=99)
-    fresh.learner.load_state_dict(state)
-    batch = trained_toy.learner.demos.sample(np.random.default_rng(0), 64)
-    np.testing.assert_array_equal(
-        fresh.learner.logits(batch[0], batch[1]), trained_toy.learner.logits(batch[0], batch[1])
-    )
-    expected = trained_toy.learner.optimizer.state_dict()["state"]
-    restored = fresh.learner.optimizer.state_dict()["state"]
-    for pid, slots_then in expected.items():
-        for key, value in slots_then.items():
-            torch.testing.assert_close(restored[pid][key], value, rtol=0, atol=0)
 
 
 def test_vector_wrapper_matches_single_env_wrapper() -> None:
