@@ -27,8 +27,7 @@ from torch.nn import functional as F
 from demo3_agent.config import Demo3Config
 from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
-from stagegym.reward import StageDiscriminators, dense_reward
-from stagegym.reward.discriminators import restack_optimizer_state
+from stagegym.reward import dense_reward
 from stagegym.wrappers import describe_device, resolve_device
 
 __all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
@@ -100,7 +99,7 @@ class Demo3Agent:
             [
                 {"params": m.encoders.parameters(), "lr": cfg.lr * cfg.enc_lr_scale},
                 {"params": [*m.dynamics.parameters(), *m.reward.parameters(), *m.Qs.parameters()]},
-                {"params": m.discriminators.parameters(), "lr": cfg.disc_lr},  # _DISC_GROUP
+                {"params": m.disc_parameters(), "lr": cfg.disc_lr},  # _DISC_GROUP
             ],
             self.device,
             lr=cfg.lr,
@@ -133,6 +132,15 @@ class Demo3Agent:
             x = torch.as_tensor(np.asarray(obs[key]), device=self.device)
             out[key] = x if batch_dims else x.unsqueeze(0)
         return out
+
+    def observe(self, obs: Mapping[str, np.ndarray]) -> None:
+        """Fold a batch of observations (``(T, ...)`` per key) into the statistics that the
+        discriminators' own encoder standardises its vector inputs with (``disc_input="obs"``;
+        a no-op otherwise)."""
+        if self.model.disc_encoder is not None:
+            self.model.disc_encoder.update_normalizer(
+                {k: obs[k] for k in self.model.disc_encoder.vector_keys}
+            )
 
     def freeze_bc_policy(self) -> None:
         """Keep a frozen copy of the current encoder + policy: phase 2's BC actor."""
@@ -253,7 +261,8 @@ class Demo3Agent:
     def _batch(self, batch: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
         """Batch-first numpy slices -> time-major tensors on the device."""
         out = {}
-        for key in (*self.obs_keys, "action", "reward", "stage_label"):
+        keys = (*self.obs_keys, "action", "reward", "stage_label", "stage_target")
+        for key in (k for k in keys if k in batch):
             x = torch.as_tensor(np.asarray(batch[key]), device=self.device)
             out[key] = x.transpose(0, 1).contiguous()
         return out
@@ -310,12 +319,15 @@ class Demo3Agent:
         obs = {k: data[k] for k in self.obs_keys}
         action, stage = data["action"].float(), data["reward"].float()
         on_batch_disc = cfg.learned_reward and not disc_batch
+        latent_disc = cfg.learned_reward and cfg.disc_input == "latent"
         disc_obs = {}
         if cfg.learned_reward and disc_batch:
             disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
                         for k in self.obs_keys}  # fmt: skip
+        next_obs = {k: v[1:] for k, v in obs.items()}
+        disc_z = None
         with self._autocast():
-            if on_batch_disc:
+            if on_batch_disc and latent_disc:
                 # the discriminators' loss trains the encoder on the reached states too
                 z_all = m.encode(obs)
                 z0, next_z = z_all[0], z_all[1:].detach()
@@ -323,32 +335,17 @@ class Demo3Agent:
             else:
                 z0 = m.encode({k: v[0] for k, v in obs.items()})
                 with torch.no_grad():
-                    if disc_obs and not cfg.disc_encoder_grad:
+                    if latent_disc and disc_obs and not cfg.disc_encoder_grad:
                         # one encoder pass for both no-grad batches: half the calls
-                        next_z, disc_z = self._encode_both({k: v[1:] for k, v in obs.items()},
-                                                           disc_obs)  # fmt: skip
+                        next_z, disc_z = self._encode_both(next_obs, disc_obs)
                         disc_z = disc_z.float()
                     else:
-                        next_z = m.encode({k: v[1:] for k, v in obs.items()})
+                        next_z = m.encode(next_obs)
         metrics: dict[str, float] = {}
         if cfg.learned_reward:
-            if on_batch_disc:
-                disc_stage, disc_label = stage.long(), data["stage_label"].long()
-            else:
-                assert disc_batch is not None
-                if cfg.disc_encoder_grad:
-                    with self._autocast():
-                        disc_z = m.encode(disc_obs).float()
-                disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
-                disc_label = torch.as_tensor(disc_batch["label"], device=self.device)
-            disc_loss = m.discriminators.loss(disc_z, disc_stage, disc_label)
-            if self.disc_updates >= cfg.disc_gate:
-                with torch.no_grad():
-                    logits = m.discriminators.logits(next_z.float(), stage.long())
-                    target_reward = dense_reward(stage, logits, self.num_stages, cfg.beta)
-            else:  # random discriminators would only add noise to the targets
-                target_reward = stage
-            self.disc_updates += 1
+            disc_loss, target_reward = self._learned_reward(
+                data, disc_batch, disc_obs, disc_z, next_z, next_obs
+            )
             metrics["train/disc_loss"] = float(disc_loss.detach())
             metrics["train/learned_reward"] = float((target_reward - stage).abs().mean())
         else:
@@ -415,6 +412,46 @@ class Demo3Agent:
         })  # fmt: skip
         return metrics
 
+    def _learned_reward(
+        self,
+        data: Mapping[str, torch.Tensor],
+        disc_batch: Mapping[str, np.ndarray] | None,
+        disc_obs: Mapping[str, torch.Tensor],
+        disc_z: torch.Tensor | None,
+        next_z: torch.Tensor,
+        next_obs: Mapping[str, torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The discriminators' loss and the reward targets ``r + beta tanh(delta_r)`` of the
+        reached states (the stage reward alone until ``disc_gate`` updates have run).
+
+        The discriminators train on ``disc_batch`` (class-balanced examples) where there is
+        one, else on the batch's reached states; they read the observations or, with
+        ``disc_input="latent"``, the latents (``disc_z``, encoded here when the loss trains
+        the encoder)."""
+        cfg, m = self.cfg, self.model
+        stage = data["reward"].long()
+        if disc_batch:
+            disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
+            disc_target = torch.as_tensor(disc_batch["target"], device=self.device)
+            disc_in = disc_obs
+            if cfg.disc_input == "latent" and cfg.disc_encoder_grad:
+                with self._autocast():
+                    disc_z = m.encode(disc_obs).float()
+        else:
+            disc_stage, disc_in = stage, next_obs
+            progress = cfg.disc_target == "progress"
+            disc_target = data["stage_target"] if progress else data["stage_label"].long()
+        disc_loss = m.disc_loss(disc_stage, disc_target, disc_z, disc_in)
+        if self.disc_updates >= cfg.disc_gate:
+            with torch.no_grad():
+                logits = m.disc_logits(stage, next_z, next_obs)
+                target_reward = dense_reward(data["reward"].float(), logits, self.num_stages,
+                                             cfg.beta)  # fmt: skip
+        else:  # random discriminators would only add noise to the targets
+            target_reward = data["reward"].float()
+        self.disc_updates += 1
+        return disc_loss, target_reward
+
     def _update_pi(
         self, zs: torch.Tensor, demo_action: torch.Tensor | None = None
     ) -> dict[str, float]:
@@ -453,10 +490,13 @@ class Demo3Agent:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The stages as a tensor and ``delta_r(h(o))`` of a batch of observations."""
         self.model.eval()
-        with self._autocast():
-            z = self.model.encode(self._to_torch(obs, 1)).float()
+        obs_t = self._to_torch(obs, 1)
         stage_t = torch.as_tensor(stage, device=self.device).long()
-        logits = self.model.discriminators.logits(z, stage_t)
+        z = None
+        if self.model.disc_encoder is None:
+            with self._autocast():
+                z = self.model.encode(obs_t).float()
+        logits = self.model.disc_logits(stage_t, z, obs_t)
         self.model.train()
         return stage_t, logits
 
@@ -490,10 +530,6 @@ class Demo3Agent:
             assert self.bc_model is not None
             self.bc_model.load_state_dict(state["bc_model"])
         optim = state["optim"]
-        if StageDiscriminators.is_per_stage_layout(state["model"], "discriminators."):
-            # a checkpoint from before the discriminators were stacked
-            num_stages = self.model.discriminators.num_stages
-            optim = restack_optimizer_state(optim, _DISC_GROUP, num_stages)
         self.optim.load_state_dict(optim)
         self.pi_optim.load_state_dict(state["pi_optim"])
         self.bc_optim.load_state_dict(state["bc_optim"])

@@ -27,7 +27,7 @@ import numpy as np
 
 from stagegym.atomic import atomic_open
 from stagegym.checkpoints import reading
-from stagegym.reward import max_stage_labels, steps_to_next_stage
+from stagegym.reward import max_stage_labels, stage_targets, steps_to_next_stage
 from stagegym.sampling import draw_from_pools, sample_slices
 
 __all__ = ["EpisodeBuffer", "sample_stage_states"]
@@ -39,7 +39,9 @@ class EpisodeBuffer:
     ``disc_window``: for the class-balanced discriminator examples
     (:func:`sample_stage_states`), a state is a positive of its stage only within this many
     steps before its episode passes the stage, and a negative otherwise (0: every state of an
-    episode that later passes the stage is a positive, the paper's labels).
+    episode that later passes the stage is a positive, the paper's labels). ``disc_target``
+    and ``disc_discount``: the positives' training targets
+    (:func:`stagegym.reward.stage_targets`); negatives' are 0.
     """
 
     def __init__(
@@ -48,11 +50,14 @@ class EpisodeBuffer:
         seed: int | None = None,
         keys: Sequence[str] | None = None,
         disc_window: int = 0,
+        disc_target: str = "max_stage",
+        disc_discount: float = 0.9,
     ):
         if int(disc_window) < 0:
             raise ValueError(f"disc_window must be >= 0, got {disc_window}")
         self.capacity = int(capacity)
         self.disc_window = int(disc_window)
+        self.disc_target, self.disc_discount = disc_target, float(disc_discount)
         self.keys = None if keys is None else list(keys)
         self._episodes: list[dict[str, Any]] = []
         self._steps = 0
@@ -85,12 +90,13 @@ class EpisodeBuffer:
         stage, positive = reward.astype(np.int64), label > reward
         if self.disc_window:
             positive &= steps_to_next_stage(reward) <= self.disc_window
+        target = stage_targets(reward, self.disc_target, self.disc_discount) * positive
         stage_steps = {
             (int(k), bool(p)): np.flatnonzero((stage == k) & (positive == p))
             for k, p in set(zip(stage.tolist(), positive.tolist(), strict=True))
         }
         item = {"obs": obs, "action": action, "reward": reward, "stage_label": label,
-                "stage_steps": stage_steps}  # fmt: skip
+                "stage_target": target, "stage_steps": stage_steps}  # fmt: skip
         self._episodes.append(item)
         self._steps += steps
         self._stage_index = None
@@ -114,7 +120,7 @@ class EpisodeBuffer:
                     for e, s in zip(which, starts, strict=True)
                 ]
             )
-        for key in ("action", "reward", "stage_label"):
+        for key in ("action", "reward", "stage_label", "stage_target"):
             out[key] = np.stack(
                 [
                     self._episodes[e][key][s : s + horizon]
@@ -175,7 +181,8 @@ def sample_stage_states(
     episodes that later passed it (positives; with a buffer's ``disc_window``, only the
     states that many steps or fewer before it passed) and ``per_class`` of the others
     (negatives), drawn with replacement; a class with no example is left out. Returns the
-    obs keys ``(B, ...)``, ``stage`` ``(B,)`` and ``label`` (``True`` for positives).
+    obs keys ``(B, ...)``, ``stage`` ``(B,)``, ``label`` (``True`` for positives) and
+    ``target`` (the buffers' discriminator targets of those states).
 
     Example:
         >>> import numpy as np
@@ -213,4 +220,5 @@ def sample_stage_states(
     out = {key: np.stack([episodes[i][e]["obs"][key][t + 1] for i, e, t in rows]) for key in keys}
     out["stage"] = np.concatenate(stages)
     out["label"] = np.concatenate(labels)
+    out["target"] = np.array([episodes[i][e]["stage_target"][t] for i, e, t in rows], np.float32)
     return out

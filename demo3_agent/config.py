@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stagegym.dataclass_cli import dataclass_from_dict
-from stagegym.reward.stages import check_beta
+from stagegym.reward.config import ACTIVATIONS
+from stagegym.reward.stages import TARGETS, check_beta
 
 __all__ = [
     "ANNEAL_STEPS",
@@ -89,16 +90,22 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "stagegym": {"seed_steps": 1000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
                  "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
+                 "disc_input": "obs", "disc_target": "progress", "disc_dim": 64,
+                 "disc_layers": 2, "disc_activation": "relu",
                  "bc_loss": "task", "mppi_prior_init": True, "bc_noise": "task",
                  "mppi_eval_mean": True, "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "anneal_steps": 0,
               "pi_bc_coef": 0.0,
               "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
+              "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
+              "disc_layers": 1, "disc_activation": "sigmoid",
               "bc_loss": "nll", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
     "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
                "pi_bc_coef": 0.0,
                "disc_gate": 0, "disc_balanced": True, "disc_encoder_grad": False,
+               "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
+               "disc_layers": 1, "disc_activation": "sigmoid",
                "bc_loss": "mse", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
 }  # fmt: skip
@@ -161,6 +168,7 @@ RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoin
 _BY_SIMULATOR: dict[str, dict[str, Any]] = {"bc_loss": BC_LOSS, "bc_noise": BC_NOISE}
 #: the switches ``schedule`` fills (besides the seeding ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
+             "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
              "bc_loss", "bc_noise",
              "mppi_prior_init", "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
 #: TD-MPC2's discount rule (its ``config.yaml``: discount_denom, discount_min, discount_max)
@@ -390,8 +398,22 @@ class Demo3Config:
     """Fraction of each batch from the demos (with ``demo_oversampling``)."""
     beta: float = 1 / 3
     """Scale of the learned reward term (<= 1/3)."""
-    disc_dim: int = 32
-    """Hidden width of each stage discriminator."""
+    disc_dim: int | None = None
+    """Hidden width of each stage discriminator; ``None``: from ``schedule``."""
+    disc_layers: int | None = None
+    """Hidden layers of each stage discriminator; ``None``: from ``schedule``."""
+    disc_activation: str | None = None
+    """The discriminators' hidden activation (``relu``, ``sigmoid``, ``elu``); ``None``: from
+    ``schedule``."""
+    disc_input: str | None = None
+    """What the discriminators read: ``obs`` (the observations through their own
+    :class:`stagegym.reward.StageEncoder`) or ``latent`` (the world model's, the paper's);
+    ``None``: from ``schedule``."""
+    disc_target: str | None = None
+    """The discriminators' targets (:func:`stagegym.reward.stage_targets`): ``progress`` or
+    ``max_stage`` (the paper's); ``None``: from ``schedule``."""
+    disc_progress_discount: float = 0.9
+    """Per-step discount of the ``progress`` targets towards the next stage."""
     disc_lr: float = 3e-4
     """Discriminator learning rate."""
     alpha0: float | None = None
@@ -547,6 +569,19 @@ class Demo3Config:
             raise ValueError(f"seed_steps must be >= 0, got {self.seed_steps}")
         if self.disc_window < 0:
             raise ValueError(f"disc_window must be >= 0, got {self.disc_window}")
+        if self.disc_input not in ("obs", "latent"):
+            raise ValueError(f"disc_input must be 'obs' or 'latent', got {self.disc_input!r}")
+        if self.disc_target not in TARGETS:
+            raise ValueError(f"disc_target must be one of {TARGETS}, got {self.disc_target!r}")
+        if self.disc_activation not in ACTIVATIONS:
+            raise ValueError(
+                f"disc_activation must be one of {sorted(ACTIVATIONS)}, got "
+                f"{self.disc_activation!r}"
+            )
+        if not 0.0 < self.disc_progress_discount <= 1.0:
+            raise ValueError(
+                f"disc_progress_discount must be in (0, 1], got {self.disc_progress_discount}"
+            )
         if self.disc_per_class < 0:
             raise ValueError(f"disc_per_class must be >= 0, got {self.disc_per_class}")
         if not 0 <= self.mppi_pessimism_members <= self.num_q:

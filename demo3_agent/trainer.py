@@ -256,15 +256,16 @@ class Trainer:
         """The demo buffer and the replay; the demos enter the replay too (once, sampled
         uniformly) without ``demo_oversampling``."""
         cfg = self.cfg
-        window = cfg.disc_window
-        self.demo_buffer = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=self.keys,
-                                         disc_window=window)  # fmt: skip
-        self.replay = EpisodeBuffer(cfg.buffer_size, seed=cfg.seed + 2, keys=self.keys,
-                                    disc_window=window)  # fmt: skip
+        labels = {"disc_window": cfg.disc_window, "disc_target": cfg.disc_target,
+                  "disc_discount": cfg.disc_progress_discount}  # fmt: skip
+        self.demo_buffer = EpisodeBuffer(10**9, seed=cfg.seed + 1, keys=self.keys, **labels)
+        self.replay = EpisodeBuffer(cfg.buffer_size, seed=cfg.seed + 2, keys=self.keys, **labels)
         self.demo_episodes: list[dict[str, Any]] = []
         if cfg.pretrain or cfg.demo_oversampling or cfg.learned_reward:
             self.demo_episodes = load_demos(cfg, self.keys, image_size)
             self.demo_buffer.extend(self.demo_episodes)
+            for episode in self.demo_episodes:
+                self.agent.observe(episode["obs"])
             if not cfg.demo_oversampling:
                 self.replay.extend(self.demo_episodes)
 
@@ -377,6 +378,7 @@ class Trainer:
         }
         EpisodeBuffer.save_episode(self.episodes_dir, state["episode"], finished)
         self.replay.add(finished)
+        self.agent.observe(finished["obs"])
         state["episode"] += 1
         outcome = {"success": float(info["success"]), "max_stage": float(info["max_stage"])}
         self.logger.log(state["step"], {f"train/episode_{k}": v for k, v in outcome.items()})

@@ -3,7 +3,8 @@
 One encoder per observation key (conv for ``rgb_*``, MLP for vectors), their SimNorm
 embeddings averaged into the latent ``z``; latent dynamics; a two-hot reward head; a Q
 ensemble with a polyak-averaged target copy; a squashed-Gaussian policy prior; and
-:class:`stagegym.reward.StageDiscriminators` on ``z``.
+:class:`stagegym.reward.StageDiscriminators`, on ``z`` or (``disc_input="obs"``) on the
+observations through their own :class:`stagegym.reward.StageEncoder`.
 
 Example:
     >>> import torch
@@ -24,14 +25,17 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping, Sequence
 
+import numpy as np
 import torch
+from gymnasium import spaces
 from torch import nn
 
 from demo3_agent.config import Demo3Config
 from demo3_agent.layers import Ensemble, SimNorm, conv_encoder, mlp
 from demo3_agent.math import gaussian_logprob, log_std, squash, two_hot_inv
 from stagegym.core import is_image_key
-from stagegym.reward import StageDiscriminators
+from stagegym.reward import StageDiscriminators, StageEncoder
+from stagegym.reward.config import ACTIVATIONS
 
 __all__ = ["WorldModel"]
 
@@ -73,8 +77,17 @@ class WorldModel(nn.Module):
         self.pi = mlp(cfg.latent_dim, hidden, 2 * action_dim)
         self.Qs = Ensemble(cfg.num_q, za, hidden, cfg.num_bins, dropout=cfg.dropout)
         self.target_Qs = copy.deepcopy(self.Qs).requires_grad_(False)
+        self.disc_encoder: StageEncoder | None = None
+        disc_features = cfg.latent_dim
+        if cfg.disc_input == "obs":
+            self.disc_encoder = StageEncoder(_obs_space(obs_shapes))
+            disc_features = self.disc_encoder.feature_dim
         self.discriminators = StageDiscriminators(
-            cfg.latent_dim, num_stages, hidden_dim=cfg.disc_dim
+            disc_features,
+            num_stages,
+            hidden_dim=cfg.disc_dim,
+            activation=getattr(nn, ACTIVATIONS[cfg.disc_activation]),
+            num_layers=cfg.disc_layers,
         )
         # TD-MPC2 initialises the last layers of reward and Q to zero: value 0 at start
         nn.init.zeros_(self.reward[-1].weight)
@@ -82,6 +95,45 @@ class WorldModel(nn.Module):
         nn.init.zeros_(self.Qs.linears[-1].weight)
         nn.init.zeros_(self.Qs.linears[-1].bias)
         self.target_Qs.load_state_dict(self.Qs.state_dict())
+
+    def disc_parameters(self) -> list[nn.Parameter]:
+        """The discriminators' parameters, with their own encoder's where they have one."""
+        own = [] if self.disc_encoder is None else list(self.disc_encoder.parameters())
+        return [*self.discriminators.parameters(), *own]
+
+    def disc_logits(
+        self,
+        stage: torch.Tensor,
+        z: torch.Tensor | None = None,
+        obs: Mapping[str, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """Each sample's own stage's discriminator logit, shaped like ``stage``: on ``obs``
+        with ``disc_input="obs"``, else on the latents ``z``."""
+        return self.discriminators.logits(self._disc_features(stage, z, obs), stage)
+
+    def disc_loss(
+        self,
+        stage: torch.Tensor,
+        target: torch.Tensor,
+        z: torch.Tensor | None = None,
+        obs: Mapping[str, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """The discriminators' loss (:meth:`stagegym.reward.StageDiscriminators.loss`) on
+        ``obs`` with ``disc_input="obs"``, else on ``z``."""
+        return self.discriminators.loss(self._disc_features(stage, z, obs), stage, target)
+
+    def _disc_features(
+        self, stage: torch.Tensor, z: torch.Tensor | None, obs: Mapping[str, torch.Tensor] | None
+    ) -> torch.Tensor:
+        if self.disc_encoder is None:
+            if z is None:
+                raise ValueError("discriminators on the latent need z")
+            return z.float()
+        if obs is None:
+            raise ValueError("discriminators on the observations need obs")
+        lead = stage.shape  # e.g. (H, B): the encoder takes one batch axis
+        flat = {k: obs[k].reshape(-1, *obs[k].shape[len(lead) :]) for k in self.disc_encoder.keys}
+        return self.disc_encoder(flat).reshape(*lead, -1)
 
     # -------------------------------------------------------------- encoding and model
     def encode(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
@@ -172,3 +224,12 @@ class WorldModel(nn.Module):
         tau = self.cfg.tau
         for p, tp in zip(self.Qs.parameters(), self.target_Qs.parameters(), strict=True):
             tp.lerp_(p, tau)
+
+
+def _obs_space(obs_shapes: Mapping[str, Sequence[int]]) -> spaces.Dict:
+    """A ``Dict`` space for ``obs_shapes``: uint8 images, float vectors."""
+    return spaces.Dict({
+        k: spaces.Box(0, 255, tuple(shape), np.uint8) if is_image_key(k)
+        else spaces.Box(-np.inf, np.inf, tuple(shape), np.float32)
+        for k, shape in obs_shapes.items()
+    })  # fmt: skip

@@ -4,8 +4,9 @@ A multi-stage task gives a sparse stage reward ``r_t in {0..N}``; DEMO3 densifie
 ``r_t + beta * tanh(delta_{r_t}(h(o_t)))`` with one discriminator ``delta_k`` per stage,
 trained on maximum stage labels ``s_t = max_{t' >= t} r_{t'}``. The modules:
 
-- :mod:`~stagegym.reward.stages`: :func:`max_stage_labels`, :func:`check_beta`,
-  :data:`MAX_BETA` (numpy only: the demo tools use them without importing torch);
+- :mod:`~stagegym.reward.stages`: :func:`max_stage_labels`, :func:`stage_targets` (the
+  discriminators' targets), :func:`check_beta`, :data:`MAX_BETA` (numpy only: the demo
+  tools use them without importing torch);
 - :mod:`~stagegym.reward.discriminators`: :class:`StageDiscriminators`, :func:`dense_reward`
   (pure numpy + torch, shared with the DEMO3 agent);
 - :mod:`~stagegym.reward.encoders`: :class:`StageEncoder`, the default observation encoder;
@@ -14,8 +15,10 @@ trained on maximum stage labels ``s_t = max_{t' >= t} r_{t'}``. The modules:
   :func:`concat_batches` (a batch mixed from demos and online data);
 - :mod:`~stagegym.reward.learner`: :class:`StageRewardLearner`, the online learning state
   that :mod:`stagegym.wrappers.discriminator` drives from envs;
-- :mod:`~stagegym.reward.plot` and :mod:`~stagegym.reward.cli`: the learned-reward plot and
-  ``stagegym reward plot``.
+- :mod:`~stagegym.reward.quality`: how well a learned reward tracks progress, on held-out
+  rollouts against the simulator's dense reward;
+- :mod:`~stagegym.reward.plot` and :mod:`~stagegym.reward.cli`: the learned-reward plot,
+  ``stagegym reward plot`` and ``stagegym reward quality``.
 
 The names below are imported from their modules on first use, so ``import stagegym.reward``
 (and the torch-free :mod:`~stagegym.reward.stages`) does not import torch.
@@ -44,6 +47,7 @@ if TYPE_CHECKING:
         MAX_BETA,
         check_beta,
         max_stage_labels,
+        stage_targets,
         steps_to_next_stage,
     )
 
@@ -59,6 +63,7 @@ __all__ = [
     "demo_split",
     "dense_reward",
     "max_stage_labels",
+    "stage_targets",
     "steps_to_next_stage",
 ]
 
@@ -74,6 +79,7 @@ _HOMES = {
     "demo_split": "data",
     "dense_reward": "discriminators",
     "max_stage_labels": "stages",
+    "stage_targets": "stages",
     "steps_to_next_stage": "stages",
 }
 

@@ -182,7 +182,8 @@ def test_disc_encoder_grad_decides_whether_the_discriminators_train_the_encoder(
     moved = {}
     for grad in (False, True):
         torch.manual_seed(0)
-        cfg = Demo3Config(**TINY, **quiet, disc_encoder_grad=grad, disc_balanced=disc_balanced)
+        cfg = Demo3Config(**TINY, **quiet, disc_encoder_grad=grad, disc_balanced=disc_balanced,
+                          disc_input="latent")  # fmt: skip
         agent = Demo3Agent(cfg, {"state": (10,)}, 3, num_stages=2)
         before = [p.detach().clone() for p in agent.model.encoders.parameters()]
         rng = np.random.default_rng(0)
@@ -198,6 +199,32 @@ def test_disc_encoder_grad_decides_whether_the_discriminators_train_the_encoder(
     assert Demo3Config(task="ToyPickPlace", schedule="paper").disc_encoder_grad is True
     # measured: detached learns faster
     assert Demo3Config(task="ToyPickPlace").disc_encoder_grad is False
+
+
+def test_the_default_discriminators_read_the_observations_with_progress_targets() -> None:
+    """By default the discriminators have an encoder of their own, untouched by the world
+    model's losses, and train towards progress targets; the paper's variant stays."""
+    buf = EpisodeBuffer(10**4, seed=0, disc_target="progress", disc_discount=0.9)
+    buf.extend(_demo_like_episode(np.random.default_rng(1)) for _ in range(3))
+    torch.manual_seed(0)
+    cfg = Demo3Config(**TINY)
+    assert (cfg.disc_input, cfg.disc_target, cfg.disc_layers) == ("obs", "progress", 2)
+    agent = Demo3Agent(cfg, {"state": (10,)}, 3, num_stages=2)
+    assert agent.model.disc_encoder is not None
+    agent.observe(_demo_like_episode(np.random.default_rng(2))["obs"])
+    from demo3_agent.buffer import sample_stage_states
+
+    disc = sample_stage_states([buf], 8, 2, np.random.default_rng(0))
+    assert set(np.unique(disc["target"][disc["label"]])) - {0.0}  # soft positives
+    assert (disc["target"][~disc["label"]] == 0).all()
+    before = [p.detach().clone() for p in agent.model.discriminators.parameters()]
+    metrics = agent.update(buf.sample(16, 3), disc_batch=disc)
+    assert np.isfinite(metrics["train/disc_loss"])
+    after = list(agent.model.discriminators.parameters())
+    assert any(float((a - b).abs().max()) > 0 for a, b in zip(after, before, strict=True))
+    paper = Demo3Config(task="ToyPickPlace", schedule="paper")
+    assert (paper.disc_input, paper.disc_target, paper.disc_dim, paper.disc_layers,
+            paper.disc_activation) == ("latent", "max_stage", 32, 1, "sigmoid")  # fmt: skip
 
 
 def test_the_warm_start_is_only_used_right_after_a_plan() -> None:
