@@ -257,6 +257,9 @@ class Demo3Config:
     obs: str | None = None
     """``rgb`` (cameras + proprio) or ``state`` (privileged state vector, for fast checks);
     ``None``: from ``preset`` (``paper``: ``rgb``)."""
+    reward_mode: str = "stages"
+    """What the agent learns from: ``stages`` or ``dense``, the simulator's own dense reward
+    (the paper's reward-granularity ceiling; ``mode="tdmpc2"`` only)."""
     image_size: int | None = None
     """Image size override (``None``: the task's)."""
     model_size: str | None = None
@@ -414,6 +417,9 @@ class Demo3Config:
     ``max_stage`` (the paper's); ``None``: from ``schedule``."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
+    reward_quality_episodes: int = 10
+    """Held-out expert rollouts per random-action rate that every evaluation scores the
+    learned reward on (:mod:`stagegym.reward.quality`; 0: none)."""
     disc_lr: float = 3e-4
     """Discriminator learning rate."""
     alpha0: float | None = None
@@ -581,6 +587,20 @@ class Demo3Config:
         if not 0.0 < self.disc_progress_discount <= 1.0:
             raise ValueError(
                 f"disc_progress_discount must be in (0, 1], got {self.disc_progress_discount}"
+            )
+        if self.reward_mode not in ("stages", "dense"):
+            raise ValueError(f"reward_mode must be 'stages' or 'dense', got {self.reward_mode!r}")
+        if self.reward_mode == "dense" and (
+            self.learned_reward or self.pretrain or self.demo_oversampling
+        ):
+            raise ValueError(
+                "reward_mode='dense' is for mode='tdmpc2' (learned_reward, pretrain and "
+                "demo_oversampling off): the demos carry stage rewards, and the learned reward "
+                "densifies the stage reward it replaces"
+            )
+        if self.reward_quality_episodes < 0:
+            raise ValueError(
+                f"reward_quality_episodes must be >= 0, got {self.reward_quality_episodes}"
             )
         if self.disc_per_class < 0:
             raise ValueError(f"disc_per_class must be >= 0, got {self.disc_per_class}")

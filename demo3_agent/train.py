@@ -79,15 +79,31 @@ def _prior_and_bc(results: dict[str, Any]) -> str:
     """The summary's DEMO3 part: the final policy prior's success, the phase-1 BC policy's."""
     final, bc = results["final"] or {}, results.get("bc_eval") or {}
     nan = float("nan")
-    return (
+    text = (
         f" (policy prior: success {final.get('pi_success_rate', nan):.2f}; phase-1 BC policy: "
         f"success {bc.get('success_rate', nan):.2f}, max stage {bc.get('max_stage', nan):.2f})"
     )
+    quality = final.get("reward_quality")
+    if quality:
+        text += (
+            f"; learned reward on held-out rollouts: Spearman {quality['pooled_rho']:+.2f} "
+            f"with the dense reward, AUC {quality['auc']:.2f} (mean over stages)"
+        )
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
     """The command line; prints a summary of the run (exit status 1 for a run-folder problem)."""
-    outputs = ("success.png", "results.json", "videos/", "train.csv", "eval.csv", "bc.csv", "tb/")
+    outputs = (
+        "success.png",
+        "results.json",
+        "videos/",
+        "train.csv",
+        "eval.csv",
+        "bc.csv",
+        "reward.csv",
+        "tb/",
+    )
     return training_main(build_parser(), Demo3Config, train, outputs, _prior_and_bc, argv)
 
 

@@ -46,7 +46,9 @@ from stagegym.atomic import write_json
 from stagegym.checkpoints import CheckpointError, load_latest, reading
 from stagegym.core import is_image_key
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
+from stagegym.reward.cli import plot_env_kwargs
 from stagegym.reward.plot import plot_stage_rewards
+from stagegym.reward.quality import flat_metrics, heldout_rollouts, reward_quality, score_episodes
 
 __all__ = [
     "Trainer",
@@ -218,7 +220,9 @@ class Trainer:
             torch.set_num_threads(cfg.threads)
         _seed_everything(cfg.seed)
 
-        self.env, self.eval_env = training.make_env(cfg), training.make_env(cfg)
+        # the training env pays the reward the agent learns from; evaluations count success
+        self.env = training.make_env(cfg, reward_mode=cfg.reward_mode)
+        self.eval_env = training.make_env(cfg)
         self.spec = stagegym.get_spec(cfg.task)
         shapes = agent_obs_shapes(self.env, cfg)
         self.keys = list(shapes)
@@ -251,6 +255,7 @@ class Trainer:
         self._metrics: dict[str, float] = {}
         self.clock = training.RunClock(self.state["step"])
         self._bar: tqdm | None = None
+        self._heldout: list[Any] | None = None  # the reward-quality rollouts, made once
 
     def _build_buffers(self, image_size: int | None) -> None:
         """The demo buffer and the replay; the demos enter the replay too (once, sampled
@@ -360,11 +365,12 @@ class Trainer:
         done, t = False, 0
         while not done:
             action = self.act(obs, t)
-            obs, _, terminated, truncated, info = self.env.step(action)
+            obs, reward, terminated, truncated, info = self.env.step(action)
             for k in self.keys:
                 episode["obs"][k].append(obs[k])
             episode["action"].append(np.asarray(action, np.float32))
-            episode["reward"].append(float(info["stage"]))
+            dense = cfg.reward_mode == "dense"
+            episode["reward"].append(float(reward) if dense else float(info["stage"]))
             done = terminated or truncated
             state["step"] += 1
             t += 1
@@ -463,10 +469,39 @@ class Trainer:
         hours = self.clock.hours_per_100k(step)
         self.state["hours_per_100k"] = hours
         write_results(self.run_dir, self.results(hours))
+        if cfg.learned_reward and cfg.reward_quality_episodes:
+            quality = self.reward_quality()
+            if quality is not None:
+                self.logger.log(step, flat_metrics(quality))
+                result["reward_quality"] = {k: quality[k] for k in ("pooled_rho", "auc")}
+                write_results(self.run_dir, self.results(hours))
         if cfg.learned_reward and self.demo_episodes:
             plot_eps = [dict(self.demo_episodes[0], label="demo (success)"),
                         dict(latest_episode, label="latest rollout")]  # fmt: skip
             _plot_learned_reward(self.agent, plot_eps, self.run_dir / f"learned_reward_{step}.png")
+
+    def reward_quality(self) -> dict[str, Any] | None:
+        """The learned reward's quality figures (:func:`stagegym.reward.quality.reward_quality`)
+        on the task's held-out expert rollouts, rolled out once per run; ``None`` for a task
+        without a scripted expert."""
+        if self._heldout is None:
+            from stagegym.experts import get_expert
+
+            try:
+                expert = get_expert(self.spec.id)
+            except LookupError:
+                self._heldout = []
+                return None
+            # the agent's observations, with the privileged state the expert reads
+            kwargs = plot_env_kwargs(expert.env_kwargs, self.cfg.obs, self.cfg.image_size)
+            self._heldout = heldout_rollouts(
+                self.spec.id, episodes=self.cfg.reward_quality_episodes, env_kwargs=kwargs,
+                progress=False,
+            )  # fmt: skip
+        if not self._heldout:
+            return None
+        scores = score_episodes(self.agent.learned_term, self._heldout)
+        return reward_quality(scores, self._heldout, self.spec.num_stages)
 
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces

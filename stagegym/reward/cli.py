@@ -1,4 +1,5 @@
-"""``stagegym reward plot``: the learned dense stage reward along a few rollouts, as a PNG.
+"""``stagegym reward plot`` and ``stagegym reward quality``: the learned dense stage reward
+along a few rollouts as a PNG, and how well it tracks progress (:mod:`stagegym.reward.quality`).
 
 Like the DEMO3 paper's learned-reward figure: the task's demos plus a few collected episodes
 train a :class:`~stagegym.wrappers.DiscriminatorRewardWrapper` (or ``--checkpoint`` loads one),
@@ -35,9 +36,12 @@ __all__ = [
     "add_parser",
     "auto_demos",
     "expert_policy",
+    "fit_wrapper",
     "learned_reward_rollouts",
+    "learner_scorer",
     "plot_env_kwargs",
     "plot_learned_reward",
+    "quality_table",
 ]
 
 Policy = Callable[[Any, dict[str, np.ndarray]], np.ndarray]
@@ -103,6 +107,48 @@ def _episode(env: gym.Env, expert: Any, policy: Policy, seed: int) -> dict[str, 
     }
 
 
+def fit_wrapper(
+    task: str,
+    *,
+    train_episodes: int = 12,
+    updates: int = 300,
+    demos: Any = "auto",
+    checkpoint: str | Path | None = None,
+    obs_mode: str = "state",
+    image_size: int | None = None,
+    seed: int = 0,
+    device: str = "auto",
+    bar: Any = None,
+) -> tuple[Any, Any, Policy, np.random.Generator]:
+    """A :class:`~stagegym.wrappers.DiscriminatorRewardWrapper` on ``task`` whose learner is
+    fitted offline: the demos (``"auto"``: :func:`auto_demos`) plus ``train_episodes``
+    episodes of the noisy expert (random-action rates 0.3 / 0.6 / 0.9 / 1.0, seeds 10,000
+    on), then ``updates`` extra gradient steps; or loaded from ``checkpoint``. Returns the
+    wrapper, the expert, its :data:`Policy` and the generator of the random actions; each
+    episode is counted on ``bar`` if one is given."""
+    from stagegym.wrappers import DiscriminatorRewardWrapper
+
+    spec = get_spec(task)
+    expert, act = expert_policy(spec.id)
+    rng = np.random.default_rng(seed)
+    env = gym.make(spec.id, **plot_env_kwargs(expert.env_kwargs, obs_mode, image_size))
+    if checkpoint is None and demos == "auto":
+        demos = auto_demos(spec.id, env, expert, act, seed, bar)
+    wrapped = DiscriminatorRewardWrapper(
+        env, demos=None if checkpoint is not None else demos, seed=seed, device=device
+    )
+    if checkpoint is not None:
+        wrapped.load(checkpoint)
+        return wrapped, expert, act, rng
+    for i in range(train_episodes):
+        p = (0.3, 0.6, 0.9, 1.0)[i % 4]
+        _episode(wrapped, expert, _noisy(act, p, rng, env.action_space), 10_000 + i)
+        if bar is not None:
+            bar.update()
+    wrapped.learner.update(updates)
+    return wrapped, expert, act, rng
+
+
 def learned_reward_rollouts(
     task: str,
     *,
@@ -130,27 +176,14 @@ def learned_reward_rollouts(
     """
     from tqdm.auto import tqdm
 
-    from stagegym.wrappers import DiscriminatorRewardWrapper
-
     spec = get_spec(task)
-    expert, act = expert_policy(spec.id)
-    rng = np.random.default_rng(seed)
-    env = gym.make(spec.id, **plot_env_kwargs(expert.env_kwargs, obs_mode, image_size))
     bar = tqdm(desc=f"reward plot {spec.name}", disable=not progress, unit="episode")
-
-    if checkpoint is None and demos == "auto":
-        demos = auto_demos(spec.id, env, expert, act, seed, bar)
-    wrapped = DiscriminatorRewardWrapper(
-        env, demos=None if checkpoint is not None else demos, seed=seed, device=device
-    )
-    if checkpoint is not None:
-        wrapped.load(checkpoint)
-    else:
-        for i in range(train_episodes):
-            p = (0.3, 0.6, 0.9, 1.0)[i % 4]
-            _episode(wrapped, expert, _noisy(act, p, rng, env.action_space), 10_000 + i)
-            bar.update()
-        wrapped.learner.update(updates)
+    wrapped, expert, act, rng = fit_wrapper(
+        spec.id, train_episodes=train_episodes, updates=updates, demos=demos,
+        checkpoint=checkpoint, obs_mode=obs_mode, image_size=image_size, seed=seed,
+        device=device, bar=bar,
+    )  # fmt: skip
+    env = wrapped.env
 
     rollouts: list[dict[str, Any]] = []
     seed_ = 20_000
@@ -252,6 +285,107 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def learner_scorer(learner: Any) -> Any:
+    """A :data:`stagegym.reward.quality.Scorer` of a
+    :class:`~stagegym.reward.StageRewardLearner`: ``tanh`` of its logits, trained or not."""
+
+    def score(obs: Mapping[str, np.ndarray], stage: np.ndarray) -> np.ndarray:
+        return np.tanh(learner.logits({k: obs[k] for k in learner.keys}, stage))
+
+    return score
+
+
+def quality_table(
+    task: str,
+    *,
+    run: str | Path | None = None,
+    learner: str | Path | None = None,
+    untrained: bool = False,
+    episodes: int = 15,
+    train_episodes: int = 24,
+    updates: int = 2000,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """:func:`stagegym.reward.quality.reward_quality` of one learned reward on ``task``'s
+    held-out rollouts, beside the floor (fresh, untrained discriminators) and the ceiling
+    (the simulator's dense reward): ``{"task", "num_stages", "rows": {name: quality}}``.
+
+    The learned reward is a DEMO3 run's discriminators (``run``), a learner saved with
+    ``wrapper.save()`` (``learner``), or (neither given) a wrapper learner fitted here by
+    :func:`fit_wrapper` from the task's demos plus ``train_episodes`` noisy-expert episodes
+    and ``updates`` gradient steps; ``untrained``: the floor alone beside the ceiling.
+    """
+    from stagegym.reward import quality as q
+
+    spec = get_spec(task)
+    rows: dict[str, Any] = {}
+    if run is not None:
+        import torch
+
+        from demo3_agent.evaluate import load_run
+
+        torch.set_num_threads(1)
+        cfg, agent, state, _ = load_run(run, device=device)
+        kwargs = (
+            plot_env_kwargs(expert_policy(spec.id)[0].env_kwargs, cfg.obs, cfg.image_size)
+            if cfg.obs == "rgb"
+            else None
+        )
+        held = q.heldout_rollouts(spec.id, episodes=episodes, env_kwargs=kwargs, progress=progress)
+        rows[f"run@{state['step']}"] = q.reward_quality(
+            q.score_episodes(agent.learned_term, held), held, spec.num_stages
+        )
+    else:
+        held = q.heldout_rollouts(spec.id, episodes=episodes, progress=progress)
+    if not untrained and run is None:
+        wrapped = fit_wrapper(spec.id, train_episodes=train_episodes, updates=updates,
+                              checkpoint=learner, seed=seed, device=device)[0]  # fmt: skip
+        name = "learner" if learner is not None else "fitted"
+        rows[name] = q.reward_quality(
+            q.score_episodes(learner_scorer(wrapped.learner), held), held, spec.num_stages
+        )
+        wrapped.close()
+    floor_env = gym.make(spec.id, **plot_env_kwargs(expert_policy(spec.id)[0].env_kwargs, "state"))
+    from stagegym.reward.learner import StageRewardLearner
+
+    fresh = StageRewardLearner(floor_env.observation_space, spec.num_stages, seed=seed,
+                               device=device)  # fmt: skip
+    floor_env.close()
+    if fresh.keys and all(k in held[0].obs for k in fresh.keys):
+        rows["untrained"] = q.reward_quality(
+            q.score_episodes(learner_scorer(fresh), held), held, spec.num_stages
+        )
+    rows["dense"] = q.reward_quality([e.dense for e in held], held, spec.num_stages)
+    return {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
+
+
+def _cmd_quality(args: argparse.Namespace) -> int:
+    import json
+
+    from stagegym.reward.quality import format_quality
+
+    if sum(bool(x) for x in (args.run, args.learner, args.untrained)) > 1:
+        raise SystemExit(
+            "stagegym reward quality: give at most one of --run, --learner, --untrained"
+        )
+    table = quality_table(
+        args.task, run=args.run, learner=args.learner, untrained=args.untrained,
+        episodes=args.episodes, train_episodes=args.train_episodes, updates=args.updates,
+        seed=args.seed, device=args.device, progress=not args.quiet,
+    )  # fmt: skip
+    rows = table["rows"]
+    first = next(iter(rows.values()))
+    print(f"{table['task']}: {first['episodes']} held-out episodes ({first['successes']} "
+          f"successes), per stage below success")  # fmt: skip
+    print(format_quality(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps(table, indent=1, default=float))
+        print(f"wrote {args.json}")
+    return 0
+
+
 def add_parser(subparsers: Any) -> None:
     """Attach ``stagegym reward plot`` to the main CLI."""
     parser = subparsers.add_parser("reward", help="learned dense stage reward tools")
@@ -271,3 +405,20 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--device", default="auto")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_plot)
+    q = sub.add_parser(
+        "quality",
+        help="how well a learned reward tracks progress on held-out rollouts (per stage)",
+    )
+    q.add_argument("task", help="task id or name with a scripted expert, e.g. ToyPickPlace")
+    q.add_argument("--run", help="score a DEMO3 run folder's discriminators")
+    q.add_argument("--learner", help="score a learner saved with wrapper.save()")
+    q.add_argument("--untrained", action="store_true", help="only the floor and the ceiling")
+    q.add_argument("--episodes", type=int, default=15, help="held-out episodes per noise rate")
+    q.add_argument("--train-episodes", type=int, default=24,
+                   help="noisy-expert episodes the fitted learner trains on")  # fmt: skip
+    q.add_argument("--updates", type=int, default=2000, help="the fitted learner's steps")
+    q.add_argument("--json", help="also write the figures to this JSON file")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--device", default="cpu")
+    q.add_argument("--quiet", action="store_true")
+    q.set_defaults(func=_cmd_quality)

@@ -44,6 +44,9 @@ class RewardConfig:
     demo_ratio: float = 0.5
     """Fraction of each batch drawn from the demos (when there are both demos and online
     samples)."""
+    balanced: bool = True
+    """Draw each batch balanced over stages and over positive / zero targets within each
+    (``batch_size / (2 N)`` each), instead of uniformly over the samples."""
     update_every: int = 100
     """Env steps between updates. With the default ``gradient_steps`` that is 0.2
     discriminator steps per env step; DEMO3 updates them with its world model, 1 per env step.

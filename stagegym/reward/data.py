@@ -30,6 +30,7 @@ __all__ = [
     "demo_split",
     "episode_field",
     "load_demos",
+    "sample_balanced",
 ]
 
 Batch = tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]
@@ -86,6 +87,16 @@ class SampleBuffer:
     def sample(self, rng: np.random.Generator, n: int) -> Batch:
         """``n`` samples drawn uniformly with replacement: (observations, stages, targets)."""
         idx = np.sort(rng.integers(0, self.size, n))  # sorted: friendlier memory access
+        return self.take(idx)
+
+    def class_indices(self, stage: int) -> tuple[np.ndarray, np.ndarray]:
+        """The stored samples of ``stage``: those with a positive target, and the others."""
+        at = self.stage[: self.size] == stage
+        positive = self.target[: self.size] > 0
+        return np.flatnonzero(at & positive), np.flatnonzero(at & ~positive)
+
+    def take(self, idx: np.ndarray) -> Batch:
+        """The samples at ``idx``: (observations, stages, targets)."""
         return {k: v[idx] for k, v in self.obs.items()}, self.stage[idx], self.target[idx]
 
     def grown(self, capacity: int) -> SampleBuffer:
@@ -115,6 +126,41 @@ class SampleBuffer:
                 {k: v.numpy() for k, v in state["obs"].items()}, stage, state["target"].numpy()
             )
             self._next = int(state["next"]) % self.capacity
+
+
+def sample_balanced(
+    buffers: Sequence[SampleBuffer], shares: Sequence[float], per_class: int, num_stages: int,
+    rng: np.random.Generator,
+) -> Batch | None:  # fmt: skip
+    """Stage- and class-balanced samples: for each stage ``k < num_stages``, ``per_class``
+    samples with a positive target and ``per_class`` without, drawn with replacement from
+    ``buffers`` in the proportions ``shares`` (a buffer without a class gives its share to
+    the others; a class no buffer has is left out). ``None`` when nothing is stored.
+
+    Example:
+        >>> buf = SampleBuffer({"x": ((1,), np.dtype(np.float32))}, capacity=10)
+        >>> buf.add({"x": np.zeros((4, 1), np.float32)}, np.array([0, 0, 1, 2]),
+        ...         np.array([0.5, 0.0, 1.0, 0.0]))
+        >>> _, stage, target = sample_balanced([buf], [1.0], 2, 2, np.random.default_rng(0))
+        >>> stage.tolist(), target.tolist()
+        ([0, 0, 0, 0, 1, 1], [0.5, 0.5, 0.0, 0.0, 1.0, 1.0])
+    """
+    parts = []
+    for k in range(num_stages):
+        pools = [buffer.class_indices(k) if buffer is not None else None for buffer in buffers]
+        for c in (0, 1):
+            have = [(b, p[c], w) for b, p, w in zip(buffers, pools, shares, strict=True)
+                    if p is not None and len(p[c])]  # fmt: skip
+            if not have:
+                continue
+            weights = np.array([w for *_, w in have], np.float64)
+            weights = weights / weights.sum() if weights.sum() > 0 else None
+            counts = rng.multinomial(per_class, weights if weights is not None else
+                                     np.full(len(have), 1 / len(have)))  # fmt: skip
+            for (buffer, idx, _), n in zip(have, counts, strict=True):
+                if n:
+                    parts.append(buffer.take(np.sort(rng.choice(idx, n))))
+    return concat_batches(parts) if parts else None
 
 
 def demo_split(

@@ -36,6 +36,7 @@ from stagegym.reward.data import (
     demo_split,
     episode_field,
     load_demos,
+    sample_balanced,
 )
 from stagegym.reward.discriminators import StageDiscriminators, dense_reward
 from stagegym.reward.encoders import StageEncoder
@@ -320,6 +321,11 @@ class StageRewardLearner:
 
     # ------------------------------------------------------------------ learning
     def _sample(self) -> Batch | None:
+        if self.config.balanced:
+            share = self.demo_ratio if self.online.size else 1.0
+            per_class = max(1, self.batch_size // (2 * self.num_stages))
+            return sample_balanced([self.demos, self.online], [share, 1.0 - share], per_class,
+                                   self.num_stages, self._rng)  # fmt: skip
         demo_size = 0 if self.demos is None else self.demos.size
         n_demo, n_online = demo_split(self.batch_size, self.demo_ratio, demo_size, self.online.size)
         parts = [

@@ -123,10 +123,12 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     results = json.loads((run / "results.json").read_text())
     assert results["steps"] == 100 and results["final"]["success_rate"] >= 0
     assert (run / "eval.csv").exists() and (run / "train.csv").exists()
+    assert "reward/quality/stage0/pooled_rho" in (run / "reward.csv").read_text()
+    assert set(results["final"]["reward_quality"]) == {"pooled_rho", "auc"}
     assert (run / "learned_reward_100.png").exists() and (run / "success.png").exists()
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 1
     listed = capsys.readouterr().out.splitlines()[-1]  # only what the run wrote: no videos/
-    written = "success.png, results.json, train.csv, eval.csv, bc.csv, tb/"
+    written = "success.png, results.json, train.csv, eval.csv, bc.csv, reward.csv, tb/"
     assert listed == f"results in {run}: {written}"
     assert main([*common, "--steps=200"]) == 1  # the CLI's error, not a traceback
     assert f"error: {run} holds an earlier run: pass --resume" in capsys.readouterr().err

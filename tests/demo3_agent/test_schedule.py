@@ -221,7 +221,7 @@ def test_the_default_discriminators_read_the_observations_with_progress_targets(
     metrics = agent.update(buf.sample(16, 3), disc_batch=disc)
     assert np.isfinite(metrics["train/disc_loss"])
     after = list(agent.model.discriminators.parameters())
-    assert any(float((a - b).abs().max()) > 0 for a, b in zip(after, before, strict=True))
+    assert any(float((a.detach() - b).abs().max()) > 0 for a, b in zip(after, before, strict=True))
     paper = Demo3Config(task="ToyPickPlace", schedule="paper")
     assert (paper.disc_input, paper.disc_target, paper.disc_dim, paper.disc_layers,
             paper.disc_activation) == ("latent", "max_stage", 32, 1, "sigmoid")  # fmt: skip
