@@ -307,6 +307,7 @@ def quality_table(
     seed: int = 0,
     device: str = "cpu",
     progress: bool = True,
+    heldout: list[Any] | None = None,
 ) -> dict[str, Any]:
     """:func:`stagegym.reward.quality.reward_quality` of one learned reward on ``task``'s
     held-out rollouts, beside the floor (fresh, untrained discriminators) and the ceiling
@@ -316,6 +317,8 @@ def quality_table(
     ``wrapper.save()`` (``learner``), or (neither given) a wrapper learner fitted here by
     :func:`fit_wrapper` from the task's demos plus ``train_episodes`` noisy-expert episodes
     and ``updates`` gradient steps; ``untrained``: the floor alone beside the ceiling.
+    ``heldout``: rollouts from :func:`stagegym.reward.quality.heldout_rollouts` to reuse (in
+    state observations; a run on pixels makes its own).
     """
     from stagegym.reward import quality as q
 
@@ -333,12 +336,15 @@ def quality_table(
             if cfg.obs == "rgb"
             else None
         )
-        held = q.heldout_rollouts(spec.id, episodes=episodes, env_kwargs=kwargs, progress=progress)
+        if kwargs is not None or heldout is None:
+            heldout = q.heldout_rollouts(spec.id, episodes=episodes, env_kwargs=kwargs,
+                                         progress=progress)  # fmt: skip
+        held = heldout
         rows[f"run@{state['step']}"] = q.reward_quality(
             q.score_episodes(agent.learned_term, held), held, spec.num_stages
         )
     else:
-        held = q.heldout_rollouts(spec.id, episodes=episodes, progress=progress)
+        held = heldout or q.heldout_rollouts(spec.id, episodes=episodes, progress=progress)
     if not untrained and run is None:
         wrapped = fit_wrapper(spec.id, train_episodes=train_episodes, updates=updates,
                               checkpoint=learner, seed=seed, device=device)[0]  # fmt: skip
