@@ -233,6 +233,21 @@ _ALL: tuple[TaskSpec, ...] = (
         in_paper=False,
         tags=("builtin",),
     ),
+    TaskSpec(
+        name="ToyStack",
+        backend="builtin",
+        backend_id="toy-stack",
+        stage_names=("block_a_grasped", "block_a_above_b", "success"),
+        cameras=("top", "hand"),
+        image_size=64,
+        action_dim=3,
+        action_repeat=2,
+        # at half the toy's speed its expert needs 17-55 steps (mean 34 over 100 seeds)
+        horizon=150,
+        entry_point="stagegym.envs.toy_stack:ToyStack",
+        in_paper=False,
+        tags=("builtin",),
+    ),
 )
 
 #: id -> spec, in table order
