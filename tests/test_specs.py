@@ -33,13 +33,14 @@ def test_all_paper_tasks_registered() -> None:
 @pytest.mark.parametrize("spec", list(TASKS.values()), ids=lambda s: s.name)
 def test_spec_fields_follow_the_contract(spec: stagegym.TaskSpec) -> None:
     assert spec.stage_names[-1] == "success" and len(set(spec.stage_names)) == spec.num_stages
-    # FrankaKitchen's four subtasks need its own 280-step limit (see its docstring)
-    assert spec.horizon == (280 if spec.name == "FrankaKitchen" else 100)
+    # FrankaKitchen's four subtasks need its own 280-step limit (see its docstring); the
+    # built-in ToyStack is the longer-horizon toy
+    assert spec.horizon == {"FrankaKitchen": 280, "ToyStack": 150}.get(spec.name, 100)
     expected = {
         "maniskill": (3, 128, 2),
         "metaworld": (2, 224, 2),
         "robosuite": (1, 128, 1),
-        "builtin": (2, 64, 2),
+        "builtin": (3 if spec.name == "ToyStack" else 2, 64, 2),
         "robotics": (4 if spec.name == "FrankaKitchen" else 3, 128, 1),
     }[spec.backend]
     assert (spec.num_stages, spec.image_size, spec.action_repeat) == expected

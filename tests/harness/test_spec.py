@@ -74,6 +74,7 @@ def test_paper_budgets_per_backend() -> None:
     assert {budgets[n] for n in budgets if n.startswith("MetaWorld")} == {500_000}
     assert {budgets[n] for n in budgets if n.startswith("Robosuite")} == {100_000}
     assert budgets["ToyPickPlace"] == paper_budget(get_spec("ToyPickPlace")) <= 20_000
+    assert budgets["ToyStack"] == budgets["ToyPickPlace"]
     assert SweepSpec(steps="300").budget(get_spec("PickPlace")) == 300
     runs = SweepSpec(methods=["demo3"], tasks=["PickPlace"], seeds=[1]).plan()
     assert runs[0].eval_every == 25_000  # 20 evaluations per run
@@ -84,7 +85,7 @@ def test_task_selectors() -> None:
     metaworld = [s.name for s in resolve_tasks(["metaworld"])]
     assert metaworld[:2] == ["MetaWorldAssembly", "MetaWorldPegInsertSide"]
     assert len(resolve_tasks(["maniskill", "PickPlace"])) == 7
-    assert [s.name for s in resolve_tasks(["builtin"])] == ["ToyPickPlace"]
+    assert [s.name for s in resolve_tasks(["builtin"])] == ["ToyPickPlace", "ToyStack"]
 
 
 def _dry(tmp_path, capsys, *flags: str) -> list[list[str]]:
