@@ -132,6 +132,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
                     seed=args.seed,
                     successful_only=not args.all_episodes,
                     images=args.images,
+                    compact=args.compact,
                     mode="a" if args.append else "w",
                     progress=not args.quiet,
                 )

@@ -58,6 +58,20 @@ def test_generate_and_report(tmp_path, capsys):
     assert "100 %" in capsys.readouterr().out
 
 
+def test_generate_compact_and_report_a_three_stage_task(tmp_path, capsys):
+    out = tmp_path / "stack.hdf5"
+    argv = ["demos", "generate", "ToyStack", "-n", "2", "--compact", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 0
+    with load(out, render=False) as ds:
+        assert ds.compact and ds.num_stages == 3 and ds.seeds == [0, 1]
+        assert ds[0].observations == {} and ds[0].rewards.max() == 3
+    assert main(["demos", "inspect", str(out)]) == 0
+    assert "0: 0  1: 0  2: 0  3: 2" in capsys.readouterr().out
+    assert main(["demos", "generate", "ToyStack", "-n", "20", "--report", "--quiet"]) == 0
+    report = capsys.readouterr().out
+    assert "toy-stack-scripted" in report and "100 %" in report
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
