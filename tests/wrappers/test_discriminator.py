@@ -19,6 +19,7 @@ import torch
 import stagegym
 from stagegym.demos import Episode, load
 from stagegym.envs.toy import toy_expert_action
+from stagegym.envs.toy_stack import toy_stack_expert_action
 from stagegym.reward import RewardConfig
 from stagegym.wrappers import (
     DiscriminatorRewardVectorWrapper,
@@ -178,6 +179,99 @@ def test_untrained_learned_term_is_zero() -> None:
     env.reset(seed=0)
     _, reward, _, _, info = env.step(env.action_space.sample())
     assert info["learned_reward"] == 0.0 and reward == info["stage_reward"]
+
+
+# --------------------------------------------------------------------------- 3 stages
+STACK = "StageGym/ToyStack-v0"
+
+
+def _stack_expert(env: Any, obs: dict) -> np.ndarray:
+    return toy_stack_expert_action(env)
+
+
+def _stack_carry_away(env: Any, obs: dict) -> np.ndarray:
+    """Grasp A like the expert, then carry it to the corner away from B (fails in stage 1)."""
+    action = toy_stack_expert_action(env)
+    if env._held:
+        away = -np.sign(env._block_b) * 0.9
+        action[:2] = np.clip((away - env._gripper) / 0.05, -1.0, 1.0)
+        action[2] = 1.0
+    return action
+
+
+def _stack_hover(env: Any, obs: dict) -> np.ndarray:
+    """Carry A over B like the expert, but never let it go (fails in stage 2)."""
+    action = toy_stack_expert_action(env)
+    action[2] = 1.0
+    return action
+
+
+def _stack_noisy(p: float, seed: int) -> Policy:
+    rng = np.random.default_rng(seed)
+
+    def policy(env: Any, obs: dict) -> np.ndarray:
+        if rng.random() < p:
+            return rng.uniform(-1, 1, 3).astype(np.float32)
+        return toy_stack_expert_action(env)
+
+    return policy
+
+
+@pytest.fixture(scope="module")
+def trained_stack() -> DiscriminatorRewardWrapper:
+    demos = load("ToyStack", obs_mode="state", cameras=())
+    env = DiscriminatorRewardWrapper(
+        gym.make(STACK, **STATE), demos=demos, update_every=150, gradient_steps=10, seed=0
+    )
+    collectors = [_toy_random(1), _stack_carry_away, _stack_hover, _stack_noisy(0.5, 2)]
+    for i in range(12):
+        rollout(env, collectors[i % 4], seed=1000 + i, steps=150)
+    assert env.learner.num_updates == 12 * 10  # learned online, every 150 steps
+    env.learner.update(200)
+    return env
+
+
+def test_three_stage_learned_reward_separates_progress_in_every_stage(trained_stack) -> None:
+    """One discriminator per stage k < 3; along held-out expert episodes each stage's learned
+    term is above that of rollouts stuck in the same stage, and it rises along the carrying
+    (1) and the centring and letting go (2) the stuck ones never finish."""
+    assert trained_stack.learner.num_stages == 3
+    stats = compare(
+        trained_stack,
+        _stack_expert,
+        {0: _toy_random(7), 1: _stack_carry_away, 2: _stack_hover},
+        range(100, 106),
+    )
+    print("stack (rise ok, rise failed, mean ok, mean failed) per stage:", stats)
+    for stage, (rise_ok, rise_bad, mean_ok, mean_bad) in stats.items():
+        assert mean_ok > mean_bad + 0.1, (stage, stats)
+        if stage > 0:
+            assert rise_ok > rise_bad + 0.05, (stage, stats)
+
+
+def test_three_stage_dense_reward_is_in_band_at_every_stage(trained_stack) -> None:
+    env, beta = trained_stack, trained_stack.learner.beta
+    env.reset(seed=5)
+    learned: dict[int, list[float]] = {0: [], 1: [], 2: []}
+    for _ in range(100):
+        _, reward, _, _, info = env.step(toy_stack_expert_action(env.unwrapped))
+        stage = info["stage"]
+        assert info["stage_reward"] == stage
+        if stage < 3:
+            assert stage - beta <= reward <= stage + beta
+            learned[stage].append(info["learned_reward"])
+        else:
+            assert reward == stage == 3 and info["learned_reward"] == 0.0
+    assert all(np.abs(values).max() > 0.05 for values in learned.values()), learned
+
+
+def test_fewer_stages_of_the_same_task_give_fewer_discriminators() -> None:
+    for stages in (1, 2):
+        env = DiscriminatorRewardWrapper(gym.make(STACK, stages=stages, **STATE), seed=0)
+        assert env.learner.num_stages == stages
+        env.reset(seed=0)
+        _, reward, _, _, info = env.step(np.zeros(3, np.float32))
+        assert 0 <= info["stage_reward"] <= stages and reward == info["stage_reward"]
 
 
 def _run(env: gym.Env, seed: int, steps: int) -> list[float]:
