@@ -259,3 +259,48 @@ def test_slices_refuses_mismatched_or_empty_positions(toy_file):
         ds.slices([0, 1], [0], horizon=2)
     with pytest.raises(ValueError, match="horizon must be >= 1, got 0"):
         ds.slices([0], [0], horizon=0)
+
+
+def _stack_off_centre(env) -> np.ndarray:
+    """ToyStack's expert, except that it lets A go 0.04 off B's centre and leaves it there:
+    through stages 1 and 2, then back to 0 without success."""
+    from stagegym.envs.toy_stack import toy_stack_expert_action
+
+    if env._held:
+        offset = env._block_b + np.array([0.04, 0.0]) - env._block_a
+        placed = np.linalg.norm(offset) < 1e-3
+        move = np.zeros(2) if placed else np.clip(offset / 0.05, -1.0, 1.0)
+        return np.array([*move, -1.0 if placed else 1.0], np.float32)
+    if env.get_sim_state()[7] > 0.06:  # resting on B
+        return np.array([0.0, 0.0, -1.0], np.float32)
+    return toy_stack_expert_action(env)
+
+
+def test_three_stage_labels_histogram_and_slices(tmp_path):
+    from stagegym.demos import RecordDemos
+    from stagegym.envs.toy_stack import toy_stack_expert_action
+
+    task, path = "StageGym/ToyStack-v0", tmp_path / "stack.hdf5"
+    env = RecordDemos(gym.make(task, obs_mode="state", cameras=()), path, source="test")
+    for seed, policy in ((0, _stack_off_centre), (1, toy_stack_expert_action)):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            *_, terminated, truncated, _ = env.step(policy(env.unwrapped))
+            done = terminated or truncated
+    env.close()
+    ds = load(path, seed=0)
+    assert ds.num_stages == 3 and ds.stage_histogram() == {0: 0, 1: 0, 2: 1, 3: 1}
+    dropped, stacked = ds[0], ds[1]
+    assert dropped.max_stage == 2 and not dropped.success and stacked.success
+    last_above = int(np.flatnonzero(dropped.rewards == 2)[-1])
+    labels = dropped.stage_labels()
+    assert (labels[: last_above + 1] == 2).all() and (labels[last_above + 1 :] == 0).all()
+    assert (dropped.rewards[last_above + 1 :] == 0).all()  # let go off centre: stage 0
+    assert (stacked.stage_labels() == 3).all()
+    batch = ds.sample(32, horizon=4)
+    for i in range(32):
+        episode, start = ds[int(batch["episodes"][i])], int(batch["starts"][i])
+        np.testing.assert_array_equal(
+            batch["stage_labels"][i], episode.stage_labels()[start : start + 4]
+        )
