@@ -167,6 +167,22 @@ def test_learned_reward_is_non_zero_after_training() -> None:
     assert np.all(np.abs(learned) <= 1 / 3 + 1e-6) and np.all(learned[ep["reward"] == 2] == 0)
 
 
+def test_tiny_run_on_the_three_stage_built_in_task(tmp_path) -> None:
+    """ToyStack (3 stages, 150 steps): BC on its shipped demos, seeding, updates and an
+    evaluation; the simulator-dependent defaults are the built-in task's."""
+    args = [f"--{k.replace('_', '-')}={v}" for k, v in {**TINY, "task": "ToyStack"}.items()]
+    assert main([*args, "--obs=state", "--bc-steps=20", "--bc-eval-every=20",
+                 "--eval-episodes=1", "--eval-every=150", "--checkpoint-every=150",
+                 "--seed-steps=100", "--steps=150", f"--run-dir={tmp_path}", "--run-name=stack",
+                 "--no-progress"]) == 0  # fmt: skip
+    results = json.loads((tmp_path / "stack" / "results.json").read_text())
+    assert results["task"] == "StageGym/ToyStack-v0" and results["steps"] == 150
+    assert 0 <= results["final"]["max_stage"] <= 3
+    config = json.loads((tmp_path / "stack" / "config.json").read_text())
+    config = config.get("config", config)
+    assert (config["anneal_steps"], config["mppi_prior_std"]) == (5_000, 0.5)
+
+
 def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     args = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
     common = [*args, "--obs=state", "--bc-steps=40", "--bc-eval-every=20", "--eval-episodes=1",
@@ -220,5 +236,7 @@ def test_discount_follows_the_task_horizon() -> None:
         Demo3Agent(kitchen, {"state": (10,)}, 3, num_stages=4).discount
         == kitchen.effective_discount
     )
+    stack = Demo3Config(**{**TINY, "task": "StageGym/ToyStack-v0"})  # 150 steps
+    assert stack.effective_discount == pytest.approx(29 / 30)
     assert horizon_discount(10) == 0.95 and horizon_discount(10**6) == 0.995
     assert Demo3Config(**{**TINY, "discount": 0.9}).effective_discount == 0.9  # explicit
