@@ -250,10 +250,14 @@ def test_make_vec_async_with_the_stages_switch() -> None:
 
 def test_the_shipped_demos_load_validate_and_reach_every_stage() -> None:
     from stagegym.demos import DemoMismatchError, load
+    from stagegym.demos.generate import verify_shipped
     from stagegym.demos.manifest import read_manifest
 
     entry = read_manifest()["datasets"][STACK]
     assert entry["count"] == 10 and entry["expert"] == "toy-stack-scripted"
+    assert entry["replay_reproduces"] == "10/10"
+    result = verify_shipped(STACK)  # hash, count, success, validate, replay of all ten
+    assert result.ok and result.replayed == result.open_loop == 10
     with load(STACK, obs_mode="state", cameras=()) as ds:
         assert len(ds) == 10 and ds.num_stages == 3
         ds.validate(gym.make(STACK, obs_mode="state", cameras=()))
