@@ -9,9 +9,10 @@ import pytest
 from stagegym.cli import main
 
 
-def test_reward_plot_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+@pytest.mark.parametrize("task", ["ToyPickPlace", "ToyStack"])
+def test_reward_plot_writes_a_png(task: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "toy.png"
-    argv = ["reward", "plot", "ToyPickPlace", "--out", str(out), "--quiet"]
+    argv = ["reward", "plot", task, "--out", str(out), "--quiet"]
     argv += ["--train-episodes", "4", "--updates", "20", "--successes", "1", "--failures", "1"]
     assert main(argv) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
