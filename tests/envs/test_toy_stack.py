@@ -31,6 +31,12 @@ GRIPPER, CLOSURE, BLOCK_A, HEIGHT_A, BLOCK_B, HELD = (
 )
 
 
+@pytest.fixture(autouse=True)
+def _private_cache(tmp_path, monkeypatch):
+    # demos rendered here must not land in the user's real cache
+    monkeypatch.setenv("STAGEGYM_CACHE", str(tmp_path / "cache"))
+
+
 def _expert_episode(env: gym.Env, seed: int) -> list[tuple[float, dict[str, Any]]]:
     env.reset(seed=seed)
     steps = []
@@ -270,3 +276,21 @@ def test_the_shipped_demos_load_validate_and_reach_every_stage() -> None:
     two = gym.make(STACK, stages=2, obs_mode="state", cameras=())
     with load(STACK, obs_mode="state", cameras=()) as ds, pytest.raises(DemoMismatchError):
         ds.validate(two)  # a 2-stage env is not the one the 3-stage demos were recorded in
+
+
+def test_demos_recorded_at_two_stages_keep_them_through_replay_and_rendering(tmp_path) -> None:
+    from stagegym.demos import RecordDemos, load
+    from stagegym.demos.generate import verify_replay
+
+    path = tmp_path / "two.hdf5"
+    env = RecordDemos(gym.make(STACK, stages=2, **STATE), path, record_observations=False)
+    for seed in (0, 1):
+        _expert_episode(env, seed)
+    env.close()
+    with load(path, render=False) as ds:
+        assert ds.env_kwargs["stages"] == 2 and ds.num_stages == 2
+        assert ds.stage_histogram() == {0: 0, 1: 0, 2: 2}
+    assert verify_replay(path)[:3] == (2, 2, 2)
+    with load(path, image_size=32) as ds:  # re-rendered in a 2-stage env, with cameras
+        assert ds[0].observations["rgb_top"].shape == (151, 32, 32, 3)
+        ds.validate(gym.make(STACK, **ds.env_kwargs))
