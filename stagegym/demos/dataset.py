@@ -19,7 +19,6 @@ never has to fit in memory (pass ``in_memory=True`` when it does and speed matte
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import warnings
 from collections import Counter
@@ -33,10 +32,16 @@ from gymnasium import spaces
 from stagegym.core import upgrade_obs_mode
 from stagegym.demos.episode import Episode, stage_labels
 from stagegym.demos.format import (
+    MAX_EPISODE_STEPS,
+    MAX_LOWDIM_BYTES,
+    MAX_STAGES,
     REQUIRED_EPISODE_ATTRS,
     DemoFormatError,
     DemoMismatchError,
+    check_env_id,
+    check_seed,
     is_image_key,
+    load_header_json,
     open_demo_file,
     space_from_json,
 )
@@ -135,19 +140,11 @@ class DemoDataset:
         self._rng = np.random.default_rng(seed)
         f = self._open()
         try:
-            attrs = f.attrs
-            self.format_version = int(attrs["format_version"])
-            self.env_id = _text(attrs["env_id"])
-            self.env_kwargs: dict[str, Any] = json.loads(_text(attrs["env_kwargs"]))
-            self.num_stages = int(attrs["num_stages"])
-            self.source = _text(attrs["source"])
-            self.created = _text(attrs["created"])
-            self.observation_space = space_from_json(_text(attrs["observation_space"]))
-            self.action_space = space_from_json(_text(attrs["action_space"]))
-            self.compact = bool(attrs.get("compact", False))
-            self.env_kwargs = upgrade_obs_mode(self.env_kwargs, has_images=bool(self.image_keys))
+            self._read_header(f.attrs)
         except (KeyError, ValueError, TypeError) as exc:
             self.close()
+            if isinstance(exc, DemoFormatError):
+                raise
             raise DemoFormatError(f"{self.path}: unreadable file attributes ({exc})") from exc
         self._names = self._episode_names(f)
         self._meta = [self._episode_meta(f, name) for name in self._names]
@@ -158,6 +155,41 @@ class DemoDataset:
             self._images = [
                 {k: self._read(f"{n}/obs/{k}") for k in self.image_keys} for n in self._names
             ]
+
+    def _read_header(self, attrs: Any) -> None:
+        """The file attributes, each checked before it is used: JSON size and depth, space
+        shapes, the stage count and the env id (:data:`~stagegym.demos.format.MAX_STAGES`
+        and friends)."""
+
+        def bad(name: str, problem: Any) -> DemoFormatError:
+            return DemoFormatError(f"{self.path}: file attribute {name!r}: {problem}")
+
+        self.format_version = int(attrs["format_version"])
+        self.env_id = check_env_id(self.path, _text(attrs["env_id"]))
+        try:
+            self.env_kwargs: dict[str, Any] = load_header_json(_text(attrs["env_kwargs"]), "")
+        except ValueError as exc:
+            raise bad("env_kwargs", exc) from None
+        if not isinstance(self.env_kwargs, dict):
+            raise bad("env_kwargs", f"expected a JSON object, not {_short(self.env_kwargs)}")
+        raw = attrs["num_stages"]
+        if isinstance(raw, bool | np.bool_) or not isinstance(raw, int | np.integer):
+            raise bad("num_stages", f"expected an integer, not {_short(_plain(raw))}")
+        self.num_stages = int(raw)
+        if not 1 <= self.num_stages <= MAX_STAGES:
+            raise bad("num_stages", f"{self.num_stages} is not in 1 .. {MAX_STAGES}")
+        self.source = _text(attrs["source"])
+        self.created = _text(attrs["created"])
+        for name in ("observation_space", "action_space"):
+            try:
+                space = space_from_json(_text(attrs[name]))
+            except (ValueError, TypeError, KeyError) as exc:
+                raise bad(name, exc) from None
+            setattr(self, name, space)
+        if not isinstance(self.observation_space, spaces.Dict):
+            raise bad("observation_space", "expected a Dict space")
+        self.compact = bool(attrs.get("compact", False))
+        self.env_kwargs = upgrade_obs_mode(self.env_kwargs, has_images=bool(self.image_keys))
 
     # ------------------------------------------------------------------ file access
     def _open(self) -> Any:
@@ -248,7 +280,7 @@ class DemoDataset:
             missing = [a for a in REQUIRED_EPISODE_ATTRS if a not in group.attrs]
             if missing:
                 raise DemoFormatError(f"{where}: missing attribute(s) {missing}")
-            t = int(group.attrs["num_samples"])
+            t = self._check_episode_attrs(where, group.attrs)
             lengths = {k: group[k].shape[0] for k in _EPISODE_DATASETS if k in group}
             absent = [k for k in _EPISODE_DATASETS if k not in group]
             if absent or ("obs" not in group and not self.compact):
@@ -273,6 +305,36 @@ class DemoDataset:
         self._check_layout(where, group, t)
         attrs = {k: _plain(v) for k, v in group.attrs.items()}
         return {"name": name, "num_samples": t, "has_states": "states" in group, **attrs}
+
+    def _check_episode_attrs(self, where: str, attrs: Any) -> int:
+        """``num_samples`` after checking the episode's attributes: ``num_samples`` in
+        ``0 .. MAX_EPISODE_STEPS``, ``seed`` as the writer requires, ``max_stage`` in
+        ``0..N`` and ``success`` a bool consistent with it (success is reaching stage N)."""
+        values = {k: _plain(attrs[k]) for k in REQUIRED_EPISODE_ATTRS}
+        for key in ("num_samples", "max_stage"):
+            value = values[key]
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise DemoFormatError(f"{where}: {key} {_short(value)} is not an integer")
+        t, stage = values["num_samples"], values["max_stage"]
+        if not 0 <= t <= MAX_EPISODE_STEPS:
+            raise DemoFormatError(f"{where}: num_samples {t} is not in 0 .. {MAX_EPISODE_STEPS}")
+        try:
+            check_seed(values["seed"], "seed", allow_unknown=True)
+        except ValueError as exc:
+            raise DemoFormatError(f"{where}: {exc}") from None
+        if not 0 <= stage <= self.num_stages:
+            raise DemoFormatError(
+                f"{where}: max_stage {stage} is not in 0 .. {self.num_stages} (num_stages)"
+            )
+        success = values["success"]
+        if not isinstance(success, bool) and success not in (0, 1):
+            raise DemoFormatError(f"{where}: success {_short(success)} is not a bool")
+        if bool(success) != (stage == self.num_stages):
+            raise DemoFormatError(
+                f"{where}: success is {bool(success)} but max_stage is {stage} of "
+                f"{self.num_stages} (success is reaching the last stage)"
+            )
+        return t
 
     def _check_layout(self, where: str, group: Any, t: int) -> None:
         """Shapes and dtypes of one episode against the header, from HDF5 metadata only (no
@@ -299,6 +361,12 @@ class DemoDataset:
                     f"{where}/{key} has shape {dataset.shape}, {whose} needs {shape}"
                 )
             dtype = dataset.dtype
+            nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if not is_image_key(key.removeprefix("obs/")) and nbytes > MAX_LOWDIM_BYTES:
+                raise DemoFormatError(
+                    f"{where}/{key} has shape {dataset.shape} ({nbytes} bytes), more than "
+                    f"readers load at once ({MAX_LOWDIM_BYTES})"
+                )
             if want == "f":
                 ok, want = dtype.kind == "f", "a float dtype"
             elif want == "b":
@@ -314,6 +382,11 @@ class DemoDataset:
                 raise DemoFormatError(
                     f"{where}/states has shape {states.shape} and dtype {states.dtype}, the "
                     "format needs (T+1, D) float"
+                )
+            if states.shape[1] * (t + 1) * states.dtype.itemsize > MAX_LOWDIM_BYTES:
+                raise DemoFormatError(
+                    f"{where}/states has shape {states.shape}, more than readers load at once "
+                    f"({MAX_LOWDIM_BYTES} bytes)"
                 )
 
     def _check_state_widths(self, f: Any) -> None:
@@ -626,9 +699,11 @@ class DemoDataset:
         """Check that this file fits ``env``: id, stage count, observation keys, image sizes,
         dtypes and shapes, action space; raises :class:`DemoMismatchError` naming the file and
         every mismatch. Then (with or without ``env``) check every episode's data against the
-        header: shapes and dtypes (already at load) and that actions, rewards, states and
-        low-dimensional observations are finite; raises :class:`DemoFormatError` naming the
-        file, the episode and the key. Images are not read."""
+        header: shapes and dtypes (already at load), that actions, rewards, states and
+        low-dimensional observations are finite, that actions lie inside the action space,
+        rewards are stage rewards (``0..N``) and ``max_stage`` agrees with them; raises
+        :class:`DemoFormatError` naming the file, the episode and the key. Images are not
+        read."""
         if env is not None:
             self._validate_env(env)
         for meta in self._meta:
@@ -636,8 +711,42 @@ class DemoDataset:
             stored = [] if self.compact else self.obs_keys
             keys = [f"obs/{k}" for k in stored if not is_image_key(k)]
             keys += ["actions", "rewards", *(["states"] if meta["has_states"] else [])]
-            for key in keys:
-                self._read(f"{name}/{key}")
+            values = {key: self._read(f"{name}/{key}") for key in keys}
+            self._check_values(f"{self.path}: data/{name}", meta, values)
+
+    def _check_values(self, where: str, meta: dict[str, Any], values: dict[str, Any]) -> None:
+        """Value ranges of one episode: actions inside the action space (with a little float
+        slack), stage rewards in ``0..N`` (``0/1`` with ``reward_mode="success"``; any
+        finite value with ``"dense"``) and ``max_stage`` at least the highest of them."""
+        actions, rewards = values["actions"], values["rewards"]
+        space = self.action_space
+        if isinstance(space, spaces.Box) and actions.size:
+            low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+            slack = 1e-5 * np.maximum(1.0, np.maximum(np.abs(low), np.abs(high)))
+            outside = (actions < low - slack) | (actions > high + slack)
+            if outside.any():
+                row, col = np.unravel_index(int(np.argmax(outside)), outside.shape)[:2]
+                raise DemoFormatError(
+                    f"{where}/actions has {int(outside.sum())} value(s) outside the action "
+                    f"space's bounds, first {float(actions[row, col]):g} at row {int(row)} "
+                    f"(bounds {float(low.flat[col]):g} .. {float(high.flat[col]):g})"
+                )
+        mode = self.env_kwargs.get("reward_mode", "stages")
+        if mode in ("stages", "success") and rewards.size:
+            top = self.num_stages if mode == "stages" else 1
+            valid = (rewards >= 0) & (rewards <= top) & (rewards == np.round(rewards))
+            if not valid.all():
+                row = int(np.argmax(~valid))
+                raise DemoFormatError(
+                    f"{where}/rewards has {int((~valid).sum())} value(s) that are not stage "
+                    f"rewards in 0..{top} (reward_mode {mode!r}), first {float(rewards[row]):g} "
+                    f"at row {row}"
+                )
+            if mode == "stages" and float(rewards.max()) > meta["max_stage"]:
+                raise DemoFormatError(
+                    f"{where}: max_stage is {meta['max_stage']} but the rewards reach "
+                    f"{float(rewards.max()):g}"
+                )
 
     def _validate_env(self, env: Any) -> None:
         base = env.unwrapped
@@ -689,6 +798,11 @@ def _compare_spaces(what: str, ours: spaces.Space, theirs: spaces.Space) -> list
 
 def _text(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _plain(value: Any) -> Any:

@@ -44,6 +44,12 @@ __all__ = [
     "FORMAT_VERSION",
     "IMAGE_COMPRESSION",
     "LIBVER",
+    "MAX_EPISODE_STEPS",
+    "MAX_HEADER_JSON_BYTES",
+    "MAX_JSON_DEPTH",
+    "MAX_LOWDIM_BYTES",
+    "MAX_SPACE_ELEMENTS",
+    "MAX_STAGES",
     "REQUIRED_EPISODE_ATTRS",
     "REQUIRED_FILE_ATTRS",
     "SEED_MAX",
@@ -54,8 +60,11 @@ __all__ = [
     "DemoMismatchError",
     "DemoNotFoundError",
     "DemoReplayError",
+    "check_env_id",
     "check_seed",
+    "check_self_contained",
     "is_image_key",
+    "load_header_json",
     "open_demo_file",
     "space_from_json",
     "space_to_json",
@@ -89,6 +98,28 @@ SEED_MAX = 2**63 - 1
 #: the ``seed`` attribute of an episode whose seed is unknown
 UNKNOWN_SEED = -1
 
+# Bounds on what a file's header may ask a reader to allocate, checked before anything is
+# built from it: a file is data from anywhere, and a few header bytes must not be able to
+# claim gigabytes of memory or a Python stack deeper than the interpreter's.
+#: the largest JSON attribute (``env_kwargs``, the spaces, ``stage_names``)
+MAX_HEADER_JSON_BYTES = 8 << 20
+#: the deepest nesting of lists and objects in a JSON attribute
+MAX_JSON_DEPTH = 32
+#: the most elements of one space (all of a ``Dict``'s boxes together): 2048x2048 RGB fits
+MAX_SPACE_ELEMENTS = 1 << 24
+#: the most stages a task may have (``num_stages``)
+MAX_STAGES = 1000
+#: the most steps of one episode (``num_samples``)
+MAX_EPISODE_STEPS = 10_000_000
+#: the largest low-dimensional dataset (actions, rewards, states, proprio ...) of one
+#: episode, which readers load whole; images are read per frame
+MAX_LOWDIM_BYTES = 1 << 30
+#: the dtypes a Box of a demo file may have
+_BOX_DTYPES = frozenset(
+    ["bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64",
+     "float16", "float32", "float64"]
+)  # fmt: skip
+
 
 def check_seed(seed: Any, where: str, *, allow_unknown: bool = False) -> int:
     """``seed`` as an int if a demo file can store it, else a ``ValueError`` naming ``where``,
@@ -117,6 +148,34 @@ def check_seed(seed: Any, where: str, *, allow_unknown: bool = False) -> int:
             f"in 0 .. 2**63 - 1 ({SEED_MAX}), the range of the int64 'seed' attribute"
         )
     return value
+
+
+def check_env_id(path: Any, env_id: str) -> str:
+    """``env_id`` of the file ``path`` if it is a registered StageGym task id, else a
+    :class:`DemoFormatError`. A file must not choose code to run: Gymnasium's
+    ``"module:Env-v0"`` form imports ``module`` (any ``.py`` file beside the user's working
+    directory) before making the env, so it is refused (``"stagegym:"`` alone is allowed,
+    as ``stagegym`` is imported anyway).
+
+    Example:
+        >>> check_env_id("f.hdf5", "sg_helpers:StageGym/ToyPickPlace-v0")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        stagegym.errors.DemoFormatError: f.hdf5: env_id 'sg_helpers:StageGym/ToyPickPlace-v0' ...
+    """
+    from stagegym.specs import TASKS
+
+    bare = env_id.removeprefix("stagegym:")
+    if bare in TASKS:
+        return bare
+    if ":" in bare:
+        why = (
+            "names a module to import (Gymnasium's 'module:id' form), which would run that "
+            "module's code; a demo file may only name a registered StageGym task"
+        )
+    else:
+        why = "is not a registered StageGym task id"
+    raise DemoFormatError(f"{path}: env_id {_short(env_id)} {why} (e.g. 'StageGym/PickPlace-v0')")
 
 
 # ----------------------------------------------------------------------------- spaces as JSON
@@ -158,21 +217,114 @@ def _space_to_dict(space: spaces.Space) -> dict[str, Any]:
 
 
 def space_from_json(text: str | Mapping[str, Any]) -> spaces.Space:
-    """Inverse of :func:`space_to_json`."""
-    data = json.loads(text) if isinstance(text, str) else text
+    """Inverse of :func:`space_to_json`.
+
+    The JSON is checked before anything is allocated from it (a ``ValueError`` says what is
+    wrong): at most :data:`MAX_HEADER_JSON_BYTES` of text nested at most
+    :data:`MAX_JSON_DEPTH` deep, shapes of non-negative integers, at most
+    :data:`MAX_SPACE_ELEMENTS` elements in all and a numeric dtype.
+
+    Example:
+        >>> space_from_json('{"type": "Box", "shape": [3000000000], "dtype": "float32", '
+        ...                 '"low": -1, "high": 1}')  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: Box shape [3000000000] has 3000000000 elements, more than ...
+    """
+    data = load_header_json(text, "") if isinstance(text, str) else text
+    budget = [MAX_SPACE_ELEMENTS]
+    return _space_from_dict(data, budget)
+
+
+def _space_from_dict(data: Any, budget: list[int]) -> spaces.Space:
+    if not isinstance(data, Mapping) or "type" not in data:
+        raise ValueError(f"a space must be a JSON object with a 'type', not {_short(data)}")
     kind = data["type"]
     if kind == "Dict":
-        return spaces.Dict({k: space_from_json(v) for k, v in data["spaces"].items()})
+        subspaces = data.get("spaces")
+        if not isinstance(subspaces, Mapping):
+            raise ValueError(f"a Dict space needs an object 'spaces', not {_short(subspaces)}")
+        return spaces.Dict({str(k): _space_from_dict(v, budget) for k, v in subspaces.items()})
     if kind == "Box":
-        shape = tuple(data["shape"])
-        dtype = np.dtype(data["dtype"])
+        shape = _checked_shape(data.get("shape"), budget)
+        name = data.get("dtype")
+        if not isinstance(name, str) or name not in _BOX_DTYPES:
+            raise ValueError(f"Box dtype {_short(name)} is not one of {sorted(_BOX_DTYPES)}")
+        dtype = np.dtype(name)
         # cast the bounds to the space's dtype first: Box warns about float64 bounds
         low = _unbound(data["low"], shape).astype(dtype)
         high = _unbound(data["high"], shape).astype(dtype)
         return spaces.Box(low, high, shape, dtype)
     if kind == "Discrete":
-        return spaces.Discrete(data["n"], start=data.get("start", 0))
-    raise ValueError(f"unknown space type {kind!r}")
+        n, start = data.get("n"), data.get("start", 0)
+        for key, value, low in (("n", n, 1), ("start", start, -(2**62))):
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value < 2**62:
+                raise ValueError(f"Discrete {key} must be an integer, not {_short(value)}")
+        return spaces.Discrete(n, start=start)
+    raise ValueError(f"unknown space type {_short(kind)}")
+
+
+def _checked_shape(shape: Any, budget: list[int]) -> tuple[int, ...]:
+    ok = isinstance(shape, list) and len(shape) <= 16
+    ok = ok and all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in shape)
+    if not ok:
+        raise ValueError(
+            f"Box shape must be a list of at most 16 non-negative integers, not {_short(shape)}"
+        )
+    size = 1
+    for dim in shape:  # Python ints: no overflow
+        size *= dim
+    if size > budget[0]:
+        raise ValueError(
+            f"Box shape {shape} has {size} elements, more than a demo file's spaces may hold "
+            f"({MAX_SPACE_ELEMENTS} in all)"
+        )
+    budget[0] -= size
+    return tuple(shape)
+
+
+def load_header_json(text: Any, what: str) -> Any:
+    """``json.loads`` of a header attribute, refused with a ``ValueError`` naming ``what``
+    (if given) when it is longer than :data:`MAX_HEADER_JSON_BYTES` or nested deeper than
+    :data:`MAX_JSON_DEPTH` (so a few bytes of header cannot exhaust memory or the stack).
+
+    Example:
+        >>> load_header_json("[" * 100_000 + "]" * 100_000, "env_kwargs")
+        Traceback (most recent call last):
+        ...
+        ValueError: env_kwargs: JSON nested deeper than 32 levels
+    """
+    if isinstance(text, bytes):
+        text = text.decode(errors="replace")
+    prefix = f"{what}: " if what else ""
+    if not isinstance(text, str):
+        raise ValueError(f"{prefix}expected a JSON string, not {type(text).__name__}")
+    if len(text) > MAX_HEADER_JSON_BYTES:
+        raise ValueError(
+            f"{prefix}{len(text)} characters of JSON, more than the {MAX_HEADER_JSON_BYTES} a "
+            "demo file's header may hold"
+        )
+    too_deep = ValueError(f"{prefix}JSON nested deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        data = json.loads(text)
+    except RecursionError:
+        raise too_deep from None
+    except ValueError as exc:
+        raise ValueError(f"{prefix}not valid JSON ({exc})") from None
+    stack = [(data, 1)]
+    while stack:  # iterative: the depth is what is being checked
+        value, depth = stack.pop()
+        if isinstance(value, dict | list):
+            if depth > MAX_JSON_DEPTH:
+                raise too_deep
+            children = value.values() if isinstance(value, dict) else value
+            stack.extend((child, depth + 1) for child in children)
+    return data
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 # ----------------------------------------------------------------------------- reading
@@ -198,10 +350,59 @@ def open_demo_file(path: str | os.PathLike[str]) -> Any:
         raise DemoFormatError(f"{path}: {_describe_open_error(path, exc)}") from exc
     try:
         _check_header(path, f)
+        check_self_contained(path, f)
     except BaseException:
         f.close()
         raise
     return f
+
+
+def check_self_contained(path: Any, f: Any) -> None:
+    """Refuse an HDF5 file whose data lives outside it: an external link, a soft link that
+    is not a path inside the file, a dataset stored in external raw files
+    (``create_dataset(..., external=...)``) or a virtual dataset (VDS) mapping other files.
+    Each would let a file handed over by someone else make a reader open any file on this
+    machine (``/etc/passwd``, an SSH key) and return it as data. StageGym's writers never
+    make any of them. Raises :class:`DemoFormatError` naming ``path`` and the object.
+
+    Only HDF5 metadata is read (every link once, every dataset's creation properties).
+    """
+    import h5py
+
+    problems: list[str] = []
+
+    def visit(name: bytes, info: Any) -> None:
+        where = "/" + name.decode(errors="replace")
+        if info.type == h5py.h5l.TYPE_EXTERNAL:
+            target = f.id.links.get_val(name)
+            file_name, obj = (t.decode(errors="replace") for t in target)
+            problems.append(f"{where} is an external link to {obj} in {file_name}")
+        elif info.type == h5py.h5l.TYPE_SOFT:
+            # a soft link names a path in this file; it can only leave the file through an
+            # external link, which this walk finds where it is
+            return
+        elif info.type != h5py.h5l.TYPE_HARD:
+            problems.append(f"{where} is a user-defined link (type {info.type})")
+        else:
+            obj = h5py.h5o.open(f.id, name)
+            if isinstance(obj, h5py.h5d.DatasetID):
+                plist = obj.get_create_plist()
+                if plist.get_external_count():
+                    files = [plist.get_external(i)[0].decode(errors="replace")
+                             for i in range(plist.get_external_count())]  # fmt: skip
+                    problems.append(f"{where} stores its data in external file(s) {files}")
+                elif plist.get_layout() == h5py.h5d.VIRTUAL:
+                    files = sorted({plist.get_virtual_filename(i)
+                                    for i in range(plist.get_virtual_count())})  # fmt: skip
+                    problems.append(f"{where} is a virtual dataset mapping file(s) {files}")
+        return None if len(problems) < 5 else True  # stop after a few
+
+    f.id.links.visit(visit, info=True)
+    if problems:
+        raise DemoFormatError(
+            f"{path}: refused, the file refers to data outside itself, which a demo file never "
+            f"does (it could read any file on this machine): {'; '.join(problems)}"
+        )
 
 
 def _describe_open_error(path: Path, exc: OSError) -> str:

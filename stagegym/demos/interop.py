@@ -28,7 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from stagegym.demos.format import AtomicH5, DemoFormatError, DemoNotFoundError, is_image_key
+from stagegym.demos.format import (
+    AtomicH5,
+    DemoFormatError,
+    DemoNotFoundError,
+    check_self_contained,
+    is_image_key,
+)
 from stagegym.demos.loading import load
 
 __all__ = [
@@ -306,6 +312,12 @@ def import_maniskill(
     except OSError as exc:
         env.close()
         raise DemoFormatError(f"{traj}: not a readable HDF5 file ({exc})") from exc
+    try:
+        check_self_contained(traj, f)  # a trajectory must not read other files either
+    except DemoFormatError:
+        f.close()
+        env.close()
+        raise
     writer = DemoWriter.for_env(
         out,
         env,

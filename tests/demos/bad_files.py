@@ -147,6 +147,187 @@ def text_file(folder: Path) -> Path:
     return path
 
 
+# --- files that reach outside themselves: each would hand a reader another file's bytes ---
+
+#: the shape and dtype of the toy task's obs/proprio in a synthetic episode
+PROPRIO = ((STEPS + 1, 5), np.float32)
+
+
+def _secret(folder: Path) -> Path:
+    """A private file of the reader's (think ``/etc/passwd``) that a demo file must not read."""
+    path = folder / "secret.txt"
+    path.write_bytes(b"root:x:0:0:root:/root:/bin/bash\n" * 8)
+    return path
+
+
+def _secret_h5(folder: Path) -> Path:
+    path = folder / "secret.h5"
+    with h5py.File(path, "w") as f:
+        f["proprio"] = np.full(*PROPRIO[:1], 7.0, PROPRIO[1])
+    return path
+
+
+def external_storage(folder: Path) -> Path:
+    secret = _secret(folder)
+    shape, dtype = PROPRIO
+    size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+
+    def edit(f: h5py.File) -> None:
+        del f["data/demo_0/obs/proprio"]
+        f["data/demo_0/obs"].create_dataset(
+            "proprio", shape, dtype, external=[(str(secret), 0, size)]
+        )
+
+    return _edit(folder, "external-storage.hdf5", edit)
+
+
+def external_link(folder: Path) -> Path:
+    secret = _secret_h5(folder)
+
+    def edit(f: h5py.File) -> None:
+        del f["data/demo_0/obs/proprio"]
+        f["data/demo_0/obs/proprio"] = h5py.ExternalLink(str(secret), "/proprio")
+
+    return _edit(folder, "external-link.hdf5", edit)
+
+
+def soft_link_out(folder: Path) -> Path:
+    # a soft link to a path of this file that leads out of it through an external link
+    secret = _secret_h5(folder)
+
+    def edit(f: h5py.File) -> None:
+        del f["data/demo_0/obs/proprio"]
+        f["elsewhere"] = h5py.ExternalLink(str(secret), "/")
+        f["data/demo_0/obs/proprio"] = h5py.SoftLink("/elsewhere/proprio")
+
+    return _edit(folder, "soft-link-out.hdf5", edit)
+
+
+def virtual_dataset(folder: Path) -> Path:
+    secret = _secret_h5(folder)
+    shape, dtype = PROPRIO
+
+    def edit(f: h5py.File) -> None:
+        del f["data/demo_0/obs/proprio"]
+        layout = h5py.VirtualLayout(shape=shape, dtype=dtype)
+        layout[:] = h5py.VirtualSource(str(secret), "proprio", shape=shape)
+        f["data/demo_0/obs"].create_virtual_dataset("proprio", layout)
+
+    return _edit(folder, "virtual-dataset.hdf5", edit)
+
+
+def module_env_id(folder: Path) -> Path:
+    # Gymnasium's "module:id" form: gym.make would import sg_helpers.py first
+    return _edit(
+        folder,
+        "module-env-id.hdf5",
+        lambda f: f.attrs.__setitem__("env_id", "sg_helpers:StageGym/ToyPickPlace-v0"),
+    )
+
+
+def unknown_env_id(folder: Path) -> Path:
+    return _edit(
+        folder, "unknown-env-id.hdf5", lambda f: f.attrs.__setitem__("env_id", "Pendulum-v1")
+    )
+
+
+# --- headers that ask for more memory or stack than there is ---
+
+
+def huge_action_space(folder: Path) -> Path:
+    space = '{"type": "Box", "shape": [3000000000], "dtype": "float64", "low": -1, "high": 1}'
+    return _edit(
+        folder, "huge-action-space.hdf5", lambda f: f.attrs.__setitem__("action_space", space)
+    )
+
+
+def deep_env_kwargs(folder: Path) -> Path:
+    deep = '{"a": ' * 100_000 + "1" + "}" * 100_000
+    return _edit(folder, "deep-env-kwargs.hdf5", lambda f: f.attrs.__setitem__("env_kwargs", deep))
+
+
+def huge_num_stages(folder: Path) -> Path:
+    return _edit(
+        folder, "huge-num-stages.hdf5", lambda f: f.attrs.__setitem__("num_stages", 10**15)
+    )
+
+
+def huge_episode(folder: Path) -> Path:
+    # chunked and never written: a few bytes on disk that read as 80 TB of actions
+    def edit(f: h5py.File) -> None:
+        group = f["data/demo_0"]
+        steps = 10**12
+        group.attrs["num_samples"] = steps
+        for key in ("actions", "rewards", "terminations", "truncations", "obs/proprio"):
+            old = group[key]
+            rows = steps + 1 if key.startswith("obs") else steps
+            shape, dtype = (rows, *old.shape[1:]), old.dtype
+            del group[key]
+            group.create_dataset(key, shape, dtype, chunks=(1024, *shape[1:]))
+
+    return _edit(folder, "huge-episode.hdf5", edit)
+
+
+# --- values out of range (the toy task has 2 stages and actions in [-1, 1]) ---
+
+
+def _set_rewards(value: float, name: str) -> Callable[[Path], Path]:
+    def build(folder: Path) -> Path:
+        def edit(f: h5py.File) -> None:
+            rewards = f["data/demo_1/rewards"][()]
+            rewards[3] = value
+            _replace(f, "data/demo_1/rewards", rewards)
+
+        return _edit(folder, f"{name}.hdf5", edit)
+
+    build.__name__ = name.replace("-", "_")
+    return build
+
+
+reward_above_stages = _set_rewards(7.0, "reward-above-stages")
+negative_reward = _set_rewards(-3.0, "negative-reward")
+
+
+def max_stage_too_high(folder: Path) -> Path:
+    return _edit(
+        folder,
+        "max-stage-too-high.hdf5",
+        lambda f: f["data/demo_1"].attrs.__setitem__("max_stage", 99),
+    )
+
+
+def success_without_stages(folder: Path) -> Path:
+    return _edit(
+        folder,
+        "success-without-stages.hdf5",
+        lambda f: f["data/demo_1"].attrs.__setitem__("success", True),
+    )
+
+
+def max_stage_below_rewards(folder: Path) -> Path:
+    def edit(f: h5py.File) -> None:
+        rewards = f["data/demo_1/rewards"][()]
+        rewards[3] = 1.0
+        _replace(f, "data/demo_1/rewards", rewards)
+
+    return _edit(folder, "max-stage-below-rewards.hdf5", edit)
+
+
+def action_outside_space(folder: Path) -> Path:
+    def edit(f: h5py.File) -> None:
+        actions = f["data/demo_1/actions"][()]
+        actions[2, 1] = 1e6
+        _replace(f, "data/demo_1/actions", actions)
+
+    return _edit(folder, "action-outside-space.hdf5", edit)
+
+
+def negative_seed(folder: Path) -> Path:
+    return _edit(
+        folder, "negative-seed.hdf5", lambda f: f["data/demo_1"].attrs.__setitem__("seed", -7)
+    )
+
+
 @dataclass(frozen=True)
 class BadFile:
     """One broken file: how to build it and the error a reader must give for it."""
@@ -190,4 +371,79 @@ CASES = [
     ),
     BadFile(zero_bytes, DemoFormatError, r"the file is empty"),
     BadFile(text_file, DemoFormatError, r"not an HDF5 file \(first bytes b'episode,'\)"),
+    BadFile(
+        external_storage,
+        DemoFormatError,
+        r"refused.*/data/demo_0/obs/proprio stores its data in external file\(s\) \[.*secret",
+    ),
+    BadFile(
+        external_link,
+        DemoFormatError,
+        r"refused.*/data/demo_0/obs/proprio is an external link to /proprio in .*secret\.h5",
+    ),
+    BadFile(soft_link_out, DemoFormatError, r"refused.*/elsewhere is an external link"),
+    BadFile(
+        virtual_dataset,
+        DemoFormatError,
+        r"refused.*/data/demo_0/obs/proprio is a virtual dataset mapping file\(s\) \[.*secret",
+    ),
+    BadFile(
+        module_env_id,
+        DemoFormatError,
+        r"env_id 'sg_helpers:StageGym/ToyPickPlace-v0' names a module to import",
+    ),
+    BadFile(unknown_env_id, DemoFormatError, r"env_id 'Pendulum-v1' is not a registered"),
+    BadFile(
+        huge_action_space,
+        DemoFormatError,
+        r"'action_space': Box shape \[3000000000\] has 3000000000 elements, more than",
+    ),
+    BadFile(deep_env_kwargs, DemoFormatError, r"'env_kwargs': JSON nested deeper than 32 levels"),
+    BadFile(
+        huge_num_stages,
+        DemoFormatError,
+        r"'num_stages': 1000000000000000 is not in 1 \.\. 1000",
+    ),
+    BadFile(
+        huge_episode,
+        DemoFormatError,
+        r"data/demo_0: num_samples 1000000000000 is not in 0 \.\. 10000000",
+    ),
+    BadFile(
+        reward_above_stages,
+        DemoFormatError,
+        r"data/demo_1/rewards has 1 value\(s\) that are not stage rewards in 0\.\.2 .*first 7 at "
+        r"row 3",
+    ),
+    BadFile(
+        negative_reward,
+        DemoFormatError,
+        r"data/demo_1/rewards has 1 value\(s\) that are not stage rewards.*first -3 at row 3",
+    ),
+    BadFile(
+        max_stage_too_high,
+        DemoFormatError,
+        r"data/demo_1: max_stage 99 is not in 0 \.\. 2 \(num_stages\)",
+    ),
+    BadFile(
+        success_without_stages,
+        DemoFormatError,
+        r"data/demo_1: success is True but max_stage is 0 of 2",
+    ),
+    BadFile(
+        max_stage_below_rewards,
+        DemoFormatError,
+        r"data/demo_1: max_stage is 0 but the rewards reach 1",
+    ),
+    BadFile(
+        action_outside_space,
+        DemoFormatError,
+        r"data/demo_1/actions has 1 value\(s\) outside the action space's bounds, first 1e\+06 "
+        r"at row 2 \(bounds -1 \.\. 1\)",
+    ),
+    BadFile(
+        negative_seed,
+        DemoFormatError,
+        r"data/demo_1: seed: seed -7 cannot be stored in a demo file",
+    ),
 ]
