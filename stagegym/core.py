@@ -52,6 +52,7 @@ __all__ = [
     "StageEnv",
     "StageGymDeprecationWarning",
     "is_image_key",
+    "parse_bool",
     "require_simulator",
     "resolve_obs_mode",
     "stage_reward",
@@ -225,6 +226,31 @@ def _check_image_size(task_id: str, value: Any) -> int:
     return size
 
 
+def parse_bool(value: Any, name: str) -> bool:
+    """``value`` of the boolean keyword ``name`` as a bool: a bool, 0 or 1, or one of the
+    strings ``"true"``/``"false"``/``"1"``/``"0"`` (any case, as a command line or a JSON
+    file spells it); anything else is a ``ValueError`` naming ``name`` (``bool("false")`` is
+    True, so a string is never passed to ``bool``).
+
+    Example:
+        >>> parse_bool("False", "terminate_on_success"), parse_bool(1, "x")
+        (False, True)
+        >>> parse_bool("no", "terminate_on_success")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: terminate_on_success must be a bool (True/False, or ...), got 'no'
+    """
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer) and int(value) in (0, 1):
+        return bool(value)
+    if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
+        return value.lower() in ("true", "1")
+    raise ValueError(
+        f"{name} must be a bool (True/False, or 'true'/'false'/'1'/'0'), got {value!r}"
+    )
+
+
 class StageEnv(gym.Env):
     """Base class of every StageGym task (see the module docstring for the contract).
 
@@ -306,7 +332,9 @@ class StageEnv(gym.Env):
 
         self.obs_mode = obs_mode
         self.reward_mode = reward_mode
-        self.terminate_on_success = bool(terminate_on_success)
+        self.terminate_on_success = parse_bool(
+            terminate_on_success, f"{spec.id}: terminate_on_success"
+        )
         self.render_mode = render_mode
         self.cameras = cameras
         self.image_size = image_size

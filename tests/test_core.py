@@ -110,6 +110,25 @@ def test_reward_modes_and_terminate_on_success() -> None:
     assert steps[-1][1]["success"] and len(steps) < 100
 
 
+@pytest.mark.parametrize(
+    ("value", "terminates"),
+    [("false", False), ("FALSE", False), ("0", False), (0, False), ("True", True), ("1", True)],
+)
+def test_terminate_on_success_from_a_string(value: Any, terminates: bool) -> None:
+    # bool("false") is True: a string from a command line or a JSON file must not end the
+    # episode at success when it says false
+    env = gym.make(TOY, obs_mode="state", terminate_on_success=value)
+    assert env.unwrapped.terminate_on_success is terminates
+    steps = _run_expert(env, seed=2)
+    assert (len(steps) < 100) is terminates
+
+
+@pytest.mark.parametrize("value", ["no", "yes", "", "off", 2, None, 0.5])
+def test_terminate_on_success_refuses_what_is_not_a_bool(value: Any) -> None:
+    with pytest.raises(ValueError, match=r"terminate_on_success must be a bool .*, got"):
+        gym.make(TOY, obs_mode="state", terminate_on_success=value)
+
+
 def test_reset_is_deterministic(env: gym.Env) -> None:
     obs_a, _ = env.reset(seed=123)
     other = gym.make(TOY)
