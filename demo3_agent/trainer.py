@@ -25,7 +25,10 @@ unreadable.
 
 from __future__ import annotations
 
+import json
+import pickle
 import random
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -54,6 +57,7 @@ __all__ = [
     "evaluate",
     "load_checkpoint",
     "load_demos",
+    "plain_state",
     "sample_batch",
 ]
 
@@ -126,9 +130,23 @@ def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
     """Load the DEMO3 checkpoint ``path`` (``{"agent": ..., "state": ...}``, as
     :meth:`Trainer.save_checkpoint` writes it) into ``agent``; returns its loop state. A
     missing, unreadable or foreign file, or one of another agent, is a
-    :class:`~stagegym.checkpoints.CheckpointError` naming it."""
+    :class:`~stagegym.checkpoints.CheckpointError` naming it.
+
+    The file is read with ``torch.load(weights_only=True)``: tensors and plain values (dicts,
+    lists, numbers, strings) only, so a checkpoint that carries pickled code (a
+    ``__reduce__`` payload) is refused, and nothing of it runs."""
     with reading(path, "checkpoint"):
-        ckpt = torch.load(path, map_location=agent.device, weights_only=False)
+        try:
+            ckpt = torch.load(path, map_location=agent.device, weights_only=True)
+        except pickle.UnpicklingError as exc:
+            if not _UNSAFE.search(str(exc)):
+                raise  # a corrupt file: reading() says so
+            raise CheckpointError(
+                f"{path}: refused: it holds pickled Python objects besides tensors and plain "
+                f"values ({_unsafe_global(exc)}), and unpickling them could run any code; "
+                "DEMO3 writes none (a checkpoint from elsewhere, or from a StageGym before "
+                "weights-only checkpoints, is not loaded)"
+            ) from None
         if not isinstance(ckpt, dict) or not {"agent", "state"} <= ckpt.keys():
             raise ValueError("not a DEMO3 checkpoint (no 'agent' and 'state' entries)")
     try:
@@ -138,6 +156,36 @@ def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
             f"{path}: does not fit this agent (another model size or task?): {exc}"
         ) from exc
     return ckpt["state"]
+
+
+#: what torch's weights-only unpickler says of an object it will not build (a corrupt file
+#: gives "Unsupported operand" and the like instead)
+_UNSAFE = re.compile(r"GLOBAL|Unsupported class|Can only build|REDUCE|BUILD")
+
+
+def _unsafe_global(exc: BaseException) -> str:
+    """The global torch's weights-only unpickler refused, from its message."""
+    found = re.search(r"GLOBAL ([\w.]+)", str(exc))
+    return f"it names {found.group(1)}" if found else "see torch.load's weights_only"
+
+
+def plain_state(state: Mapping[str, Any]) -> dict[str, Any]:
+    """``state`` as JSON-safe plain values (numpy scalars and arrays become numbers and
+    lists), which ``torch.load(weights_only=True)`` reads back.
+
+    Example:
+        >>> plain_state({"curve": [{"success_rate": np.float64(0.5), "successes": np.ones(2)}]})
+        {'curve': [{'success_rate': 0.5, 'successes': [1.0, 1.0]}]}
+    """
+
+    def default(value: Any) -> Any:
+        if isinstance(value, np.ndarray | np.generic):
+            return value.tolist()
+        if isinstance(value, Path):
+            return str(value)
+        raise TypeError(f"checkpoint state value {value!r} is not a plain value")
+
+    return json.loads(json.dumps(dict(state), default=default))
 
 
 def _seed_everything(seed: int) -> None:
@@ -470,7 +518,9 @@ class Trainer:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
         becomes ``checkpoint.prev.pt``."""
         with training.checkpoint_path(self.checkpoint_file) as tmp:
-            torch.save({"agent": self.agent.state_dict(), "state": dict(self.state)}, tmp)
+            # plain values beside the tensors: the file loads with weights_only=True
+            ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state)}
+            torch.save(ckpt, tmp)
         self._last_checkpoint = self.state["step"]
 
     def _load_checkpoint(self, path: Path) -> dict[str, Any]:

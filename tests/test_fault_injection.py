@@ -101,7 +101,7 @@ def test_demo3_survives_a_kill(tmp_path: Path, seed: int) -> None:
     assert _steps(run / "eval.csv") == EVALS
     assert _steps(run / "train.csv")[-1] == BUDGET
     assert len(list((run / "episodes").glob("episode_*.npz"))) == BUDGET // 100
-    checkpoint = torch.load(run / "checkpoint.pt", weights_only=False)
+    checkpoint = torch.load(run / "checkpoint.pt", weights_only=True)
     assert checkpoint["state"]["step"] == BUDGET
     assert [p["step"] for p in checkpoint["state"]["curve"]] == EVALS
     # the checkpoint loads into the agent: a resume of the complete run

@@ -24,6 +24,12 @@ the latest is kept as ``checkpoint.prev/``, which a resume falls back to, with a
 a file of the latest is unreadable. One trainer at a time holds the run folder
 (:mod:`stagegym.runlock`).
 
+SB3 reads ``model.zip`` and ``replay_buffer.pkl`` with (cloud)pickle, which runs whatever code
+a file carries; so a resume only opens the ones this run wrote: their sha256 digests are
+recorded in ``checkpoint/digests.json`` as they are written and checked before they are
+loaded (:func:`check_digest`; a file without a matching digest is refused, naming it). This
+guards against a file swapped into a run folder, not a whole folder made by someone else.
+
 Outputs in ``<run-dir>/<run-name>/``: ``config.json``, ``progress.csv`` (one row per step, see
 :mod:`stagegym.csvlog`) and ``tb/`` (SB3's logger: ``train/*``, ``eval/*``, ``reward/*``,
 ``rollout/*``), ``checkpoint/`` and ``checkpoint.prev/``,
@@ -42,6 +48,7 @@ Example (a few seconds on one CPU thread):
 from __future__ import annotations
 
 import argparse
+import hashlib
 import shutil
 from pathlib import Path
 from typing import Any
@@ -74,7 +81,7 @@ import stagegym
 from stagegym.atomic import write_json
 from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
-from stagegym.checkpoints import load_latest, read_json, reading
+from stagegym.checkpoints import CheckpointError, load_latest, read_json, reading
 from stagegym.core import is_image_key
 from stagegym.csvlog import CSVLog
 from stagegym.dataclass_cli import training_parser
@@ -101,17 +108,24 @@ from stagegym.training import make_env as _make_env
 from stagegym.wrappers import DiscriminatorRewardWrapper, describe_device, resolve_device
 
 __all__ = [
+    "DIGESTS_FILE",
     "EvalCheckpointCallback",
     "build_model",
     "build_parser",
+    "check_digest",
     "eval_seed",
     "load_demos",
     "main",
     "make_env",
     "train",
+    "write_digests",
 ]
 
 CHECKPOINT_DIR = "checkpoint"
+#: the sha256 of each pickled file of a checkpoint folder, written with them
+DIGESTS_FILE = "digests.json"
+#: the files of a checkpoint folder SB3 can only read by unpickling them
+_PICKLED = ("model.zip", "replay_buffer.pkl")
 # config fields a resumed run must share with the run it continues
 _IDENTITY = (
     "algo",
@@ -251,12 +265,14 @@ def _checkpoint_files(
         state["step"], state["curve"] = int(state["step"]), list(state["curve"])
     if state["step"] >= cfg.steps:
         return state, None
+    check_digest(folder / "model.zip")
     vec_env, wrapper = build()
     algo = SAC if cfg.algo == "sac" else PPO
     with reading(folder / "model.zip", "SB3 model"):
         model = algo.load(folder / "model.zip", env=vec_env, device=resolve_device(cfg.device))
     buffer = folder / "replay_buffer.pkl"
     if cfg.algo == "sac" and buffer.exists():
+        check_digest(buffer)
         with reading(buffer, "replay buffer"):
             model.load_replay_buffer(buffer)
         _grow_replay_buffer(model, min(cfg.buffer_size, cfg.steps))
@@ -264,6 +280,50 @@ def _checkpoint_files(
         with reading(folder / "reward.pt", "reward learner"):
             wrapper.load(folder / "reward.pt")
     return state, model
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def write_digests(folder: Path) -> Path:
+    """Record the sha256 of the pickled files of the checkpoint folder ``folder`` (those
+    present of ``model.zip`` and ``replay_buffer.pkl``) in ``folder/digests.json``."""
+    digests = {name: _sha256(folder / name) for name in _PICKLED if (folder / name).exists()}
+    return write_json(folder / DIGESTS_FILE, {"sha256": digests})
+
+
+def check_digest(path: Path) -> None:
+    """Refuse, with a :class:`~stagegym.checkpoints.CheckpointError` naming ``path``, to go on
+    unless ``path``'s sha256 is the one the run recorded beside it when it wrote it
+    (``digests.json``): SB3 unpickles these files, and unpickling runs any code a file
+    carries, so only a file the run itself wrote is opened."""
+    path = Path(path)
+    record = path.parent / DIGESTS_FILE
+    refused = (
+        f"{path}: refused: SB3 reads this file by unpickling it, which can run any code it "
+        "carries, so only files this run wrote are opened, and"
+    )
+    if not record.exists():
+        raise CheckpointError(
+            f"{refused} there is no {DIGESTS_FILE} beside it (the run did not write it, or a "
+            "StageGym before digests did); start the run over (another --run-name)"
+        )
+    with reading(record, "digest file"):
+        expected = read_json(record)["sha256"].get(path.name)
+    if expected is None:
+        raise CheckpointError(f"{refused} {record} records no digest for it")
+    with reading(path, "checkpoint file"):
+        actual = _sha256(path)
+    if actual != expected:
+        raise CheckpointError(
+            f"{refused} its sha256 {actual[:16]}... differs from the {expected[:16]}... the run "
+            f"recorded in {record} (changed or replaced since it was written)"
+        )
 
 
 class EvalCheckpointCallback(BaseCallback):
@@ -391,6 +451,7 @@ class EvalCheckpointCallback(BaseCallback):
             self.model.save(tmp / "model.zip")
             if self.cfg.algo == "sac" and self.cfg.save_replay_buffer:
                 self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
+            write_digests(tmp)  # what a resume checks before unpickling them
             if self.reward_wrapper is not None:
                 self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
             write_json(tmp / "state.json", self.state)

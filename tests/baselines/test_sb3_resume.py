@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import pickle
 import shutil
 from pathlib import Path
 
@@ -14,6 +15,7 @@ pytest.importorskip("stable_baselines3")
 
 from stagegym.baselines.config import BaselineConfig
 from stagegym.baselines.train import train
+from stagegym.checkpoints import CheckpointError
 
 STEP = "time/total_timesteps"
 
@@ -85,6 +87,43 @@ def test_no_readable_checkpoint_is_an_error_naming_the_files(done: Path, tmp_pat
     with pytest.raises(Exception, match=r"checkpoint/model\.zip") as info:
         train(_cfg(tmp_path, steps=300), resume=True, progress=False)
     assert "checkpoint.prev/state.json" in str(info.value)
+
+
+class _Payload:
+    """What a malicious pickle holds: unpickling it calls ``open(marker, "w")``."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))
+
+
+def test_a_replay_buffer_the_run_did_not_write_is_refused_unopened(
+    done: Path, tmp_path: Path
+) -> None:
+    run = _copy(done, tmp_path)
+    marker = tmp_path / "ran"
+    for folder in ("checkpoint", "checkpoint.prev"):
+        (run / folder / "replay_buffer.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    with pytest.raises(CheckpointError) as info:
+        train(_cfg(tmp_path, steps=300), resume=True, progress=False)
+    message = str(info.value)
+    for folder in ("checkpoint", "checkpoint.prev"):
+        assert (
+            f"{run / folder / 'replay_buffer.pkl'}: refused: SB3 reads this file by unpickling"
+            in message
+        )
+    assert "differs from the" in message and "digests.json" in message
+    assert not marker.exists()
+
+
+def test_a_checkpoint_without_digests_is_refused(done: Path, tmp_path: Path) -> None:
+    run = _copy(done, tmp_path)
+    for folder in ("checkpoint", "checkpoint.prev"):
+        (run / folder / "digests.json").unlink()
+    with pytest.raises(CheckpointError, match=r"checkpoint/model\.zip: refused: .* no digests"):
+        train(_cfg(tmp_path, steps=300), resume=True, progress=False)
 
 
 def test_a_corrupt_config_json_is_named(done: Path, tmp_path: Path) -> None:

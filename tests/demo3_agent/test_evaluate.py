@@ -69,6 +69,36 @@ def test_eval_of_a_missing_or_corrupt_checkpoint_is_one_line(run_dir, tmp_path, 
     assert "config.json" in capsys.readouterr().err
 
 
+class _Payload:
+    """What a malicious checkpoint pickles: unpickling it calls ``open(marker, "w")``."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))
+
+
+def test_a_checkpoint_with_pickled_code_is_refused_unrun(run_dir, tmp_path, capsys):
+    import torch
+
+    assert torch.load(run_dir / "checkpoint.pt", weights_only=True)["state"]["step"] == 100
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    (evil / "config.json").write_text((run_dir / "config.json").read_text())
+    marker = tmp_path / "ran"
+    ckpt = torch.load(run_dir / "checkpoint.pt", weights_only=True)
+    ckpt["state"]["payload"] = _Payload(marker)
+    torch.save(ckpt, evil / "checkpoint.pt")
+    assert main([str(evil)]) == 1
+    err = capsys.readouterr().err
+    assert f"{evil / 'checkpoint.pt'}: refused: it holds pickled Python objects" in err, err
+    assert "could run any code" in err and "Traceback" not in err
+    assert not marker.exists()
+    torch.load(evil / "checkpoint.pt", weights_only=False)  # what used to happen: it runs
+    assert marker.exists()
+
+
 def test_presets_fill_what_is_not_given():
     paper = Demo3Config(task="ToyPickPlace")  # the paper's sizes are the defaults
     assert (paper.preset, paper.obs, paper.model_size, paper.latent_dim, paper.num_samples,
