@@ -564,6 +564,31 @@ class Demo3Config:
         check_beta(self.beta)
         if self.obs not in ("rgb", "state"):
             raise ValueError(f"obs must be 'rgb' or 'state', got {self.obs!r}")
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        """The counts, ratios and rates a run divides by or loops over, in the SB3 trainer's
+        words (``eval_every=0`` would divide by zero, ``eval_episodes=0`` average nothing)."""
+        for name in ("steps", "eval_every", "eval_episodes", "checkpoint_every", "batch_size",
+                     "buffer_size", "horizon", "bc_eval_every", "bc_patience", "iterations",
+                     "num_samples", "num_elites"):  # fmt: skip
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        for name in ("num_demos",):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1 or None, got {value}")
+        for name in ("bc_steps", "num_pi_trajs"):
+            value = getattr(self, name)
+            if value is not None and value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        if not self.utd > 0:
+            raise ValueError(f"utd must be > 0 (updates per env step), got {self.utd}")
+        if not 0.0 < self.demo_ratio < 1.0:
+            raise ValueError(f"demo_ratio must be in (0, 1), got {self.demo_ratio}")
+        if self.bc_noise is not None and not self.bc_noise >= 0:
+            raise ValueError(f"bc_noise must be >= 0, got {self.bc_noise}")
 
     def _apply_preset(self) -> None:
         """Fill the fields left at ``None`` from ``preset``, then from ``paper``

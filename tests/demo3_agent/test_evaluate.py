@@ -99,6 +99,33 @@ def test_a_checkpoint_with_pickled_code_is_refused_unrun(run_dir, tmp_path, caps
     assert marker.exists()
 
 
+@pytest.mark.parametrize(
+    ("flag", "message"),
+    [
+        ("--eval-every=0", "eval_every must be >= 1, got 0"),
+        ("--eval-episodes=0", "eval_episodes must be >= 1, got 0"),
+        ("--steps=-5", "steps must be >= 1, got -5"),
+        ("--checkpoint-every=0", "checkpoint_every must be >= 1, got 0"),
+        ("--demo-ratio=1.5", r"demo_ratio must be in \(0, 1\), got 1.5"),
+        ("--utd=-1", r"utd must be > 0 \(updates per env step\), got -1"),
+        ("--batch-size=0", "batch_size must be >= 1, got 0"),
+        ("--num-demos=0", "num_demos must be >= 1 or None, got 0"),
+    ],
+)
+def test_out_of_range_flags_are_refused_when_parsed(flag, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        parse_config(build_parser(), Demo3Config, ["--task=ToyPickPlace", "--preset=smoke", flag])
+    assert exit_.value.code == 2
+    assert re.search(message, capsys.readouterr().err)
+    with pytest.raises(ValueError, match=message):
+        Demo3Config(task="ToyPickPlace", preset="smoke", **_field(flag))
+
+
+def _field(flag: str) -> dict:
+    name, value = flag.removeprefix("--").split("=")
+    return {name.replace("-", "_"): float(value) if "." in value else int(value)}
+
+
 def test_presets_fill_what_is_not_given():
     paper = Demo3Config(task="ToyPickPlace")  # the paper's sizes are the defaults
     assert (paper.preset, paper.obs, paper.model_size, paper.latent_dim, paper.num_samples,
