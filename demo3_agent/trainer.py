@@ -48,6 +48,7 @@ from stagegym import training
 from stagegym.atomic import write_json
 from stagegym.checkpoints import CheckpointError, load_latest, reading
 from stagegym.core import is_image_key
+from stagegym.errors import DifferentRunError
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.reward.plot import plot_stage_rewards
 
@@ -261,7 +262,6 @@ class Trainer:
         training.refuse_earlier_run(self.run_dir, [*checkpoints, self.episodes_dir], resume)
         if resume:
             training.check_same_run(cfg, self.run_dir, Demo3Config.identity_fields())
-        write_json(self.run_dir / "config.json", cfg.to_dict())
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         _seed_everything(cfg.seed)
@@ -289,6 +289,9 @@ class Trainer:
         loaded = resume and any(p.exists() for p in checkpoints)
         if loaded:
             self.state.update(load_latest(self.checkpoint_file, self._load_checkpoint)[0])
+            self._check_budget()
+        # after the checks: a refused resume leaves the run's configuration as it was
+        write_json(self.run_dir / "config.json", cfg.to_dict())
         if resume:
             self.replay.extend(_restore_episodes(self.episodes_dir, self.state))
         self.logger = Logger(self.run_dir, keep_until=self._kept_log_steps(loaded))
@@ -297,8 +300,32 @@ class Trainer:
         self._last_checkpoint = self.state["step"]
         self._updates_owed = 0.0
         self._metrics: dict[str, float] = {}
-        self.clock = training.RunClock(self.state["step"])
+        self.clock = self._run_clock()
         self._bar: tqdm | None = None
+
+    def _check_budget(self) -> None:
+        """A resume cannot undo steps: a ``--steps`` budget below the checkpoint's step is a
+        :class:`~stagegym.errors.DifferentRunError` (the run keeps its own)."""
+        done = int(self.state["step"])
+        if self.cfg.steps < done:
+            self.env.close()
+            self.eval_env.close()
+            raise DifferentRunError(
+                f"{self.run_dir}: --steps {self.cfg.steps} is below the {done} steps this run "
+                f"has done; a resume cannot undo steps: pass --steps {done} or more (the "
+                "budget to continue to), or another --run-name for a shorter run"
+            )
+
+    def _run_clock(self) -> training.RunClock:
+        """Phase 2's clock, carrying what earlier processes of the run timed (so a resumed
+        run's ``hours_per_100k`` is the whole run's speed). A checkpoint of an earlier
+        version recorded only its last figure: that stands for its steps."""
+        state = self.state
+        seconds, steps = state.get("phase2_seconds"), state.get("phase2_steps")
+        if seconds is None:
+            steps = int(state["step"]) if state.get("hours_per_100k") else 0
+            seconds = float(state.get("hours_per_100k") or 0.0) * 3600 * steps / 100_000
+        return training.RunClock(state["step"], seconds_before=seconds, steps_before=steps)
 
     def _build_buffers(self, image_size: int | None) -> None:
         """The demo buffer and the replay; the demos enter the replay too (once, sampled
@@ -379,7 +406,7 @@ class Trainer:
         next_eval = state.get("next_eval", (state["step"] // cfg.eval_every + 1) * cfg.eval_every)
         self._bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                          disable=not self.progress)  # fmt: skip
-        self.clock = training.RunClock(state["step"])  # phase 2's speed: phase 1 not counted
+        self.clock = self._run_clock()  # phase 2's speed: phase 1 not counted
         while state["step"] < cfg.steps:
             episode, info = self.collect_episode()
             self._bar.set_postfix(success=info["success"], stage=info["max_stage"])
@@ -517,6 +544,8 @@ class Trainer:
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
         becomes ``checkpoint.prev.pt``."""
+        seconds, steps = self.clock.totals(self.state["step"])
+        self.state["phase2_seconds"], self.state["phase2_steps"] = seconds, steps
         with training.checkpoint_path(self.checkpoint_file) as tmp:
             # plain values beside the tensors: the file loads with weights_only=True
             ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state)}

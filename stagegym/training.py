@@ -123,23 +123,40 @@ def eval_seed(cfg: TrainingConfig) -> int:
 
 
 class RunClock:
-    """The wall-clock speed of this process's part of a run (a resumed run counts from the
-    step it resumed at), evaluations and checkpoints included.
+    """The wall-clock speed of a run, evaluations and checkpoints included: this process's
+    part (a resumed run counts from the step it resumed at) plus, when given, what earlier
+    processes of the run measured (``seconds_before`` over ``steps_before`` steps), so a
+    resumed run's figure is the whole run's, not its last segment's.
 
     Example:
         >>> clock = RunClock(first_step=500)
         >>> 0 <= clock.hours_per_100k(1500) < 1
         True
+        >>> RunClock(300, seconds_before=36.0, steps_before=300).hours_per_100k(300)
+        3.3333333333333335
     """
 
-    def __init__(self, first_step: int = 0) -> None:
+    def __init__(
+        self, first_step: int = 0, *, seconds_before: float = 0.0, steps_before: int = 0
+    ) -> None:
         self.first_step = int(first_step)
+        self.seconds_before = float(seconds_before)
+        self.steps_before = int(steps_before)
         self.started = time.perf_counter()
 
+    def totals(self, step: int) -> tuple[float, int]:
+        """Seconds and steps timed over the whole run at ``step`` (this process's seconds
+        count only once it has run a step: a resume with nothing left to do adds none)."""
+        steps_run = max(int(step) - self.first_step, 0)
+        seconds = time.perf_counter() - self.started if steps_run else 0.0
+        return self.seconds_before + seconds, self.steps_before + steps_run
+
     def hours_per_100k(self, step: int) -> float:
-        """Hours per 100k environment steps at the rate since the clock started."""
-        steps_run = max(int(step) - self.first_step, 1)
-        return (time.perf_counter() - self.started) / 3600 / steps_run * 100_000
+        """Hours per 100k environment steps at the rate of the steps timed so far."""
+        seconds, steps = self.totals(step)
+        if not steps:  # nothing timed yet: this process's rate so far
+            seconds = time.perf_counter() - self.started
+        return seconds / 3600 / max(steps, 1) * 100_000
 
 
 def refuse_earlier_run(run_dir: Path, traces: Iterable[Path], resume: bool) -> None:

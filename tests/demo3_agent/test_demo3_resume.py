@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 from demo3_agent.config import Demo3Config
@@ -94,3 +95,37 @@ def test_corrupt_checkpoints_and_episode_files(tmp_path: Path, capsys) -> None:
     assert "error: no readable checkpoint to resume from: " in error
     assert f"{run / 'checkpoint.pt'}: unreadable checkpoint, corrupt or truncated (Unp" in error
     assert f"{run / 'checkpoint.prev.pt'}: unreadable checkpoint" in error
+
+
+def _results(run: Path) -> dict:
+    return json.loads((run / "results.json").read_text())
+
+
+def test_resuming_a_finished_run_keeps_its_speed_and_budget(tmp_path: Path, capsys) -> None:
+    run = _run(tmp_path, "--steps=200")
+    before = _results(run)
+    assert before["budget"] == 200 and before["complete"]
+    args = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--resume"]
+    # nothing left to do: the speed stays the whole run's, not the few seconds of the resume
+    assert main([*args, "--steps=200"]) == 0
+    after = _results(run)
+    assert after["budget"] == 200 and after["steps"] == 200
+    assert after["hours_per_100k"] == pytest.approx(before["hours_per_100k"], rel=0.1)
+    # a budget below what was done is refused, and leaves the run as it was
+    capsys.readouterr()
+    assert main([*args, "--steps=150"]) == 1
+    error = capsys.readouterr().err
+    assert "--steps 150 is below the 200 steps this run has done" in error, error
+    assert json.loads((run / "config.json").read_text())["steps"] == 200
+    assert _results(run)["budget"] == 200
+
+
+def test_a_resumed_runs_speed_is_the_whole_runs(tmp_path: Path) -> None:
+    run = _run(tmp_path, "--steps=200")
+    first = _results(run)["hours_per_100k"]
+    _run(tmp_path, "--steps=300", "--resume")
+    state = torch.load(run / "checkpoint.pt", weights_only=True)["state"]
+    assert state["phase2_steps"] == 300  # 200 timed by the first process, 100 by the second
+    whole = state["phase2_seconds"] / 3600 / 300 * 100_000
+    assert _results(run)["hours_per_100k"] == pytest.approx(whole, rel=0.1)
+    assert state["phase2_seconds"] >= first * 3600 * 200 / 100_000 * 0.9
