@@ -45,6 +45,7 @@ __all__ = [
     "TEMP_SUFFIX",
     "atomic_open",
     "atomic_path",
+    "check_output_file",
     "discard",
     "replace",
     "stale_temp_files",
@@ -61,10 +62,38 @@ TEMP_SUFFIX = ".partial"
 PathLike = str | os.PathLike[str]
 
 
+def check_output_file(path: PathLike) -> Path:
+    """``path`` as a ``Path`` if a file can be written there, checked before any work that
+    ends by writing it: an ``IsADirectoryError`` if it is a folder, a
+    ``NotADirectoryError`` if one of its parents is a file (missing parents are fine: writers
+    make them).
+
+    Example:
+        >>> import tempfile
+        >>> check_output_file(tempfile.gettempdir())  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        IsADirectoryError: /...: is a folder; name a file to write (say /.../out.hdf5)
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(
+            f"{path}: is a folder; name a file to write (say {path / 'out'}"
+            f"{path.suffix or '.hdf5'})"
+        )
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(f"{path}: cannot be written, {parent} is a file")
+            break
+    return path
+
+
 def temp_path(path: PathLike, *, directory: bool = False) -> Path:
     """Create and return a fresh, empty temporary file (or folder) for ``path``, beside it:
-    ``.<name>.<pid>.<random>.partial``. Parent folders are made as needed."""
-    path = Path(path)
+    ``.<name>.<pid>.<random>.partial``. Parent folders are made as needed. A file's
+    ``path`` must not be a folder (:func:`check_output_file`)."""
+    path = Path(path) if directory else check_output_file(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     prefix, where = f".{path.name}.{os.getpid()}.", path.parent
     if directory:

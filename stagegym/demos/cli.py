@@ -364,7 +364,7 @@ def _guard(func: Any) -> Any:
 
         try:
             return func(args)
-        except (DemoError, UnknownTaskError) as exc:
+        except (DemoError, UnknownTaskError, IsADirectoryError, NotADirectoryError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
 

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 
+from stagegym.atomic import check_output_file
 from stagegym.core import with_task_cameras
 from stagegym.demos.format import FORMAT_VERSION
 from stagegym.demos.recorder import RecordDemos
@@ -138,6 +139,7 @@ def generate(
         raise ValueError("images=True and compact=True exclude each other")
     expert, kwargs = _expert_env(spec.id, images)
     path = Path(out) if out is not None else datasets_dir() / "generated" / f"{spec.name}.hdf5"
+    check_output_file(path)  # before the expert runs, not when its episodes are written
     limit = max_attempts if max_attempts is not None else (2 * n + 10 if successful_only else n)
     result = GenerateResult(task=spec.id, expert=expert.name, path=path)
     env = RecordDemos(

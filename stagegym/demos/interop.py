@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from stagegym.atomic import check_output_file
 from stagegym.demos.format import (
     AtomicH5,
     DemoFormatError,
@@ -196,6 +197,7 @@ def export_robomimic(
     """
     if not 0.0 <= valid_fraction < 1.0:
         raise ValueError(f"valid_fraction must be in [0, 1), got {valid_fraction}")
+    check_output_file(out)  # before the source is rendered, not after
     with (
         load(source, cameras=cameras, image_size=image_size, progress=progress) as ds,
         AtomicH5(out) as f,
@@ -294,6 +296,7 @@ def import_maniskill(
     traj = Path(traj_path)
     if not traj.exists():
         raise DemoNotFoundError(f"{traj}: no such ManiSkill trajectory file")
+    check_output_file(out)
     meta = _maniskill_json(traj, json_path)
     ms_id = meta["env_info"].get("env_id")
     matches = [s for s in TASKS.values() if s.backend == "maniskill" and s.backend_id == ms_id]

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from stagegym.atomic import check_output_file
 from stagegym.demos.dataset import DemoDataset
 from stagegym.demos.episode import Episode
 from stagegym.demos.format import FORMAT_VERSION, DemoError, DemoFormatError, DemoReplayError
@@ -233,6 +234,7 @@ def render_file(
 
     import stagegym  # noqa: F401 - registers the ids
 
+    check_output_file(out)  # before every episode is replayed, not after
     src = DemoDataset(source)
     kwargs = replay_kwargs(src.env_kwargs, overrides or {})
     env = gym.make(src.env_id, **kwargs)

@@ -51,8 +51,10 @@ def write_video(
 ) -> Path:
     """Write ``episodes`` (default: the first three) of a demo file or a task's shipped demos
     to ``out`` (mp4). Files without images are rendered first (and cached)."""
+    from stagegym.atomic import check_output_file
     from stagegym.demos.dataset import load
 
+    check_output_file(out)  # before rendering and encoding, not after
     ds = load(source, image_size=image_size, progress=True)
     if not ds.has_images:
         ds = load(ds.path, render=True, image_size=image_size, progress=True)

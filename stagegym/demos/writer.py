@@ -105,7 +105,7 @@ class DemoWriter:
     ) -> None:
         if mode not in ("a", "w"):
             raise ValueError(f"mode must be 'a' (append) or 'w' (overwrite), got {mode!r}")
-        self.path = Path(path)
+        self.path = atomic.check_output_file(path)
         header = {
             "format": FORMAT_NAME,
             "format_version": FORMAT_VERSION,

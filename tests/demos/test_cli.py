@@ -70,3 +70,31 @@ def test_errors_are_one_line(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def _never(*args, **kwargs):
+    raise AssertionError("the work started before the output path was checked")
+
+
+def test_an_output_folder_is_refused_before_any_work(toy_compact, tmp_path, monkeypatch, capsys):
+    folder = tmp_path / "adir"
+    folder.mkdir()
+    monkeypatch.setattr("stagegym.demos.generate.run_episode", _never)
+    monkeypatch.setattr("stagegym.demos.replay.replay_in_file", _never)
+    commands = [
+        ["generate", "ToyPickPlace", "-n", "1", "--out", str(folder), "--quiet"],
+        ["render", str(toy_compact), "--image-size", "32", "--out", str(folder), "--quiet"],
+        ["video", str(toy_compact), str(folder)],
+        ["export-robomimic", str(toy_compact), str(folder), "--quiet"],
+    ]
+    for command in commands:
+        assert main(["demos", *command]) == 2, command
+        err = capsys.readouterr().err
+        assert f"error: {folder}: is a folder; name a file to write" in err, (command, err)
+    assert not list(folder.iterdir())  # nor any temporary file beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
+    below_a_file = tmp_path / "notes.txt"
+    below_a_file.write_text("")
+    out = below_a_file / "toy.hdf5"
+    assert main(["demos", "generate", "ToyPickPlace", "-n", "1", "--out", str(out), "--quiet"]) == 2
+    assert f"{below_a_file} is a file" in capsys.readouterr().err
