@@ -140,6 +140,7 @@ class DemoWriter:
         f.attrs[_PARTIAL_ATTR] = json.dumps({"target": target, "episodes": len(self._data)})
         f.flush()
         self._obs_space = observation_space
+        self._num_stages = int(num_stages)
         self.store_observations = bool(store_observations)
 
     @classmethod
@@ -204,14 +205,23 @@ class DemoWriter:
 
         All or nothing: a failure part-way (an unstorable attribute, a full disk) removes what
         was written of this episode and re-raises, so the earlier episodes and the file stay
-        valid and the writer can go on. A seed outside ``0 .. 2**63 - 1`` (or -1, unknown) is
-        refused before anything is written.
+        valid and the writer can go on. A seed outside ``0 .. 2**63 - 1`` (or -1, unknown), a
+        ``max_stage`` outside ``0..N`` or a ``success`` that disagrees with it (success is
+        reaching stage N) is refused before anything is written.
         """
         index = self._next
         name = f"demo_{index}"
         where = f"{self.path}: data/{name}"
         seed = check_seed(episode.seed, where, allow_unknown=True)
         episode.check(where)
+        stage, n = int(episode.max_stage), self._num_stages
+        if not 0 <= stage <= n:
+            raise ValueError(f"{where}: max_stage {stage} is not in 0 .. {n} (num_stages)")
+        if bool(episode.success) != (stage == n):
+            raise ValueError(
+                f"{where}: success is {bool(episode.success)} but max_stage is {stage} of {n} "
+                "(success is reaching the last stage); readers would refuse the file"
+            )
         if self.store_observations:
             missing = [k for k in self._obs_space.spaces if k not in episode.observations]
             if missing:

@@ -279,3 +279,23 @@ def test_needs_dict_observations(tmp_path):
     env = gym.wrappers.FlattenObservation(gym.make(TOY, obs_mode="state", cameras=()))
     with pytest.raises(TypeError, match="needs a Dict observation space"):
         RecordDemos(env, tmp_path / "x.hdf5")
+
+
+def test_an_episode_readers_would_refuse_is_not_written(tmp_path):
+    import dataclasses
+
+    from .bad_files import synthetic_episode, write_synthetic
+
+    path = write_synthetic(tmp_path / "two.hdf5", [0, 1])
+    env = gym.make(TOY)
+    w = DemoWriter.for_env(path, env, env_id=TOY, env_kwargs={}, source="test")
+    good = synthetic_episode(env, 2)
+    for bad, message in (
+        (dataclasses.replace(good, success=True), "success is True but max_stage is 0 of 2"),
+        (dataclasses.replace(good, max_stage=99), r"max_stage 99 is not in 0 \.\. 2"),
+    ):
+        with pytest.raises(ValueError, match=rf"two\.hdf5: data/demo_2: {message}"):
+            w.add_episode(bad)
+    w.add_episode(good)
+    w.commit()
+    assert load(path).seeds == [0, 1, 2]
