@@ -319,9 +319,9 @@ class DemoDataset:
         if not 0 <= t <= MAX_EPISODE_STEPS:
             raise DemoFormatError(f"{where}: num_samples {t} is not in 0 .. {MAX_EPISODE_STEPS}")
         try:
-            check_seed(values["seed"], "seed", allow_unknown=True)
+            check_seed(values["seed"], where, allow_unknown=True)
         except ValueError as exc:
-            raise DemoFormatError(f"{where}: {exc}") from None
+            raise DemoFormatError(str(exc)) from None
         if not 0 <= stage <= self.num_stages:
             raise DemoFormatError(
                 f"{where}: max_stage {stage} is not in 0 .. {self.num_stages} (num_stages)"

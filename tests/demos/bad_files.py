@@ -444,6 +444,6 @@ CASES = [
     BadFile(
         negative_seed,
         DemoFormatError,
-        r"data/demo_1: seed: seed -7 cannot be stored in a demo file",
+        r"data/demo_1: seed -7 cannot be stored in a demo file",
     ),
 ]
