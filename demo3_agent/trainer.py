@@ -25,7 +25,10 @@ unreadable.
 
 from __future__ import annotations
 
+import json
+import pickle
 import random
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -45,6 +48,7 @@ from stagegym import training
 from stagegym.atomic import write_json
 from stagegym.checkpoints import CheckpointError, load_latest, reading
 from stagegym.core import is_image_key
+from stagegym.errors import DifferentRunError
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.reward.cli import plot_env_kwargs
 from stagegym.reward.plot import plot_stage_rewards
@@ -56,6 +60,7 @@ __all__ = [
     "evaluate",
     "load_checkpoint",
     "load_demos",
+    "plain_state",
     "sample_batch",
 ]
 
@@ -128,9 +133,23 @@ def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
     """Load the DEMO3 checkpoint ``path`` (``{"agent": ..., "state": ...}``, as
     :meth:`Trainer.save_checkpoint` writes it) into ``agent``; returns its loop state. A
     missing, unreadable or foreign file, or one of another agent, is a
-    :class:`~stagegym.checkpoints.CheckpointError` naming it."""
+    :class:`~stagegym.checkpoints.CheckpointError` naming it.
+
+    The file is read with ``torch.load(weights_only=True)``: tensors and plain values (dicts,
+    lists, numbers, strings) only, so a checkpoint that carries pickled code (a
+    ``__reduce__`` payload) is refused, and nothing of it runs."""
     with reading(path, "checkpoint"):
-        ckpt = torch.load(path, map_location=agent.device, weights_only=False)
+        try:
+            ckpt = torch.load(path, map_location=agent.device, weights_only=True)
+        except pickle.UnpicklingError as exc:
+            if not _UNSAFE.search(str(exc)):
+                raise  # a corrupt file: reading() says so
+            raise CheckpointError(
+                f"{path}: refused: it holds pickled Python objects besides tensors and plain "
+                f"values ({_unsafe_global(exc)}), and unpickling them could run any code; "
+                "DEMO3 writes none (a checkpoint from elsewhere, or from a StageGym before "
+                "weights-only checkpoints, is not loaded)"
+            ) from None
         if not isinstance(ckpt, dict) or not {"agent", "state"} <= ckpt.keys():
             raise ValueError("not a DEMO3 checkpoint (no 'agent' and 'state' entries)")
     try:
@@ -140,6 +159,36 @@ def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
             f"{path}: does not fit this agent (another model size or task?): {exc}"
         ) from exc
     return ckpt["state"]
+
+
+#: what torch's weights-only unpickler says of an object it will not build (a corrupt file
+#: gives "Unsupported operand" and the like instead)
+_UNSAFE = re.compile(r"GLOBAL|Unsupported class|Can only build|REDUCE|BUILD")
+
+
+def _unsafe_global(exc: BaseException) -> str:
+    """The global torch's weights-only unpickler refused, from its message."""
+    found = re.search(r"GLOBAL ([\w.]+)", str(exc))
+    return f"it names {found.group(1)}" if found else "see torch.load's weights_only"
+
+
+def plain_state(state: Mapping[str, Any]) -> dict[str, Any]:
+    """``state`` as JSON-safe plain values (numpy scalars and arrays become numbers and
+    lists), which ``torch.load(weights_only=True)`` reads back.
+
+    Example:
+        >>> plain_state({"curve": [{"success_rate": np.float64(0.5), "successes": np.ones(2)}]})
+        {'curve': [{'success_rate': 0.5, 'successes': [1.0, 1.0]}]}
+    """
+
+    def default(value: Any) -> Any:
+        if isinstance(value, np.ndarray | np.generic):
+            return value.tolist()
+        if isinstance(value, Path):
+            return str(value)
+        raise TypeError(f"checkpoint state value {value!r} is not a plain value")
+
+    return json.loads(json.dumps(dict(state), default=default))
 
 
 def _seed_everything(seed: int) -> None:
@@ -215,7 +264,6 @@ class Trainer:
         training.refuse_earlier_run(self.run_dir, [*checkpoints, self.episodes_dir], resume)
         if resume:
             training.check_same_run(cfg, self.run_dir, Demo3Config.identity_fields())
-        write_json(self.run_dir / "config.json", cfg.to_dict())
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         _seed_everything(cfg.seed)
@@ -245,6 +293,9 @@ class Trainer:
         loaded = resume and any(p.exists() for p in checkpoints)
         if loaded:
             self.state.update(load_latest(self.checkpoint_file, self._load_checkpoint)[0])
+            self._check_budget()
+        # after the checks: a refused resume leaves the run's configuration as it was
+        write_json(self.run_dir / "config.json", cfg.to_dict())
         if resume:
             self.replay.extend(_restore_episodes(self.episodes_dir, self.state))
         self.logger = Logger(self.run_dir, keep_until=self._kept_log_steps(loaded))
@@ -253,9 +304,33 @@ class Trainer:
         self._last_checkpoint = self.state["step"]
         self._updates_owed = 0.0
         self._metrics: dict[str, float] = {}
-        self.clock = training.RunClock(self.state["step"])
+        self.clock = self._run_clock()
         self._bar: tqdm | None = None
         self._heldout: list[Any] | None = None  # the reward-quality rollouts, made once
+
+    def _check_budget(self) -> None:
+        """A resume cannot undo steps: a ``--steps`` budget below the checkpoint's step is a
+        :class:`~stagegym.errors.DifferentRunError` (the run keeps its own)."""
+        done = int(self.state["step"])
+        if self.cfg.steps < done:
+            self.env.close()
+            self.eval_env.close()
+            raise DifferentRunError(
+                f"{self.run_dir}: --steps {self.cfg.steps} is below the {done} steps this run "
+                f"has done; a resume cannot undo steps: pass --steps {done} or more (the "
+                "budget to continue to), or another --run-name for a shorter run"
+            )
+
+    def _run_clock(self) -> training.RunClock:
+        """Phase 2's clock, carrying what earlier processes of the run timed (so a resumed
+        run's ``hours_per_100k`` is the whole run's speed). A checkpoint of an earlier
+        version recorded only its last figure: that stands for its steps."""
+        state = self.state
+        seconds, steps = state.get("phase2_seconds"), state.get("phase2_steps")
+        if seconds is None:
+            steps = int(state["step"]) if state.get("hours_per_100k") else 0
+            seconds = float(state.get("hours_per_100k") or 0.0) * 3600 * steps / 100_000
+        return training.RunClock(state["step"], seconds_before=seconds, steps_before=steps)
 
     def _build_buffers(self, image_size: int | None) -> None:
         """The demo buffer and the replay; the demos enter the replay too (once, sampled
@@ -337,7 +412,7 @@ class Trainer:
         next_eval = state.get("next_eval", (state["step"] // cfg.eval_every + 1) * cfg.eval_every)
         self._bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                          disable=not self.progress)  # fmt: skip
-        self.clock = training.RunClock(state["step"])  # phase 2's speed: phase 1 not counted
+        self.clock = self._run_clock()  # phase 2's speed: phase 1 not counted
         while state["step"] < cfg.steps:
             episode, info = self.collect_episode()
             self._bar.set_postfix(success=info["success"], stage=info["max_stage"])
@@ -506,8 +581,12 @@ class Trainer:
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
         becomes ``checkpoint.prev.pt``."""
+        seconds, steps = self.clock.totals(self.state["step"])
+        self.state["phase2_seconds"], self.state["phase2_steps"] = seconds, steps
         with training.checkpoint_path(self.checkpoint_file) as tmp:
-            torch.save({"agent": self.agent.state_dict(), "state": dict(self.state)}, tmp)
+            # plain values beside the tensors: the file loads with weights_only=True
+            ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state)}
+            torch.save(ckpt, tmp)
         self._last_checkpoint = self.state["step"]
 
     def _load_checkpoint(self, path: Path) -> dict[str, Any]:

@@ -69,6 +69,63 @@ def test_eval_of_a_missing_or_corrupt_checkpoint_is_one_line(run_dir, tmp_path, 
     assert "config.json" in capsys.readouterr().err
 
 
+class _Payload:
+    """What a malicious checkpoint pickles: unpickling it calls ``open(marker, "w")``."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))
+
+
+def test_a_checkpoint_with_pickled_code_is_refused_unrun(run_dir, tmp_path, capsys):
+    import torch
+
+    assert torch.load(run_dir / "checkpoint.pt", weights_only=True)["state"]["step"] == 100
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    (evil / "config.json").write_text((run_dir / "config.json").read_text())
+    marker = tmp_path / "ran"
+    ckpt = torch.load(run_dir / "checkpoint.pt", weights_only=True)
+    ckpt["state"]["payload"] = _Payload(marker)
+    torch.save(ckpt, evil / "checkpoint.pt")
+    assert main([str(evil)]) == 1
+    err = capsys.readouterr().err
+    assert f"{evil / 'checkpoint.pt'}: refused: it holds pickled Python objects" in err, err
+    assert "could run any code" in err and "Traceback" not in err
+    assert not marker.exists()
+    torch.load(evil / "checkpoint.pt", weights_only=False)  # what used to happen: it runs
+    assert marker.exists()
+
+
+@pytest.mark.parametrize(
+    ("flag", "message"),
+    [
+        ("--eval-every=0", "eval_every must be >= 1, got 0"),
+        ("--eval-episodes=0", "eval_episodes must be >= 1, got 0"),
+        ("--steps=-5", "steps must be >= 1, got -5"),
+        ("--checkpoint-every=0", "checkpoint_every must be >= 1, got 0"),
+        ("--demo-ratio=1.5", r"demo_ratio must be in \(0, 1\), got 1.5"),
+        ("--utd=-1", r"utd must be > 0 \(updates per env step\), got -1"),
+        ("--batch-size=0", "batch_size must be >= 1, got 0"),
+        ("--num-demos=0", "num_demos must be >= 1 or None, got 0"),
+    ],
+)
+def test_out_of_range_flags_are_refused_when_parsed(flag, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        parse_config(build_parser(), Demo3Config, ["--task=ToyPickPlace", "--preset=smoke", flag])
+    assert exit_.value.code == 2
+    assert re.search(message, capsys.readouterr().err)
+    with pytest.raises(ValueError, match=message):
+        Demo3Config(task="ToyPickPlace", preset="smoke", **_field(flag))
+
+
+def _field(flag: str) -> dict:
+    name, value = flag.removeprefix("--").split("=")
+    return {name.replace("-", "_"): float(value) if "." in value else int(value)}
+
+
 def test_presets_fill_what_is_not_given():
     paper = Demo3Config(task="ToyPickPlace")  # the paper's sizes are the defaults
     assert (paper.preset, paper.obs, paper.model_size, paper.latent_dim, paper.num_samples,
