@@ -164,6 +164,7 @@ def learned_reward_rollouts(
     seed: int = 0,
     device: str = "auto",
     progress: bool = True,
+    quality_episodes: int = 10,
 ) -> dict[str, Any]:
     """Train (or load) the learned reward on ``task`` and roll out successes and failures.
 
@@ -172,7 +173,9 @@ def learned_reward_rollouts(
     ``"rgb"`` (the task's cameras, the visual setting). Failures are rollouts of the expert
     with ``noise`` probability of a random action that miss success. Returns a dict with
     ``rollouts`` (per episode: ``seed``, ``success``, ``stage``, ``dense``, ``learned``),
-    ``num_stages``, ``beta``, ``task`` and the learner's ``stats``.
+    ``num_stages``, ``beta``, ``task``, the learner's ``stats`` and, with
+    ``quality_episodes`` held-out episodes per noise rate (state observations only), its
+    ``quality`` (:func:`stagegym.reward.quality.reward_quality`).
     """
     from tqdm.auto import tqdm
 
@@ -205,6 +208,13 @@ def learned_reward_rollouts(
     for run in rollouts:
         run.pop("observations")
         run.pop("rewards")
+    quality = None
+    if quality_episodes and obs_mode == "state":
+        from stagegym.reward import quality as q
+
+        held = q.heldout_rollouts(spec.id, episodes=quality_episodes, progress=False)
+        scores = q.score_episodes(learner_scorer(wrapped.learner), held)
+        quality = q.reward_quality(scores, held, spec.num_stages)
     env.close()
     return {
         "task": spec.id,
@@ -213,6 +223,7 @@ def learned_reward_rollouts(
         "rollouts": rollouts,
         "stats": dict(wrapped.learner.last_stats),
         "obs_mode": obs_mode,
+        "quality": quality,
     }
 
 
@@ -281,6 +292,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         if group:
             mean = np.mean([r["learned"][r["stage"] < runs["num_stages"]].mean() for r in group])
             print(f"{name}: {len(group)} rollouts, mean learned term below success {mean:+.3f}")
+    if runs["quality"] is not None:
+        from stagegym.reward.quality import format_quality
+
+        quality = runs["quality"]
+        print(f"on {quality['episodes']} held-out rollouts: Spearman {quality['pooled_rho']:+.2f} "
+              f"with the dense reward, AUC {quality['auc']:.2f} (mean over stages)")  # fmt: skip
+        print(format_quality({"learned": quality}))
     print(f"wrote {out}")
     return 0
 
