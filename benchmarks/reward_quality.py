@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 import stagegym
-from stagegym.reward.cli import quality_table
+from stagegym.reward.cli import parse_setting, quality_table
 from stagegym.reward.quality import METRICS, heldout_rollouts
 
 #: the aims per stage: pooled and time-partialled within-episode Spearman, AUC
@@ -79,15 +79,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", nargs="*", default=[], help="DEMO3 run folders to score")
     parser.add_argument("--episodes", type=int, default=15, help="held-out per noise rate")
     parser.add_argument("--out", default=None, help="folder for quality.json and summary.md")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a RewardConfig field of the fitted learner (repeatable)",
+    )
+    parser.add_argument("--train-episodes", type=int, default=24)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     started = time.time()
-    results: dict[str, Any] = {"tasks": {}, "runs": args.runs}
+    results: dict[str, Any] = {"tasks": {}, "runs": args.runs, "settings": args.set,
+                               "train_episodes": args.train_episodes}  # fmt: skip
     for task in args.tasks:
         spec = stagegym.get_spec(task)
         held = heldout_rollouts(spec.id, episodes=args.episodes, progress=False)
+        settings = dict(parse_setting(text) for text in args.set)
         tables = [
-            quality_table(spec.id, seed=seed, heldout=held, progress=False) for seed in args.seeds
+            quality_table(
+                spec.id,
+                seed=seed,
+                heldout=held,
+                progress=False,
+                config=settings,
+                train_episodes=args.train_episodes,
+            )
+            for seed in args.seeds
         ]
         for run in args.runs:
             config = json.loads((Path(run) / "config.json").read_text())

@@ -39,6 +39,7 @@ __all__ = [
     "fit_wrapper",
     "learned_reward_rollouts",
     "learner_scorer",
+    "parse_setting",
     "plot_env_kwargs",
     "plot_learned_reward",
     "quality_table",
@@ -119,13 +120,15 @@ def fit_wrapper(
     seed: int = 0,
     device: str = "auto",
     bar: Any = None,
+    config: Mapping[str, Any] | None = None,
 ) -> tuple[Any, Any, Policy, np.random.Generator]:
     """A :class:`~stagegym.wrappers.DiscriminatorRewardWrapper` on ``task`` whose learner is
     fitted offline: the demos (``"auto"``: :func:`auto_demos`) plus ``train_episodes``
     episodes of the noisy expert (random-action rates 0.3 / 0.6 / 0.9 / 1.0, seeds 10,000
     on), then ``updates`` extra gradient steps; or loaded from ``checkpoint``. Returns the
     wrapper, the expert, its :data:`Policy` and the generator of the random actions; each
-    episode is counted on ``bar`` if one is given."""
+    episode is counted on ``bar`` if one is given. ``config``: fields of
+    :class:`~stagegym.reward.RewardConfig` for the learner."""
     from stagegym.wrappers import DiscriminatorRewardWrapper
 
     spec = get_spec(task)
@@ -135,8 +138,9 @@ def fit_wrapper(
     if checkpoint is None and demos == "auto":
         demos = auto_demos(spec.id, env, expert, act, seed, bar)
     wrapped = DiscriminatorRewardWrapper(
-        env, demos=None if checkpoint is not None else demos, seed=seed, device=device
-    )
+        env, demos=None if checkpoint is not None else demos, seed=seed, device=device,
+        **dict(config or {}),
+    )  # fmt: skip
     if checkpoint is not None:
         wrapped.load(checkpoint)
         return wrapped, expert, act, rng
@@ -326,6 +330,7 @@ def quality_table(
     device: str = "cpu",
     progress: bool = True,
     heldout: list[Any] | None = None,
+    config: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """:func:`stagegym.reward.quality.reward_quality` of one learned reward on ``task``'s
     held-out rollouts, beside the floor (fresh, untrained discriminators) and the ceiling
@@ -336,7 +341,8 @@ def quality_table(
     :func:`fit_wrapper` from the task's demos plus ``train_episodes`` noisy-expert episodes
     and ``updates`` gradient steps; ``untrained``: the floor alone beside the ceiling.
     ``heldout``: rollouts from :func:`stagegym.reward.quality.heldout_rollouts` to reuse (in
-    state observations; a run on pixels makes its own).
+    state observations; a run on pixels makes its own). ``config``: fields of
+    :class:`~stagegym.reward.RewardConfig` for the fitted learner.
     """
     from stagegym.reward import quality as q
 
@@ -365,7 +371,8 @@ def quality_table(
         held = heldout or q.heldout_rollouts(spec.id, episodes=episodes, progress=progress)
     if not untrained and run is None:
         wrapped = fit_wrapper(spec.id, train_episodes=train_episodes, updates=updates,
-                              checkpoint=learner, seed=seed, device=device)[0]  # fmt: skip
+                              checkpoint=learner, seed=seed, device=device,
+                              config=config)[0]  # fmt: skip
         name = "learner" if learner is not None else "fitted"
         rows[name] = q.reward_quality(
             q.score_episodes(learner_scorer(wrapped.learner), held), held, spec.num_stages
@@ -385,6 +392,25 @@ def quality_table(
     return {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
 
 
+def parse_setting(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` with VALUE read as JSON where it parses (numbers, true/false), else as
+    a string.
+
+    Example:
+        >>> [parse_setting(t) for t in ("target=max_stage", "hidden_dim=32", "balanced=false")]
+        [('target', 'max_stage'), ('hidden_dim', 32), ('balanced', False)]
+    """
+    import json
+
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
 def _cmd_quality(args: argparse.Namespace) -> int:
     import json
 
@@ -398,6 +424,7 @@ def _cmd_quality(args: argparse.Namespace) -> int:
         args.task, run=args.run, learner=args.learner, untrained=args.untrained,
         episodes=args.episodes, train_episodes=args.train_episodes, updates=args.updates,
         seed=args.seed, device=args.device, progress=not args.quiet,
+        config=dict(parse_setting(text) for text in args.set),
     )  # fmt: skip
     rows = table["rows"]
     first = next(iter(rows.values()))
@@ -441,6 +468,8 @@ def add_parser(subparsers: Any) -> None:
     q.add_argument("--train-episodes", type=int, default=24,
                    help="noisy-expert episodes the fitted learner trains on")  # fmt: skip
     q.add_argument("--updates", type=int, default=2000, help="the fitted learner's steps")
+    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a RewardConfig field of the fitted learner: target=max_stage")  # fmt: skip
     q.add_argument("--json", help="also write the figures to this JSON file")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--device", default="cpu")
