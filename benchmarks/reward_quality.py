@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     started = time.time()
+    commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True,
+                            text=True, check=False).stdout.strip()  # fmt: skip
     results: dict[str, Any] = {"tasks": {}, "runs": args.runs, "settings": args.set,
                                "train_episodes": args.train_episodes}  # fmt: skip
     for task in args.tasks:
@@ -120,8 +122,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False).stdout.strip()  # fmt: skip
         results["meta"] = {"date": date.today().isoformat(), "commit": commit,
                            "machine": f"{platform.node()} {platform.processor()}",
                            "seconds": round(time.time() - started)}  # fmt: skip
