@@ -257,6 +257,9 @@ class Demo3Config:
     obs: str | None = None
     """``rgb`` (cameras + proprio) or ``state`` (privileged state vector, for fast checks);
     ``None``: from ``preset`` (``paper``: ``rgb``)."""
+    stages: int | None = None
+    """The task's stage granularity where it has one (``StageGym/ToyStack-v0``: 1, 2 or 3;
+    the demos' stage rewards are replayed at it); ``None``: the task's own."""
     reward_mode: str = "stages"
     """What the agent learns from: ``stages`` or ``dense``, the simulator's own dense reward
     (the paper's reward-granularity ceiling; ``mode="tdmpc2"`` only)."""
@@ -588,6 +591,8 @@ class Demo3Config:
             raise ValueError(
                 f"disc_progress_discount must be in (0, 1], got {self.disc_progress_discount}"
             )
+        if self.stages is not None and self.stages < 1:
+            raise ValueError(f"stages must be >= 1, got {self.stages}")
         if self.reward_mode not in ("stages", "dense"):
             raise ValueError(f"reward_mode must be 'stages' or 'dense', got {self.reward_mode!r}")
         if self.reward_mode == "dense" and (

@@ -78,9 +78,9 @@ def load_run(
         cfg.device = device
     shapes_env = training.make_env(cfg) if env is None else env
     try:
-        spec = stagegym.get_spec(cfg.task)
+        num_stages = shapes_env.unwrapped.num_stages  # the task's, or at cfg.stages
         agent = Demo3Agent(cfg, agent_obs_shapes(shapes_env, cfg),
-                           shapes_env.action_space.shape[0], spec.num_stages)  # fmt: skip
+                           shapes_env.action_space.shape[0], num_stages)  # fmt: skip
     finally:
         if env is None:
             shapes_env.close()
@@ -139,7 +139,7 @@ def evaluate_run(
         "policy": policy,
         "seed": seed,
         "episodes": episodes,
-        "num_stages": spec.num_stages,
+        "num_stages": agent.num_stages,
         "checkpoint": str(checkpoint),
         "video": str(video) if written else None,
     }

@@ -272,10 +272,11 @@ class Trainer:
         self.env = training.make_env(cfg, reward_mode=cfg.reward_mode)
         self.eval_env = training.make_env(cfg)
         self.spec = stagegym.get_spec(cfg.task)
+        self.num_stages = self.env.unwrapped.num_stages  # the task's, or at cfg.stages
         shapes = agent_obs_shapes(self.env, cfg)
         self.keys = list(shapes)
         action_dim = self.env.action_space.shape[0]
-        self.agent = Demo3Agent(cfg, shapes, action_dim, self.spec.num_stages)
+        self.agent = Demo3Agent(cfg, shapes, action_dim, self.num_stages)
         self._build_buffers(next((s[0] for k, s in shapes.items() if is_image_key(k)), None))
         self.eval_seed = training.eval_seed(cfg)
         self.seed_steps = int(cfg.seed_steps or 0)
@@ -522,7 +523,7 @@ class Trainer:
             disc_batch = sample_stage_states(
                 [b for b in (self.demo_buffer, self.replay) if len(b)],
                 cfg.disc_examples_per_class,
-                self.spec.num_stages,
+                self.num_stages,
                 self.disc_rng,
             )
         return self.agent.update(batch, num_demo=num_demo, disc_batch=disc_batch)
@@ -569,6 +570,8 @@ class Trainer:
                 return None
             # the agent's observations, with the privileged state the expert reads
             kwargs = plot_env_kwargs(expert.env_kwargs, self.cfg.obs, self.cfg.image_size)
+            if self.cfg.stages is not None:
+                kwargs["stages"] = self.cfg.stages
             self._heldout = heldout_rollouts(
                 self.spec.id, episodes=self.cfg.reward_quality_episodes, env_kwargs=kwargs,
                 progress=False,
@@ -576,7 +579,7 @@ class Trainer:
         if not self._heldout:
             return None
         scores = score_episodes(self.agent.learned_term, self._heldout)
-        return reward_quality(scores, self._heldout, self.spec.num_stages)
+        return reward_quality(scores, self._heldout, self.num_stages)
 
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
@@ -616,7 +619,7 @@ class Trainer:
                 state["curve"],
                 self.run_dir / "success.png",
                 f"{self.spec.name} ({cfg.mode}, seed {cfg.seed})",
-                self.spec.num_stages,
+                self.num_stages,
                 label="planner",
                 start=state.get("bc_eval"),
             )

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import gymnasium as gym
+import numpy as np
 
 import stagegym
 from stagegym.atomic import discard, stale_temp_files, temp_path
@@ -53,6 +54,7 @@ __all__ = [
     "load_demos",
     "make_env",
     "refuse_earlier_run",
+    "relabel_stages",
     "run_results",
     "run_summary",
     "training_main",
@@ -81,6 +83,8 @@ def make_env(cfg: TrainingConfig, **overrides: Any) -> gym.Env:
         kwargs.update(obs_mode="state", cameras=())
     elif cfg.image_size is not None:
         kwargs["image_size"] = cfg.image_size
+    if getattr(cfg, "stages", None) is not None:
+        kwargs["stages"] = cfg.stages  # a task's stage granularity (ToyStack's stages=)
     kwargs.update(overrides)
     return gym.make(stagegym.get_spec(cfg.task).id, **kwargs)
 
@@ -109,7 +113,36 @@ def load_demos(
     episodes = [ds[i] for i in range(min(count, len(ds)))]
     if not episodes:
         raise ValueError(f"{ds.path}: no demonstrations to train on")
+    if getattr(cfg, "stages", None) is not None:
+        episodes = relabel_stages(episodes, make_env(cfg))
     return episodes
+
+
+def relabel_stages(episodes: Sequence[Any], env: gym.Env) -> list[Any]:
+    """``episodes`` (:class:`stagegym.demos.Episode`, with simulator states) with the stage
+    rewards that ``env`` pays along them: each is replayed there, so demos recorded at one
+    stage granularity serve a task made at another (e.g. ``stages=2``). Refuses an episode
+    whose replay does not reach the success it recorded."""
+    from stagegym.demos.replay import replay_episode
+
+    out = []
+    for episode in episodes:
+        if episode.states is None:
+            raise ValueError(
+                f"demo episode {episode.index}: relabelling stages needs simulator states"
+            )
+        result = replay_episode(env, episode, mode="states")
+        rewards = np.asarray(result.rewards, np.float32)
+        num_stages = env.unwrapped.num_stages
+        if bool(episode.success) != bool(rewards.max(initial=0) >= num_stages):
+            raise ValueError(
+                f"demo episode {episode.index}: replayed at {num_stages} stages it "
+                f"{'no longer' if episode.success else 'now'} reaches success"
+            )
+        out.append(dataclasses.replace(episode, rewards=rewards,
+                                       max_stage=int(rewards.max(initial=0))))  # fmt: skip
+    env.close()
+    return out
 
 
 def eval_seed(cfg: TrainingConfig) -> int:

@@ -113,20 +113,26 @@ def test_learned_reward_is_non_zero_after_training() -> None:
     assert np.all(np.abs(learned) <= 1 / 3 + 1e-6) and np.all(learned[ep["reward"] == 2] == 0)
 
 
-def test_tiny_run_on_the_three_stage_built_in_task(tmp_path) -> None:
+@pytest.mark.parametrize("stages", [None, 2])
+def test_tiny_run_on_the_three_stage_built_in_task(tmp_path, stages: int | None) -> None:
     """ToyStack (3 stages, 150 steps): BC on its shipped demos, seeding, updates and an
-    evaluation; the simulator-dependent defaults are the built-in task's."""
+    evaluation; the simulator-dependent defaults are the built-in task's. At ``--stages 2``
+    (the granularity ablation) the agent has 2 stages and the demos are relabelled."""
     args = [f"--{k.replace('_', '-')}={v}" for k, v in {**TINY, "task": "ToyStack"}.items()]
+    if stages is not None:
+        args.append(f"--stages={stages}")
     assert main([*args, "--obs=state", "--bc-steps=20", "--bc-eval-every=20",
                  "--eval-episodes=1", "--eval-every=150", "--checkpoint-every=150",
                  "--seed-steps=100", "--steps=150", f"--run-dir={tmp_path}", "--run-name=stack",
                  "--no-progress"]) == 0  # fmt: skip
     results = json.loads((tmp_path / "stack" / "results.json").read_text())
     assert results["task"] == "StageGym/ToyStack-v0" and results["steps"] == 150
-    assert 0 <= results["final"]["max_stage"] <= 3
+    assert 0 <= results["final"]["max_stage"] <= (stages or 3)
     config = json.loads((tmp_path / "stack" / "config.json").read_text())
     config = config.get("config", config)
     assert (config["anneal_steps"], config["mppi_prior_std"]) == (5_000, 0.5)
+    quality = (tmp_path / "stack" / "reward.csv").read_text().splitlines()[0]
+    assert quality.count("pooled_rho") == (stages or 3) + 1  # per stage below success + mean
 
 
 def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:

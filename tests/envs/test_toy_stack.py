@@ -294,3 +294,20 @@ def test_demos_recorded_at_two_stages_keep_them_through_replay_and_rendering(tmp
     with load(path, image_size=32) as ds:  # re-rendered in a 2-stage env, with cameras
         assert ds[0].observations["rgb_top"].shape == (151, 32, 32, 3)
         ds.validate(gym.make(STACK, **ds.env_kwargs))
+
+
+@pytest.mark.parametrize("stages", [1, 2])
+def test_demos_relabelled_at_another_granularity_pay_its_stage_rewards(stages: int) -> None:
+    from types import SimpleNamespace
+
+    from stagegym.demos import load
+    from stagegym.training import make_env, relabel_stages
+
+    episodes = list(load("ToyStack", obs_mode="state", cameras=[]))[:3]
+    cfg = SimpleNamespace(task="ToyStack", obs="state", image_size=None, stages=stages)
+    relabelled = relabel_stages(episodes, make_env(cfg))
+    full_to_coarse = {1: {0: 0, 1: 0, 2: 0, 3: 1}, 2: {0: 0, 1: 1, 2: 1, 3: 2}}[stages]
+    for before, after in zip(episodes, relabelled, strict=True):
+        expected = [full_to_coarse[int(r)] for r in before.rewards]
+        assert after.rewards.tolist() == expected
+        assert after.max_stage == stages and after.success
