@@ -32,9 +32,6 @@ from stagegym.wrappers import describe_device, resolve_device
 
 __all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
 
-#: the discriminators' param group in ``Demo3Agent.optim``
-_DISC_GROUP = 2
-
 
 def adam(params: Any, device: torch.device, **kwargs: Any) -> torch.optim.Adam:
     """``torch.optim.Adam``, fused into one kernel per step where the device has one.
@@ -99,7 +96,7 @@ class Demo3Agent:
             [
                 {"params": m.encoders.parameters(), "lr": cfg.lr * cfg.enc_lr_scale},
                 {"params": [*m.dynamics.parameters(), *m.reward.parameters(), *m.Qs.parameters()]},
-                {"params": m.disc_parameters(), "lr": cfg.disc_lr},  # _DISC_GROUP
+                {"params": m.disc_parameters(), "lr": cfg.disc_lr},
             ],
             self.device,
             lr=cfg.lr,
@@ -529,8 +526,7 @@ class Demo3Agent:
             self.freeze_bc_policy()
             assert self.bc_model is not None
             self.bc_model.load_state_dict(state["bc_model"])
-        optim = state["optim"]
-        self.optim.load_state_dict(optim)
+        self.optim.load_state_dict(state["optim"])
         self.pi_optim.load_state_dict(state["pi_optim"])
         self.bc_optim.load_state_dict(state["bc_optim"])
         self.scale.value = state["scale"].to(self.device)
