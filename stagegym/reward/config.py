@@ -44,7 +44,7 @@ class RewardConfig:
     demo_ratio: float = 0.5
     """Fraction of each batch drawn from the demos (when there are both demos and online
     samples)."""
-    balanced: bool = True
+    balanced: bool = False
     """Draw each batch balanced over stages and over positive / zero targets within each
     (``batch_size / (2 N)`` each), instead of uniformly over the samples."""
     update_every: int = 100
