@@ -1,7 +1,7 @@
 """Demonstrations: the HDF5 format, recording, loading, validation, slice sampling, replay,
 generation from scripted experts, and interop with ManiSkill and Minari.
 
-The format is written down in ``datasets/README.md``. Typical use:
+The format is written down in ``stagegym/datasets/README.md``. Typical use:
 
 Example:
     >>> import gymnasium as gym, stagegym

@@ -290,7 +290,7 @@ def add_parser(subparsers: Any) -> None:
     p = sub.add_parser("generate", help="record demos from a task's scripted expert")
     p.add_argument("ids", nargs="+", help="task ids or names, or 'all'")
     p.add_argument("-n", type=int, required=True, help="episodes (successful ones by default)")
-    p.add_argument("--out", default=None, help="default: datasets/generated/<Name>.hdf5")
+    p.add_argument("--out", default=None, help="default: stagegym/datasets/generated/<Name>.hdf5")
     p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
     p.add_argument(
         "--report",
@@ -308,7 +308,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_generate))
 
-    p = sub.add_parser("ship", help="regenerate the shipped demos in datasets/ and the manifest")
+    p = sub.add_parser(
+        "ship", help="regenerate the shipped demos in stagegym/datasets/ and the manifest"
+    )
     p.add_argument("ids", nargs="*", help="tasks (default: every task in the manifest)")
     p.add_argument("--all", action="store_true", help="every task that has an expert")
     p.add_argument("--seed", type=int, default=0)

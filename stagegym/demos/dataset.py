@@ -111,7 +111,7 @@ class SliceBatch(dict[str, Any]):
 
 
 class DemoDataset:
-    """The episodes of one demo file (see ``datasets/README.md`` for the layout).
+    """The episodes of one demo file (see ``stagegym/datasets/README.md`` for the layout).
 
     ``len(ds)`` is the number of episodes; ``ds[i]`` and iteration give :class:`Episode`
     objects; :meth:`sample` draws ``(batch, horizon)`` slices for training, :meth:`slices`

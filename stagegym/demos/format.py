@@ -1,6 +1,6 @@
 """The StageGym demonstration file format: names, version, errors and safe file handling.
 
-A demo file is HDF5 in robomimic's layout with Minari's vocabulary (``datasets/README.md``
+A demo file is HDF5 in robomimic's layout with Minari's vocabulary (``stagegym/datasets/README.md``
 writes every group, dataset and attribute down). This module holds what readers and writers
 share: the format version, the exception classes (defined in :mod:`stagegym.errors`), JSON
 (de)serialisation of Gymnasium spaces, :func:`open_demo_file` (which turns h5py's low-level

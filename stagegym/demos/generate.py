@@ -4,8 +4,8 @@
   ones only by default; episode ``k`` of a run uses seed ``seed + k``, so seeds are distinct
   and the initial states are randomised as the task defines them).
 - :func:`evaluate_expert` runs an expert without recording and reports its success rate.
-- :func:`ship` regenerates the files in ``datasets/`` (compact: actions, simulator states and
-  stage rewards, no images) and their manifest entries, then checks that each episode's
+- :func:`ship` regenerates the files in ``stagegym/datasets/`` (compact: actions, simulator
+  states and stage rewards, no images) and their manifest entries, then checks that each episode's
   actions replayed from its seed reproduce its stage rewards.
 """
 
@@ -111,7 +111,7 @@ def generate(
     progress: bool = True,
 ) -> GenerateResult:
     """Record ``n`` episodes of ``task``'s expert into ``out`` (default
-    ``datasets/generated/<Name>.hdf5``).
+    ``stagegym/datasets/generated/<Name>.hdf5``).
 
     By default the env runs headless (``obs_mode="state"``, no cameras) and its state
     observations are recorded; ``images=True`` records the task's cameras too;
@@ -322,7 +322,7 @@ def ship(
     progress: bool = True,
 ) -> list[GenerateResult]:
     """Regenerate the shipped demo files of ``tasks`` (default: every task in the manifest)
-    at :func:`ship_count` episodes each, and update ``datasets/manifest.json``."""
+    at :func:`ship_count` episodes each, and update ``stagegym/datasets/manifest.json``."""
     from stagegym.demos.manifest import (
         datasets_dir,
         read_manifest,

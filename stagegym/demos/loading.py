@@ -37,7 +37,7 @@ def load(
     """Open demonstrations from a file path or a task id.
 
     A task id (``"StageGym/PickPlace-v0"`` or ``"PickPlace"``) loads the dataset shipped in
-    ``datasets/`` for that task, found through ``datasets/manifest.json``. Shipped files are
+    ``stagegym/datasets/`` for that task, found through its ``manifest.json``. Shipped files are
     compact (states, actions and rewards, no images); their observations are rendered by
     :mod:`~stagegym.demos.replay` on first use, at the task's default cameras and image size
     unless ``image_size``/``cameras``/``obs_mode`` say otherwise, and cached in

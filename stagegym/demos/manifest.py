@@ -1,12 +1,12 @@
-"""The shipped demonstrations: ``datasets/manifest.json`` and where the files live.
+"""The shipped demonstrations: ``stagegym/datasets/manifest.json`` and where the files live.
 
 The manifest lists, per task id, the shipped file, its episode count, the expert that made
 it, the generation seed and episode seeds, and the file's sha256. :func:`shipped_path`
 resolves a task id to its file and checks the hash, so a stale or damaged file is reported
 instead of silently used. ``stagegym demos ship`` rewrites files and manifest together.
 
-The datasets folder is ``$STAGEGYM_DATASETS`` if set, else ``datasets/`` beside the
-``stagegym`` package (the repository checkout).
+The datasets folder is ``$STAGEGYM_DATASETS`` if set, else ``stagegym/datasets/``: package
+data, so a checkout, an editable install and an installed wheel all find the same files.
 """
 
 from __future__ import annotations
@@ -36,11 +36,11 @@ MANIFEST_NAME = "manifest.json"
 
 
 def datasets_dir() -> Path:
-    """The folder of the shipped demos (``$STAGEGYM_DATASETS`` or the checkout's ``datasets/``)."""
+    """The folder of the shipped demos (``$STAGEGYM_DATASETS`` or the package's ``datasets/``)."""
     env = os.environ.get("STAGEGYM_DATASETS")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "datasets"
+    return Path(__file__).resolve().parents[1] / "datasets"
 
 
 def sha256_of(path: str | os.PathLike[str]) -> str:
