@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import importlib.util
 import inspect
 import os
 import sys
@@ -51,6 +52,7 @@ __all__ = [
     "SimulatorNotInstalledError",
     "StageEnv",
     "StageGymDeprecationWarning",
+    "check_simulator_installed",
     "is_image_key",
     "parse_bool",
     "require_simulator",
@@ -176,6 +178,29 @@ def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:
     )
 
 
+def check_simulator_installed(backend: str, task: str = "", also: Sequence[str] = ()) -> None:
+    """Raise :class:`SimulatorNotInstalledError` naming the pip extra when the simulator
+    module of ``backend`` (or a module in ``also``, e.g. ``mujoco``) cannot be found.
+
+    Looks the modules up without importing them, so it can run before set-up that must
+    precede the import (MuJoCo reads ``MUJOCO_GL`` when first imported): a missing extra is
+    then reported as such, not as whatever that set-up fails on without it."""
+    module, extra, label = BACKENDS[backend]
+    if module is None:
+        return
+    for name in (module, *also):
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            who = f"{task} needs" if task else "This task needs"
+            raise SimulatorNotInstalledError(
+                f"{who} {label} (no module named {name!r}). "
+                f"Install it with: pip install 'stagegym[{extra}]'"
+            )
+
+
 def require_simulator(backend: str, task: str = "") -> Any:
     """Import and return the simulator module of ``backend`` or raise a clear error."""
     module, extra, label = BACKENDS[backend]
@@ -284,6 +309,8 @@ class StageEnv(gym.Env):
     available_cameras: ClassVar[tuple[str, ...] | None] = None
     #: whether the task exposes a ``goal`` observation key (goal not visible in the images)
     has_goal: ClassVar[bool] = False
+    #: modules the simulator needs beside its own (looked up before ``_sim_prepare`` runs)
+    _sim_modules: ClassVar[tuple[str, ...]] = ()
 
     def __new__(cls, *args: Any, **kwargs: Any) -> StageEnv:
         # Name a mistyped keyword (and the closest accepted one) instead of Python's terse
@@ -343,6 +370,7 @@ class StageEnv(gym.Env):
         self.horizon = spec.horizon
         self.action_repeat = spec.action_repeat
 
+        check_simulator_installed(spec.backend, spec.id, self._sim_modules)
         self._sim_prepare()
         require_simulator(spec.backend, spec.id)
         self._sim_build()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -243,6 +244,32 @@ def test_missing_simulator_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> N
     monkeypatch.setitem(BACKENDS, "maniskill", ("no_such_sim_module", "maniskill", "ManiSkill3"))
     with pytest.raises(SimulatorNotInstalledError, match=r"pip install 'stagegym\[maniskill\]'"):
         require_simulator("maniskill", "StageGym/PickPlace-v0")
+
+
+@pytest.mark.parametrize(
+    ("task", "extra", "module"),
+    [
+        ("StageGym/MetaWorldAssembly-v0", "metaworld", "metaworld"),
+        ("StageGym/MetaWorldAssembly-v0", "metaworld", "mujoco"),
+        ("StageGym/RobosuiteLift-v0", "robosuite", "robosuite"),
+        ("StageGym/RobosuiteLift-v0", "robosuite", "mujoco"),
+        ("StageGym/FrankaKitchen-v0", "robotics", "gymnasium_robotics"),
+        ("StageGym/FrankaKitchen-v0", "robotics", "mujoco"),
+    ],
+)
+def test_a_missing_extra_is_named_before_rendering_is_set_up(
+    monkeypatch: pytest.MonkeyPatch, task: str, extra: str, module: str
+) -> None:
+    from stagegym.envs import _mujoco
+
+    def no_gl() -> str:
+        raise _mujoco.MujocoGLError("no headless OpenGL here: Install EGL")
+
+    monkeypatch.setitem(sys.modules, module, None)  # as if not installed
+    monkeypatch.setattr(_mujoco, "ensure_mujoco_gl", no_gl)
+    for kwargs in ({}, {"obs_mode": "state"}):
+        with pytest.raises(SimulatorNotInstalledError, match=rf"pip install 'stagegym\[{extra}\]'"):
+            gym.make(task, **kwargs)
 
 
 def test_make_vec_async() -> None:

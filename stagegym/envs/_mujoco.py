@@ -72,7 +72,8 @@ def prepare_rendering(
     """Check ``render_quality`` and choose ``MUJOCO_GL`` for an env about to be built.
 
     Both simulators read ``MUJOCO_GL`` when mujoco is first imported, so this runs before the
-    simulator check of :class:`~stagegym.core.StageEnv` (from its ``_sim_prepare`` hook, with
+    simulator import of :class:`~stagegym.core.StageEnv` (from its ``_sim_prepare`` hook, after
+    the look-up that names a missing extra, with
     the cameras the env observes); an env that will never render (no cameras, as with
     ``obs_mode="state"``, and no ``render_mode``) leaves ``MUJOCO_GL`` alone.
     """
@@ -525,6 +526,8 @@ class MujocoStageEnv(StageEnv):
     Extra keyword: ``render_quality``, ``"fast"`` (default: MSAA, shadows and reflections off)
     or ``"default"`` (the model's own settings).
     """
+
+    _sim_modules = ("mujoco",)
 
     def __init__(self, *, render_quality: str = "fast", **kwargs: Any) -> None:
         """``render_quality`` here; every other keyword is :class:`~stagegym.core.StageEnv`'s."""
