@@ -101,7 +101,7 @@ class BaselineConfig:
     """Entropy coefficient: SAC takes ``auto``, ``auto_<init>`` or a number; PPO a number
     (``auto``: 0.0)."""
     n_steps: int = 2_048
-    """PPO: env steps per rollout."""
+    """PPO: env steps per rollout (one update after each; at most ``steps``, else refused)."""
     n_epochs: int = 10
     """PPO: passes over each rollout."""
     gae_lambda: float = 0.95
@@ -155,6 +155,13 @@ class BaselineConfig:
         for name in ("steps", "eval_every", "eval_episodes", "n_steps", "n_epochs"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.algo == "ppo" and self.n_steps > self.steps:
+            raise ValueError(
+                f"PPO updates once per rollout of n_steps={self.n_steps} env steps, more than "
+                f"the budget steps={self.steps}: the run would end without one update. Pass "
+                f"--n-steps {self.steps} or less (e.g. --n-steps {max(1, self.steps // 2)}), or "
+                "a larger --steps"
+            )
         for name in ("num_demos", "batch_size"):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1 or None, got {getattr(self, name)}")

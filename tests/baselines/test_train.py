@@ -224,6 +224,16 @@ def test_bad_config_errors():
     assert BaselineConfig(task=TOY, net_arch="32,32").algo_net_arch == [32, 32]
 
 
+def test_ppo_refuses_a_budget_shorter_than_one_rollout(capsys):
+    with pytest.raises(ValueError, match=r"n_steps=2048 .* steps=2000: .*without one update"):
+        BaselineConfig(task=TOY, algo="ppo", steps=2000)
+    assert BaselineConfig(task=TOY, algo="ppo", steps=2000, n_steps=2000).n_steps == 2000
+    assert BaselineConfig(task=TOY, algo="sac", steps=2000).steps == 2000  # SAC has no rollouts
+    with pytest.raises(SystemExit):
+        main(["--algo", "ppo", "--task", TOY, "--steps", "2000"])
+    assert "--n-steps 2000 or less" in capsys.readouterr().err
+
+
 def test_help_comes_from_field_docstrings():
     text = " ".join(build_parser().format_help().split())
     docs = field_docs(BaselineConfig)
