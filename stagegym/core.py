@@ -368,6 +368,7 @@ class StageEnv(gym.Env):
         self.num_stages = spec.num_stages
         self.stage_names = spec.stage_names
         self.horizon = spec.horizon
+        self._time_limit_checked = False
         self.action_repeat = spec.action_repeat
 
         check_simulator_installed(spec.backend, spec.id, self._sim_modules)
@@ -458,6 +459,9 @@ class StageEnv(gym.Env):
     def _begin_episode(self, seed: int | None, options: dict[str, Any] | None) -> None:
         """The part of ``reset`` before the first evaluation: seed, simulator reset, clock."""
         super().reset(seed=seed)
+        if not self._time_limit_checked:
+            self._time_limit_checked = True
+            self._check_time_limit()
         # Every episode gets an explicit seed (drawn from the env's generator when none is
         # given) so that demos can record it and replay the episode exactly.
         if seed is None:
@@ -466,6 +470,31 @@ class StageEnv(gym.Env):
         self._sim_reset(self._episode_seed, options or {})
         self._elapsed = 0
         self._needs_reset = False
+
+    def _check_time_limit(self) -> None:
+        """Refuse a Gymnasium ``TimeLimit`` longer than the task's horizon.
+
+        ``gym.make(id, max_episode_steps=N)`` wraps the env in ``TimeLimit(N)``, which the env
+        cannot see; it truncates by itself at its horizon, so an ``N`` above the horizon would
+        be silently cut short. A shorter limit is honoured by the wrapper. The wrapper is
+        looked for among the callers of the first ``reset`` (``TimeLimit.reset`` calls it,
+        through the checker wrappers)."""
+        frame = sys._getframe(1)
+        for _ in range(32):
+            if frame is None:
+                return
+            owner = frame.f_locals.get("self")
+            if isinstance(owner, gym.wrappers.TimeLimit) and owner.unwrapped is self:
+                limit = getattr(owner, "_max_episode_steps", None)
+                if isinstance(limit, int) and limit > self.horizon:
+                    raise ValueError(
+                        f"{self.task.id}: max_episode_steps={limit} is more than the task's "
+                        f"horizon of {self.horizon} steps, where its episodes end (the env "
+                        f"truncates there itself): pass max_episode_steps={self.horizon} or "
+                        "less (a shorter limit is honoured)"
+                    )
+                return
+            frame = frame.f_back
 
     def _advance(self, action: Any) -> None:
         """The part of ``step`` before the evaluation: the checked action, action repeat, clock."""

@@ -272,6 +272,20 @@ def test_a_missing_extra_is_named_before_rendering_is_set_up(
             gym.make(task, **kwargs)
 
 
+def test_max_episode_steps_above_the_horizon_is_refused_and_below_honoured() -> None:
+    env = gym.make(TOY, obs_mode="state", max_episode_steps=200)
+    assert env.spec is not None and env.spec.max_episode_steps == 200
+    with pytest.raises(ValueError, match=r"max_episode_steps=200 .* horizon of 100 steps"):
+        env.reset(seed=0)
+    for limit, length in ((40, 40), (100, 100), (-1, 100)):  # -1: no TimeLimit at all
+        env = gym.make(TOY, obs_mode="state", terminate_on_success=False, max_episode_steps=limit)
+        env.reset(seed=0)
+        steps = 1
+        while not any(env.step(env.action_space.sample())[2:4]):
+            steps += 1
+        assert steps == length, limit
+
+
 def test_make_vec_async() -> None:
     vec = gym.make_vec(TOY, num_envs=2, vectorization_mode="async")
     obs, info = vec.reset(seed=0)
