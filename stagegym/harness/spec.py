@@ -22,6 +22,12 @@ own, so an ablation runs beside its base method in one sweep and one report.
 interactions on ManiSkill (100k on the humanoid tasks), 500k on Meta-World, 100k on
 robosuite, and a small budget on the built-in toy task.
 
+Every method of a sweep evaluates at the same steps: the learners differ in when they can
+(DEMO3 at the end of an episode, past each multiple of ``eval_every`` and past the budget;
+SB3 at the step itself), so the plan rounds ``eval_every`` and the budget up to whole
+episodes of the task (its horizon; the learners do not end episodes on success), where both
+coincide. ``eval_every: 250`` on a 100-step task evaluates every method at 300, 600, ...
+
 Example:
     >>> spec = SweepSpec.from_dict({"methods": ["tdmpc2"], "tasks": ["robosuite"],
     ...                             "seeds": "1-3", "steps": "paper"})
@@ -56,6 +62,7 @@ __all__ = [
     "paper_budget",
     "parse_seeds",
     "resolve_tasks",
+    "whole_episodes",
 ]
 
 #: the paper's interaction budget per backend (humanoid tasks: :data:`HUMANOID_BUDGET`)
@@ -71,6 +78,17 @@ HUMANOID_BUDGET = 100_000
 _VARIANT_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
 #: evaluations per run when ``eval_every`` is left to the harness
 EVALS_PER_RUN = 20
+
+
+def whole_episodes(steps: int, spec: TaskSpec) -> int:
+    """``steps`` rounded up to whole episodes of ``spec`` (multiples of its horizon).
+
+    Example:
+        >>> toy = get_spec("ToyPickPlace")  # 100-step episodes
+        >>> whole_episodes(250, toy), whole_episodes(300, toy), whole_episodes(10, toy)
+        (300, 300, 100)
+    """
+    return spec.horizon * max(1, math.ceil(int(steps) / spec.horizon))
 
 
 def paper_budget(spec: TaskSpec) -> int:
@@ -228,10 +246,11 @@ class SweepSpec:
     seeds: list[int] = field(default_factory=lambda: [1, 2, 3])
     """Seeds, each trained once per (method, task)."""
     steps: int | str = "paper"
-    """Interactions per run: an int for every task, or ``paper`` (:func:`paper_budget`)."""
+    """Interactions per run: an int for every task, or ``paper`` (:func:`paper_budget`);
+    the plan rounds it up to whole episodes of each task."""
     eval_every: int | None = None
-    """Interactions between evaluations (None: ``budget / 20`` rounded up to whole
-    episodes)."""
+    """Interactions between evaluations, rounded up to whole episodes (None: ``budget / 20``
+    rounded up to whole episodes)."""
     eval_episodes: int = 10
     """Episodes per evaluation (the paper's success rates are over 10)."""
     extra_args: dict[str, tuple[str, ...]] = field(default_factory=dict)
@@ -300,9 +319,12 @@ class SweepSpec:
             if method != base:
                 extra += self.extra_args.get(method, ())
             for task in resolve_tasks(self.tasks):
-                budget = self.budget(task)
-                eval_every = self.eval_every or task.horizon * max(
-                    1, math.ceil(budget / EVALS_PER_RUN / task.horizon)
+                # whole episodes, where every learner can evaluate (module docstring)
+                budget = whole_episodes(self.budget(task), task)
+                eval_every = (
+                    whole_episodes(int(self.eval_every), task)
+                    if self.eval_every
+                    else task.horizon * max(1, math.ceil(budget / EVALS_PER_RUN / task.horizon))
                 )
                 for seed in self.seeds:
                     runs.append(

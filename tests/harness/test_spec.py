@@ -80,6 +80,17 @@ def test_paper_budgets_per_backend() -> None:
     assert runs[0].eval_every == 25_000  # 20 evaluations per run
 
 
+def test_the_plan_evaluates_every_method_at_whole_episodes() -> None:
+    spec = SweepSpec(methods=["demo3", "sac", "ppo"], tasks=["ToyPickPlace", "ToyStack"],
+                     seeds=[1], steps=10_000, eval_every=250)  # fmt: skip
+    plan = {(r.method, get_spec(r.task).name): (r.budget, r.eval_every) for r in spec.plan()}
+    for method in ("demo3", "sac", "ppo"):  # 100- and 150-step episodes
+        assert plan[method, "ToyPickPlace"] == (10_000, 300)
+        assert plan[method, "ToyStack"] == (10_050, 300)
+    kitchen = SweepSpec(methods=["sac"], tasks=["FrankaKitchen"], seeds=[1]).plan()[0]
+    assert (kitchen.budget, kitchen.eval_every) == (100_240, 5_040)  # 280-step episodes
+
+
 def test_task_selectors() -> None:
     assert len(resolve_tasks(["all"])) == 16
     metaworld = [s.name for s in resolve_tasks(["metaworld"])]

@@ -84,3 +84,23 @@ def test_local_sweep_runs_an_sb3_baseline(tmp_path) -> None:
     (row,) = summarize(tmp_path).final_rows
     assert (row.method, row.step, row.seeds, row.ci_method) == (
         "sac+reward", 200, 1, "Wilson over episodes")  # fmt: skip
+
+
+@pytest.mark.slow
+def test_every_method_evaluates_at_the_same_steps(tmp_path) -> None:
+    # 250 and 150 are not whole 100-step episodes: DEMO3's learners evaluate at episode ends,
+    # SB3 at the step itself; the plan rounds both up (300 and 200) so the curves line up
+    pytest.importorskip("stable_baselines3")
+    sac = "--obs state --learning-starts 100 --batch-size 32 --save-video false --device cpu"
+    spec = SweepSpec(methods=["tdmpc2", "sac"], tasks=["ToyPickPlace"], seeds=[1], steps=250,
+                     eval_every=150, eval_episodes=1, extra_args={"tdmpc2": TINY, "sac": sac},
+                     sweep_dir=str(tmp_path))  # fmt: skip
+    assert {(r.budget, r.eval_every) for r in spec.plan()} == {(300, 200)}
+    outcomes = run_sweep(spec, progress=False)
+    assert [o.status for o in outcomes] == ["done", "done"], [o.log_tail for o in outcomes]
+    curves = {o.run.method: [p["step"] for p in read_results(o.run.path)["curve"]]
+              for o in outcomes}  # fmt: skip
+    assert curves == {"tdmpc2": [200, 300], "sac": [200, 300]}
+    rows = summarize(tmp_path).rows
+    assert sorted((r.method, r.step) for r in rows) == [
+        ("sac", 200), ("sac", 300), ("tdmpc2", 200), ("tdmpc2", 300)]  # fmt: skip
