@@ -177,6 +177,22 @@ def test_a_state_file_stays_state(tmp_path) -> None:
             {"cameras": []},
             {"obs_mode": "state", "cameras": []},
         ),
+        # `stagegym demos render COMPACT --cameras top`: today's vocabulary, not "state"
+        (
+            {"obs_mode": "state", "cameras": []},
+            {"cameras": ["top"]},
+            {"obs_mode": "rgb", "cameras": ["top"]},
+        ),
+        (
+            {"obs_mode": "state", "cameras": []},
+            {"cameras": ["top"], "obs_mode": "state"},
+            {"obs_mode": "rgb+state", "cameras": ["top"]},
+        ),
+        (
+            {"obs_mode": "state", "cameras": ["top"]},
+            {"image_size": 32},
+            {"obs_mode": "rgb+state", "cameras": ["top"], "image_size": 32},
+        ),
     ],
 )
 def test_replay_kwargs_in_each_mode(recorded, overrides, expected) -> None:

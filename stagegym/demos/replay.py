@@ -191,29 +191,38 @@ def _state_error(a: np.ndarray, b: np.ndarray) -> float:
 def replay_kwargs(recorded: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     """The ``gym.make`` kwargs for re-rendering: the recorded ones updated by ``overrides``.
 
-    A compact file (recorded with ``cameras=()``) gets the task's default cameras back (and
-    ``obs_mode="rgb"`` unless ``overrides`` name another mode). ``obs_mode="state"`` in
-    ``overrides`` drops the recorded cameras (that mode has none), and ``cameras=[]`` in
-    ``overrides`` turns a recorded ``"rgb+state"`` into ``"state"``.
+    A compact file (recorded with ``cameras=()``) gets the task's default cameras back, or
+    the cameras ``overrides`` name, and ``obs_mode="rgb"`` unless ``overrides`` name another
+    mode. ``obs_mode="state"`` in ``overrides`` drops the recorded cameras (that mode has
+    none), and ``cameras=[]`` in ``overrides`` turns a recorded ``"rgb+state"`` into
+    ``"state"``. The result is in today's vocabulary: ``"state"`` with cameras (the old
+    spelling) is written ``"rgb+state"``.
 
     Example:
         >>> replay_kwargs({"obs_mode": "state", "cameras": []}, {"image_size": 96})
         {'obs_mode': 'rgb', 'image_size': 96}
+        >>> replay_kwargs({"obs_mode": "state", "cameras": []}, {"cameras": ["top"]})
+        {'obs_mode': 'rgb', 'cameras': ['top']}
         >>> replay_kwargs({"obs_mode": "rgb", "cameras": ["top"]}, {"obs_mode": "state"})
         {'obs_mode': 'state'}
     """
     kwargs = dict(recorded)
+    compact = list(kwargs.get("cameras", ["default"])) == []
     if "cameras" not in overrides:
-        if list(kwargs.get("cameras", ["default"])) == []:
+        if compact:
             kwargs.pop("cameras")
             kwargs["obs_mode"] = "rgb"
         if overrides.get("obs_mode") == "state":
             kwargs.pop("cameras", None)
+    elif compact and overrides["cameras"]:
+        kwargs["obs_mode"] = "rgb"  # as with the default cameras; overrides may name another
     kwargs.update(overrides)
     if "cameras" in kwargs and kwargs["cameras"] is not None:
         kwargs["cameras"] = list(kwargs["cameras"])
         if not kwargs["cameras"] and kwargs.get("obs_mode") == "rgb+state":
             kwargs["obs_mode"] = "state"
+        if kwargs["cameras"] and kwargs.get("obs_mode") == "state":
+            kwargs["obs_mode"] = "rgb+state"  # the deprecated spelling of that mode
     return kwargs
 
 

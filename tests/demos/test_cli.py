@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import warnings
+
+import gymnasium as gym
+import h5py
 import imageio.v2 as imageio
 import pytest
 
 from stagegym.cli import main
+from stagegym.core import StageGymDeprecationWarning
 from stagegym.demos import load
 
 from .helpers import TOY
@@ -36,6 +42,13 @@ def test_render(toy_compact, tmp_path, capsys):
     )
     assert code == 0
     assert load(out)[0].observations["rgb_top"].shape == (101, 40, 40, 3)
+    # the new file is written in today's vocabulary (not obs_mode="state" with cameras)
+    with h5py.File(out, "r") as fh:
+        recorded = json.loads(fh.attrs["env_kwargs"])
+    assert recorded == {"obs_mode": "rgb", "cameras": ["top"], "image_size": 40}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StageGymDeprecationWarning)
+        gym.make(TOY, **recorded).close()
     assert main(["demos", "render", str(toy_compact), "--image-size", "40", "--quiet"]) == 0
     assert (toy_compact.parent / "compact-40px.hdf5").exists()
 
