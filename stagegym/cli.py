@@ -12,7 +12,9 @@ import argparse
 import importlib
 import inspect
 import os
+import re
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from rich.console import Console
@@ -62,6 +64,48 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`]+)`")
+_HEADING = re.compile(r"^\*\*([^*]+?):?\*\*:?\s*")
+
+
+def _plain(text: str) -> str:
+    """``text`` without reST markup: roles (``:class:`~a.B``` -> ``B``), ``**``, backticks."""
+    text = _ROLE.sub(lambda m: m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2), text)
+    text = text.replace("**", "")
+    return text.replace("``", "").replace("`", "")
+
+
+def readable_docstring(doc: str, width: int = 80) -> list[tuple[str, str]]:
+    """A task docstring as ``(kind, text)`` blocks for a terminal: ``"heading"`` (a paragraph's
+    leading ``**Heading:**``, or a line ending in ``:`` before an indented block), ``"text"``
+    (a paragraph refilled to ``width``, markup stripped) and ``"code"`` (indented lines kept
+    as they are, less doctest directives).
+
+    Example:
+        >>> readable_docstring("Lift it.\\n\\n**Stages:** (1) ``grasped``;\\n(2) ``success``.", 30)
+        [('text', 'Lift it.'), ('heading', 'Stages'), ('text', '(1) grasped; (2) success.')]
+    """
+    blocks: list[tuple[str, str]] = []
+    for paragraph in re.split(r"\n\s*\n", inspect.cleandoc(doc or "")):
+        lines = paragraph.splitlines()
+        prose = [line for line in lines if not line.startswith((" ", "\t"))]
+        code = [line for line in lines if line.startswith((" ", "\t"))]
+        if code and prose == lines[: len(prose)]:  # "Example:" then an indented block
+            if prose:
+                blocks.append(("heading", _plain(" ".join(prose)).rstrip(":")))
+            kept = [re.sub(r"\s*# doctest:.*$", "", line) for line in code]
+            blocks.append(("code", textwrap.dedent("\n".join(kept))))
+            continue
+        text = " ".join(line.strip() for line in lines)
+        heading = _HEADING.match(text)
+        if heading:
+            blocks.append(("heading", _plain(heading.group(1)).strip()))
+            text = text[heading.end() :]
+        if text:
+            blocks.append(("text", textwrap.fill(_plain(text), width=width)))
+    return blocks
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     spec = get_spec(args.id)
     module_name, class_name = spec.entry_point.split(":")
@@ -77,11 +121,23 @@ def _cmd_info(args: argparse.Namespace) -> int:
     if args.spaces:
         import gymnasium as gym
 
-        env = gym.make(spec.id)
-        out.print(f"observation_space: {env.observation_space}")
-        out.print(f"action_space: {env.action_space}")
-        env.close()
-    out.print(inspect.cleandoc(cls.__doc__ or ""), markup=False, highlight=False)
+        try:
+            env = gym.make(spec.id)
+        # a simulator not installed (ImportError) or unable to render here (MujocoGLError, a
+        # RuntimeError): the rest is still worth reading
+        except (ImportError, RuntimeError) as exc:
+            out.print(f"spaces: not shown: {exc}", markup=False, highlight=False)
+        else:
+            out.print(f"observation_space: {env.observation_space}", markup=False)
+            out.print(f"action_space: {env.action_space}", markup=False)
+            env.close()
+    previous = None
+    for kind, text in readable_docstring(cls.__doc__ or "", width=max(20, out.width)):
+        if previous != "heading":  # a heading sits on its paragraph
+            out.print()
+        previous = kind
+        style = "bold" if kind == "heading" else None
+        out.print(text, style=style, markup=False, highlight=False, soft_wrap=True)
     return 0
 
 
@@ -96,7 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_list)
     p = sub.add_parser("info", help="print a task's spaces, stages and docstring")
     p.add_argument("id", help="task id or name, e.g. StageGym/PickPlace-v0 or PickPlace")
-    p.add_argument("--spaces", action="store_true", help="make the env and print its spaces")
+    p.add_argument("--spaces", action=argparse.BooleanOptionalAction, default=True,
+                   help="make the env and print its observation and action spaces "
+                   "(default; --no-spaces skips making it)")  # fmt: skip
     p.add_argument("--width", type=int, default=None, help="console width")
     p.set_defaults(func=_cmd_info)
     for module in _SUBCOMMAND_MODULES:

@@ -85,9 +85,30 @@ def test_cli_list_and_info(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["list", "--width", "250"]) == 0
     out = capsys.readouterr().out
     assert all(spec.id in out for spec in TASKS.values())
-    assert main(["info", "PegInsertion", "--width", "200"]) == 0
+    assert main(["info", "PegInsertion", "--width", "200", "--no-spaces"]) == 0
     out = capsys.readouterr().out
-    assert "peg_grasped" in out and "Stages" in out
+    assert "peg_grasped" in out and "Stages" in out and "observation_space" not in out
+
+
+def test_cli_info_prints_spaces_and_a_readable_docstring(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from stagegym.cli import main
+
+    assert main(["info", "ToyPickPlace", "--width", "80"]) == 0  # spaces by default
+    out = capsys.readouterr().out
+    assert "observation_space: Dict(" in out and "action_space: Box(" in out
+    assert main(["info", "PegInsertion", "--width", "72", "--no-spaces"]) == 0
+    out = capsys.readouterr().out
+    assert "**" not in out and "`" not in out  # no raw markup
+    lines = out.splitlines()
+    assert max(len(line) for line in lines) <= 72
+    for heading in ("Task Description", "Randomizations", "Success Conditions", "Stages"):
+        i = lines.index(heading)  # a heading on a line of its own, after a blank line
+        assert lines[i - 1] == "" and lines[i + 1]
+    # paragraphs kept: the refilled text holds the docstring's first sentence whole
+    first = "Insert a peg sideways into a box's hole (ManiSkill PegInsertionSide-v1, Panda)."
+    assert first in " ".join(out.split())
 
 
 def test_cli_piped_list_keeps_whole_ids_and_bad_ids_exit_2() -> None:
