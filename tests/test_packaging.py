@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -35,11 +36,32 @@ def _clean_env() -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def source(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the checkout to build from: setuptools writes ``build/`` and ``*.egg-info``
+    into the tree it builds, and parallel test workers must not share those."""
+    dest = tmp_path_factory.mktemp("src") / "stagegym"
+    skip = shutil.ignore_patterns(
+        ".git",
+        ".venv",
+        "runs",
+        "build",
+        "dist",
+        "*.egg-info",
+        "__pycache__",
+        ".*_cache",
+        ".hypothesis",
+        "generated",
+    )
+    shutil.copytree(ROOT, dest, ignore=skip)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def wheel(source: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(out), str(ROOT)],
+         "-w", str(out), str(source)],
         check=True, cwd=out, env=_clean_env(),
     )  # fmt: skip
     (path,) = out.glob("stagegym-*.whl")
@@ -84,7 +106,7 @@ def test_an_installed_wheel_loads_demos_and_trains(wheel: Path, tmp_path: Path):
     )  # fmt: skip
     work = tmp_path / "elsewhere"
     work.mkdir()
-    env = _clean_env()
+    env = {**_clean_env(), "STAGEGYM_CACHE": str(tmp_path / "cache")}
 
     def run(*args: str) -> str:
         proc = subprocess.run(
@@ -109,13 +131,13 @@ def test_an_installed_wheel_loads_demos_and_trains(wheel: Path, tmp_path: Path):
 
 
 @pytest.mark.slow
-def test_the_sdist_carries_the_demos_and_the_manifest(tmp_path: Path):
+def test_the_sdist_carries_the_demos_and_the_manifest(source: Path, tmp_path: Path):
     script = (
         "import sys; from setuptools import build_meta;print(build_meta.build_sdist(sys.argv[1]))"
     )
     proc = subprocess.run(
         [sys.executable, "-c", script, str(tmp_path)],
-        cwd=ROOT, env=_clean_env(), check=True, capture_output=True, text=True,
+        cwd=source, env=_clean_env(), check=True, capture_output=True, text=True,
     )  # fmt: skip
     name = proc.stdout.strip().splitlines()[-1]
     with tarfile.open(tmp_path / name) as tf:
