@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import importlib.util
 import inspect
 import os
 import sys
@@ -51,6 +52,7 @@ __all__ = [
     "SimulatorNotInstalledError",
     "StageEnv",
     "StageGymDeprecationWarning",
+    "check_simulator_installed",
     "is_image_key",
     "parse_bool",
     "require_simulator",
@@ -176,6 +178,29 @@ def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:
     )
 
 
+def check_simulator_installed(backend: str, task: str = "", also: Sequence[str] = ()) -> None:
+    """Raise :class:`SimulatorNotInstalledError` naming the pip extra when the simulator
+    module of ``backend`` (or a module in ``also``, e.g. ``mujoco``) cannot be found.
+
+    Looks the modules up without importing them, so it can run before set-up that must
+    precede the import (MuJoCo reads ``MUJOCO_GL`` when first imported): a missing extra is
+    then reported as such, not as whatever that set-up fails on without it."""
+    module, extra, label = BACKENDS[backend]
+    if module is None:
+        return
+    for name in (module, *also):
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            who = f"{task} needs" if task else "This task needs"
+            raise SimulatorNotInstalledError(
+                f"{who} {label} (no module named {name!r}). "
+                f"Install it with: pip install 'stagegym[{extra}]'"
+            )
+
+
 def require_simulator(backend: str, task: str = "") -> Any:
     """Import and return the simulator module of ``backend`` or raise a clear error."""
     module, extra, label = BACKENDS[backend]
@@ -284,6 +309,8 @@ class StageEnv(gym.Env):
     available_cameras: ClassVar[tuple[str, ...] | None] = None
     #: whether the task exposes a ``goal`` observation key (goal not visible in the images)
     has_goal: ClassVar[bool] = False
+    #: modules the simulator needs beside its own (looked up before ``_sim_prepare`` runs)
+    _sim_modules: ClassVar[tuple[str, ...]] = ()
 
     def __new__(cls, *args: Any, **kwargs: Any) -> StageEnv:
         # Name a mistyped keyword (and the closest accepted one) instead of Python's terse
@@ -341,8 +368,10 @@ class StageEnv(gym.Env):
         self.num_stages = spec.num_stages
         self.stage_names = spec.stage_names
         self.horizon = spec.horizon
+        self._time_limit_checked = False
         self.action_repeat = spec.action_repeat
 
+        check_simulator_installed(spec.backend, spec.id, self._sim_modules)
         self._sim_prepare()
         require_simulator(spec.backend, spec.id)
         self._sim_build()
@@ -430,6 +459,9 @@ class StageEnv(gym.Env):
     def _begin_episode(self, seed: int | None, options: dict[str, Any] | None) -> None:
         """The part of ``reset`` before the first evaluation: seed, simulator reset, clock."""
         super().reset(seed=seed)
+        if not self._time_limit_checked:
+            self._time_limit_checked = True
+            self._check_time_limit()
         # Every episode gets an explicit seed (drawn from the env's generator when none is
         # given) so that demos can record it and replay the episode exactly.
         if seed is None:
@@ -438,6 +470,31 @@ class StageEnv(gym.Env):
         self._sim_reset(self._episode_seed, options or {})
         self._elapsed = 0
         self._needs_reset = False
+
+    def _check_time_limit(self) -> None:
+        """Refuse a Gymnasium ``TimeLimit`` longer than the task's horizon.
+
+        ``gym.make(id, max_episode_steps=N)`` wraps the env in ``TimeLimit(N)``, which the env
+        cannot see; it truncates by itself at its horizon, so an ``N`` above the horizon would
+        be silently cut short. A shorter limit is honoured by the wrapper. The wrapper is
+        looked for among the callers of the first ``reset`` (``TimeLimit.reset`` calls it,
+        through the checker wrappers)."""
+        frame = sys._getframe(1)
+        for _ in range(32):
+            if frame is None:
+                return
+            owner = frame.f_locals.get("self")
+            if isinstance(owner, gym.wrappers.TimeLimit) and owner.unwrapped is self:
+                limit = getattr(owner, "_max_episode_steps", None)
+                if isinstance(limit, int) and limit > self.horizon:
+                    raise ValueError(
+                        f"{self.task.id}: max_episode_steps={limit} is more than the task's "
+                        f"horizon of {self.horizon} steps, where its episodes end (the env "
+                        f"truncates there itself): pass max_episode_steps={self.horizon} or "
+                        "less (a shorter limit is honoured)"
+                    )
+                return
+            frame = frame.f_back
 
     def _advance(self, action: Any) -> None:
         """The part of ``step`` before the evaluation: the checked action, action repeat, clock."""
