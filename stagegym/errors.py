@@ -136,18 +136,27 @@ class RunWarning(StageGymWarning):
 
 
 class RunLockedError(StageGymError, RuntimeError):
-    """The run folder is held by another live process (``pid`` on ``host``)."""
+    """The run folder (or, with ``lock_path``, the file) is held by another live process
+    (``pid`` on ``host``)."""
 
-    def __init__(self, run_dir: Path, holder: dict[str, Any]) -> None:
-        from stagegym.runlock import LOCK_FILE  # runlock imports this module
-
+    def __init__(
+        self,
+        run_dir: Path,
+        holder: dict[str, Any],
+        lock_path: Path | None = None,
+        hint: str | None = None,
+    ) -> None:
         self.run_dir, self.pid, self.host = run_dir, holder.get("pid"), holder.get("host")
         since = holder.get("started")
         when = f" since {time.strftime('%H:%M:%S %d %b', time.localtime(since))}" if since else ""
+        if lock_path is None:
+            lock_path = run_dir / "run.lock"
+        name = lock_path.name
+        held = run_dir / name[1:-5] if name.startswith(".") and name.endswith(".lock") else run_dir
+        hint = hint or "wait for that run to end or stop it, or use another --run-name"
         super().__init__(
-            f"{run_dir} is in use by pid {self.pid} on host {self.host}{when} (lock file "
-            f"{run_dir / LOCK_FILE}); wait for that run to end or stop it, or use another "
-            "--run-name"
+            f"{held} is in use by pid {self.pid} on host {self.host}{when} (lock file "
+            f"{lock_path}); {hint}"
         )
 
 

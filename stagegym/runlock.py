@@ -36,7 +36,7 @@ from typing import Any
 
 from stagegym.errors import RunLockedError, RunWarning  # re-exported for existing imports
 
-__all__ = ["LOCK_FILE", "RunLock", "RunLockedError", "RunWarning"]
+__all__ = ["LOCK_FILE", "RunLock", "RunLockedError", "RunWarning", "file_lock"]
 
 LOCK_FILE = "run.lock"
 
@@ -53,11 +53,15 @@ def _pid_alive(pid: int) -> bool:
 
 class RunLock:
     """The lock of one run folder (created if needed); a context manager, or
-    :meth:`acquire` / :meth:`release`."""
+    :meth:`acquire` / :meth:`release`. ``lock_file`` names the lock inside the folder and
+    ``hint`` what the refusal suggests (:func:`file_lock` locks one file this way)."""
 
-    def __init__(self, run_dir: str | os.PathLike) -> None:
+    def __init__(
+        self, run_dir: str | os.PathLike, lock_file: str = LOCK_FILE, hint: str | None = None
+    ) -> None:
         self.run_dir = Path(run_dir)
-        self.path = self.run_dir / LOCK_FILE
+        self.path = self.run_dir / lock_file
+        self.hint = hint
         self.pid, self.host = os.getpid(), socket.gethostname()
         self._fd: int | None = None
 
@@ -76,7 +80,8 @@ class RunLock:
                         raise
                     # the holder may not have written its pid yet: read once more
                     time.sleep(0.05)
-                    raise RunLockedError(self.run_dir, self._read(fd) or holder) from None
+                    raise RunLockedError(self.run_dir, self._read(fd) or holder, self.path,
+                                         self.hint) from None  # fmt: skip
                 # a releasing holder unlinks the file: a lock on that inode locks nothing
                 if os.fstat(fd).st_ino != os.stat(self.path).st_ino:
                     os.close(fd)
@@ -93,7 +98,7 @@ class RunLock:
         if isinstance(pid, int) and pid != self.pid:
             if holder.get("host") == self.host and _pid_alive(pid):
                 os.close(fd)  # flock ignored by this file system, but the holder is alive
-                raise RunLockedError(self.run_dir, holder)
+                raise RunLockedError(self.run_dir, holder, self.path, self.hint)
             warnings.warn(
                 f"{self.path}: stale lock of pid {pid} on host {holder.get('host')} (that "
                 "process is gone, killed or crashed); taking it over",
@@ -133,3 +138,22 @@ class RunLock:
         tb: TracebackType | None,
     ) -> None:
         self.release()
+
+
+def file_lock(path: str | os.PathLike) -> RunLock:
+    """The lock of one output file: ``.<name>.lock`` beside it, so that two writers of the
+    same file do not interleave their episodes.
+
+    Example:
+        >>> import tempfile
+        >>> target = Path(tempfile.mkdtemp()) / "demos.hdf5"
+        >>> with file_lock(target):
+        ...     try:
+        ...         file_lock(target).acquire()
+        ...     except RunLockedError as exc:
+        ...         print(str(exc).split(" is in use")[0] == str(target))
+        True
+    """
+    path = Path(path)
+    return RunLock(path.parent, f".{path.name}.lock",
+                   hint="wait for that writer to finish, or write another file")  # fmt: skip

@@ -13,6 +13,7 @@ import numpy as np
 from stagegym.demos.episode import Episode
 from stagegym.demos.format import UNKNOWN_SEED, check_seed
 from stagegym.demos.writer import DemoWriter
+from stagegym.runlock import RunLock, file_lock
 
 __all__ = ["RecordDemos"]
 
@@ -118,8 +119,15 @@ class RecordDemos(gym.Wrapper):
             env_kwargs=env_kwargs,
             source=source,
             store_observations=self.record_observations,
+            lock=False,
         )
-        self._writer: DemoWriter | None = self._open_writer(mode=mode)
+        # held from here to close(): the writers it opens one after another are one writer
+        self._lock: RunLock | None = file_lock(self.path).acquire()
+        try:
+            self._writer: DemoWriter | None = self._open_writer(mode=mode)
+        except BaseException:
+            self._release_lock()
+            raise
         self._buffer: dict[str, Any] | None = None
         self._since_commit = 0
         self.episodes_seen = 0
@@ -176,7 +184,14 @@ class RecordDemos(gym.Wrapper):
                 self._writer.commit()
                 self._writer = None
         finally:
+            self._release_lock()
             super().close()
+
+    def _release_lock(self) -> None:
+        lock = getattr(self, "_lock", None)
+        if lock is not None:
+            lock.release()
+            self._lock = None
 
     # ------------------------------------------------------------------ internals
     def _state(self) -> np.ndarray:
@@ -229,6 +244,7 @@ class RecordDemos(gym.Wrapper):
             )
         if writer is not None and not writer.closed:
             writer.abort()
+        self._release_lock()
 
 
 def _copy(obs: dict[str, Any]) -> dict[str, np.ndarray]:

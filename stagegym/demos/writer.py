@@ -32,6 +32,7 @@ from stagegym.demos.format import (
     open_demo_file,
     space_to_json,
 )
+from stagegym.runlock import file_lock
 
 __all__ = ["DemoWriter", "env_kwargs_to_json", "recover_partials"]
 
@@ -102,6 +103,7 @@ class DemoWriter:
         stage_names: tuple[str, ...] | None = None,
         extra_attrs: Mapping[str, Any] | None = None,
         store_observations: bool = True,
+        lock: bool = True,
     ) -> None:
         if mode not in ("a", "w"):
             raise ValueError(f"mode must be 'a' (append) or 'w' (overwrite), got {mode!r}")
@@ -117,6 +119,30 @@ class DemoWriter:
             "source": source,
             "compact": not store_observations,
         }
+        self._obs_space = observation_space
+        self._num_stages = int(num_stages)
+        self.store_observations = bool(store_observations)
+        # a second writer of the same file is refused, naming the first (``lock=False``: the
+        # caller holds :func:`~stagegym.runlock.file_lock` itself, as RecordDemos does)
+        self._lock = file_lock(self.path).acquire() if lock else None
+        try:
+            self._open(header, mode, stage_names, extra_attrs)
+        except BaseException:
+            self._release()
+            raise
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    def _open(
+        self,
+        header: dict[str, Any],
+        mode: str,
+        stage_names: tuple[str, ...] | None,
+        extra_attrs: Mapping[str, Any] | None,
+    ) -> None:
         recover_partials(self.path)
         target = _identity(self.path)
         appending = mode == "a" and target is not None
@@ -139,9 +165,6 @@ class DemoWriter:
         self._next = 1 + max((int(k.split("_")[1]) for k in self._data), default=-1)
         f.attrs[_PARTIAL_ATTR] = json.dumps({"target": target, "episodes": len(self._data)})
         f.flush()
-        self._obs_space = observation_space
-        self._num_stages = int(num_stages)
-        self.store_observations = bool(store_observations)
 
     @classmethod
     def for_env(
@@ -155,6 +178,7 @@ class DemoWriter:
         mode: str = "a",
         extra_attrs: Mapping[str, Any] | None = None,
         store_observations: bool = True,
+        lock: bool = True,
     ) -> DemoWriter:
         """A writer whose header (stage count and names, spaces) is read off ``env``."""
         base = env.unwrapped
@@ -170,6 +194,7 @@ class DemoWriter:
             stage_names=getattr(base, "stage_names", None),
             extra_attrs=extra_attrs,
             store_observations=store_observations,
+            lock=lock,
         )
 
     def _check_compatible(self, header: Mapping[str, Any]) -> None:
@@ -275,11 +300,17 @@ class DemoWriter:
             del self._data[name]  # only left when a failed episode's clean-up failed too
         del self._h5.file.attrs[_PARTIAL_ATTR]
         self._h5.file.flush()
-        return self._h5.commit()
+        try:
+            return self._h5.commit()
+        finally:
+            self._release()
 
     def abort(self) -> None:
         """Discard this writer's episodes; the file at ``path`` stays as it was."""
-        self._h5.abort()
+        try:
+            self._h5.abort()
+        finally:
+            self._release()
 
     @property
     def closed(self) -> bool:

@@ -299,3 +299,49 @@ def test_an_episode_readers_would_refuse_is_not_written(tmp_path):
     w.add_episode(good)
     w.commit()
     assert load(path).seeds == [0, 1, 2]
+
+
+def test_a_second_writer_of_the_same_file_is_refused_naming_the_first(tmp_path):
+    from stagegym.runlock import RunLockedError
+
+    path = tmp_path / "demos.hdf5"
+    first = RecordDemos(gym.make(TOY, obs_mode="state", cameras=()), path)
+    try:
+        with pytest.raises(RunLockedError, match=f"is in use by pid {os.getpid()}") as info:
+            RecordDemos(gym.make(TOY, obs_mode="state", cameras=()), path)
+        assert str(path) in str(info.value) and "write another file" in str(info.value)
+        with pytest.raises(RunLockedError):  # a bare writer too
+            DemoWriter.for_env(path, gym.make(TOY), env_id=TOY, env_kwargs={}, source="x")
+    finally:
+        first.close()
+    second = RecordDemos(gym.make(TOY, obs_mode="state", cameras=()), path)  # free again
+    second.close()
+    assert not (tmp_path / ".demos.hdf5.lock").exists()
+
+
+def test_two_recorders_in_two_processes_never_mix_their_episodes(tmp_path):
+    """The second process is refused while the first records; the file holds the first's."""
+    path = tmp_path / "demos.hdf5"
+    script = textwrap.dedent(f"""
+        import sys, time, gymnasium as gym, stagegym
+        from stagegym.demos import RecordDemos
+        from stagegym.envs.toy import toy_expert_action
+        env = RecordDemos(gym.make({TOY!r}, obs_mode="state", cameras=()), {str(path)!r})
+        print("holding", flush=True)
+        for seed in range(int(sys.argv[1]), int(sys.argv[1]) + 3):
+            env.reset(seed=seed)
+            done = False
+            while not done:
+                _, _, term, trunc, _ = env.step(toy_expert_action(env.unwrapped))
+                done = term or trunc
+            time.sleep(0.3)
+        env.close()
+    """)
+    first = subprocess.Popen([sys.executable, "-c", script, "0"], stdout=subprocess.PIPE,
+                             text=True)  # fmt: skip
+    assert first.stdout is not None and first.stdout.readline().strip() == "holding"
+    second = subprocess.run([sys.executable, "-c", script, "100"], capture_output=True,
+                            text=True, timeout=120)  # fmt: skip
+    assert first.wait(timeout=120) == 0
+    assert second.returncode != 0 and "is in use by pid" in second.stderr
+    assert sorted(ep.seed for ep in load(path)) == [0, 1, 2]
