@@ -133,11 +133,14 @@ def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Name
 
     def run(args: argparse.Namespace) -> int:
         from stagegym.evaluation import ResultsError
-        from stagegym.harness.runner import HarnessError
+        from stagegym.harness.runner import HarnessError, SweepInterrupted
         from stagegym.harness.spec import SpecError
 
         try:
             return func(args)
+        except SweepInterrupted as exc:
+            print(f"stagegym harness: {exc}", file=sys.stderr)
+            return 130
         except (SpecError, HarnessError, ResultsError, FileNotFoundError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

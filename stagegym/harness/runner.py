@@ -23,10 +23,13 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shlex
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -45,9 +48,11 @@ __all__ = [
     "SWEEP_FILE",
     "HarnessError",
     "RunOutcome",
+    "SweepInterrupted",
     "existing_state",
     "run_record",
     "run_sweep",
+    "stop_children",
 ]
 
 LOG_FILE = "log.txt"
@@ -112,6 +117,15 @@ def _tail(path: Path, lines: int = _TAIL_LINES) -> str:
     return "\n".join(text.splitlines()[-lines:])
 
 
+class SweepInterrupted(HarnessError):
+    """A signal stopped the sweep; its runs were stopped too and resume on the next run."""
+
+
+#: the trainers this process runs now (``execute``), stopped with it on a signal
+_children: set[subprocess.Popen] = set()
+_children_lock = threading.Lock()
+
+
 def execute(command: Sequence[str], run_path: str | Path, cwd: str | None = None) -> int:
     """Run ``command`` with its output appended to ``run_path/log.txt``; its exit code."""
     run_path = Path(run_path)
@@ -121,12 +135,56 @@ def execute(command: Sequence[str], run_path: str | Path, cwd: str | None = None
         log.write(f"\n=== {stamp} {shlex.join(command)}\n")
         log.flush()
         try:
-            return subprocess.run(
+            child = subprocess.Popen(
                 list(command), stdout=log, stderr=subprocess.STDOUT, env=_child_env(), cwd=cwd
-            ).returncode
+            )
         except OSError as exc:  # e.g. the interpreter is missing on a cluster node
             log.write(f"cannot start the run: {exc}\n")
             return 127
+        with _children_lock:
+            _children.add(child)
+        try:
+            return child.wait()
+        finally:
+            with _children_lock:
+                _children.discard(child)
+
+
+def stop_children(grace: float = 30.0) -> int:
+    """Send SIGTERM to every trainer :func:`execute` runs, SIGKILL to those still alive
+    after ``grace`` seconds; returns how many there were."""
+    with _children_lock:
+        children = list(_children)
+    for child in children:
+        with contextlib.suppress(ProcessLookupError):
+            child.terminate()
+    deadline = time.monotonic() + grace
+    for child in children:
+        try:
+            child.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+    return len(children)
+
+
+@contextlib.contextmanager
+def _signals_stop_the_sweep() -> Any:
+    """SIGTERM (and SIGINT) in the main thread: stop the trainers, then raise
+    :class:`SweepInterrupted` saying how to resume (no orphaned trainers, no wait for them)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise SweepInterrupted(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def _execute_remote(command: list[str], run_path: str, driver_python: str, cwd: str) -> int:
@@ -240,20 +298,34 @@ def run_sweep(
 
 
 def _run_local(todo, jobs: int, record) -> None:
-    def launch(run: PlannedRun, resume: bool) -> RunOutcome:
+    stopping = threading.Event()
+
+    def launch(run: PlannedRun, resume: bool) -> RunOutcome | None:
+        if stopping.is_set():
+            return None
         started = time.monotonic()
         returncode = execute(_prepare(run, resume), run.path)
         return _finish(run, returncode, time.monotonic() - started)
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(launch, run, resume): i for i, run, resume in todo}
-        try:
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    futures = {pool.submit(launch, run, resume): i for i, run, resume in todo}
+    try:
+        with _signals_stop_the_sweep():
             for future in as_completed(futures):
-                record(futures[future], future.result())
-        except KeyboardInterrupt:
-            # the children got the same SIGINT; queued runs must not start after it
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+                outcome = future.result()
+                if outcome is not None:
+                    record(futures[future], outcome)
+    except SweepInterrupted as exc:
+        # queued runs must not start, running ones stop here: the next sweep resumes them
+        stopping.set()
+        pool.shutdown(wait=False, cancel_futures=True)
+        stopped = stop_children()
+        raise SweepInterrupted(
+            f"stopped by {exc}: {stopped} run(s) interrupted; run the same command again to "
+            "resume them from their checkpoints"
+        ) from None
+    finally:
+        pool.shutdown(wait=True)
 
 
 def _run_ray(todo, address: str | None, cpus_per_run: float, record) -> None:

@@ -4,6 +4,11 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -104,3 +109,30 @@ def test_every_method_evaluates_at_the_same_steps(tmp_path) -> None:
     rows = summarize(tmp_path).rows
     assert sorted((r.method, r.step) for r in rows) == [
         ("sac", 200), ("sac", 300), ("tdmpc2", 200), ("tdmpc2", 300)]  # fmt: skip
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_the_harness_stops_its_trainers_and_says_how_to_resume(
+    tmp_path, signum: int
+) -> None:
+    """SIGTERM or SIGINT to the harness alone: both trainers stop (none is left running),
+    the harness exits with one line saying how to resume, and a rerun resumes."""
+    argv = [sys.executable, "-m", "stagegym.cli", "harness", "run", "--methods", "tdmpc2",
+            "--tasks", "ToyPickPlace", "--seeds", "1,2", "--steps", "100000",
+            "--eval-every", "100000", "--eval-episodes", "1", "--jobs", "2",
+            "--sweep-dir", str(tmp_path), "--extra", f"tdmpc2={TINY}", "--no-progress"]  # fmt: skip
+    harness = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    locks = [tmp_path / "runs" / f"ToyPickPlace-tdmpc2-s{seed}" / "run.lock" for seed in (1, 2)]
+    deadline = time.monotonic() + 120
+    while not all(lock.exists() and lock.read_text() for lock in locks):
+        assert time.monotonic() < deadline and harness.poll() is None, "trainers never started"
+        time.sleep(0.2)
+    pids = [json.loads(lock.read_text())["pid"] for lock in locks]
+    harness.send_signal(signum)  # to the harness alone, not its process group
+    _, err = harness.communicate(timeout=120)
+    assert harness.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("stagegym harness: stopped by SIG")
+    assert "run the same command again to resume" in err
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
