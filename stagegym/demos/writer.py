@@ -28,6 +28,7 @@ from stagegym.demos.format import (
     DemoFormatError,
     DemoMismatchError,
     check_seed,
+    ensure_free_space,
     is_image_key,
     open_demo_file,
     space_to_json,
@@ -253,6 +254,12 @@ class DemoWriter:
                 raise ValueError(f"{where}: observations lack keys {missing}")
         elif episode.states is None:
             raise ValueError(f"{where}: a compact file (no observations) needs states to replay")
+        # uncompressed sizes: an upper bound on what this episode adds to the file
+        arrays = [episode.actions, episode.rewards, *(episode.observations or {}).values()]
+        if episode.states is not None:
+            arrays.append(episode.states)
+        needed = sum(np.asarray(a).nbytes for a in arrays)
+        ensure_free_space(self.path, needed, f"episode data/{name}")
         staging = _INCOMPLETE_PREFIX + name
         if staging in self._data:  # left by a failure whose clean-up failed too
             del self._data[staging]

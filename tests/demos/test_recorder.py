@@ -345,3 +345,27 @@ def test_two_recorders_in_two_processes_never_mix_their_episodes(tmp_path):
     assert first.wait(timeout=120) == 0
     assert second.returncode != 0 and "is in use by pid" in second.stderr
     assert sorted(ep.seed for ep in load(path)) == [0, 1, 2]
+
+
+def test_a_full_disk_is_one_clear_error_and_keeps_the_earlier_episodes(tmp_path, monkeypatch):
+    """HDF5 writes that hit a full disk can crash the process; the writers check first."""
+    import errno
+    import shutil
+    from collections import namedtuple
+
+    path = tmp_path / "demos.hdf5"
+    record(path, [0, 1])
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**6, 10**6 - 100, 100))
+    with pytest.raises(OSError, match="No space left on device") as info:
+        record(path, [2])  # appending copies the file first: refused before that
+    assert info.value.errno == errno.ENOSPC and str(path) in str(info.value)
+    monkeypatch.undo()
+    free = shutil.disk_usage(tmp_path).free
+    writer_free = iter([free, 100])  # room for the copy, none for the episode
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(free, 0, next(writer_free, 100)))
+    with pytest.raises(OSError, match=r"episode data/demo_2.*nothing was written"):
+        record(path, [2])
+    monkeypatch.undo()
+    assert [ep.seed for ep in load(path)] == [0, 1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demos.hdf5"]  # no partial, no lock
