@@ -540,17 +540,15 @@ class Trainer:
         prior = evaluate(self.agent, self.eval_env, episodes, self.eval_seed, plan=False)
         result.update({f"pi_{k}": v for k, v in prior.items()})
         result["step"] = step
+        quality = self.reward_quality() if cfg.learned_reward else None
+        if quality is not None:
+            self.logger.log(step, flat_metrics(quality))
+            result["reward_quality"] = {k: quality[k] for k in ("pooled_rho", "auc")}
         self.state["curve"].append(result)
         self.logger.log(step, scalar_metrics(result, "eval"))
         hours = self.clock.hours_per_100k(step)
         self.state["hours_per_100k"] = hours
         write_results(self.run_dir, self.results(hours))
-        if cfg.learned_reward and cfg.reward_quality_episodes:
-            quality = self.reward_quality()
-            if quality is not None:
-                self.logger.log(step, flat_metrics(quality))
-                result["reward_quality"] = {k: quality[k] for k in ("pooled_rho", "auc")}
-                write_results(self.run_dir, self.results(hours))
         if cfg.learned_reward and self.demo_episodes:
             plot_eps = [dict(self.demo_episodes[0], label="demo (success)"),
                         dict(latest_episode, label="latest rollout")]  # fmt: skip
@@ -559,7 +557,9 @@ class Trainer:
     def reward_quality(self) -> dict[str, Any] | None:
         """The learned reward's quality figures (:func:`stagegym.reward.quality.reward_quality`)
         on the task's held-out expert rollouts, rolled out once per run; ``None`` for a task
-        without a scripted expert."""
+        without a scripted expert, or with ``reward_quality_episodes=0``."""
+        if not self.cfg.reward_quality_episodes:
+            return None
         if self._heldout is None:
             from stagegym.experts import get_expert
 
