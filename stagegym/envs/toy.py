@@ -14,7 +14,7 @@ import numpy as np
 from stagegym.core import StageEnv
 from stagegym.specs import TASKS
 
-__all__ = ["ToyPickPlace", "toy_expert_action"]
+__all__ = ["ToyPickPlace", "pixel_grid", "toy_expert_action"]
 
 _STEP = 0.05  # metres per control step at full action
 _GRASP_RADIUS = 0.1
@@ -63,10 +63,7 @@ class ToyPickPlace(StageEnv):
         self._block = np.zeros(2)
         self._goal = np.zeros(2)
         self._held = False
-        n = self.image_size
-        centres = (np.arange(n) + 0.5) / n * 2.0 - 1.0
-        # pixel centres in world units for a camera spanning [-1, 1]^2, row 0 at the top
-        self._grid_x, self._grid_y = np.meshgrid(centres, -centres)
+        self._grid_x, self._grid_y = pixel_grid(self.image_size)
 
     def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
         rng = np.random.default_rng(seed)
@@ -156,6 +153,20 @@ class ToyPickPlace(StageEnv):
         hand = np.hypot(x - self._gripper[0], y - self._gripper[1])
         img[hand < 0.05] = (20, 20, 120) if self._closed else (60, 90, 230)
         return img
+
+
+def pixel_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The world ``(x, y)`` of each pixel centre of an ``n x n`` camera spanning ``[-1, 1]^2``,
+    row 0 at the top (the built-in tasks draw their scenes on it).
+
+    Example:
+        >>> x, y = pixel_grid(2)
+        >>> x.tolist(), y.tolist()
+        ([[-0.5, 0.5], [-0.5, 0.5]], [[0.5, 0.5], [-0.5, -0.5]])
+    """
+    centres = (np.arange(n) + 0.5) / n * 2.0 - 1.0
+    x, y = np.meshgrid(centres, -centres)
+    return x, y
 
 
 def toy_expert_action(env: ToyPickPlace) -> np.ndarray:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from stagegym.core import StageEnv
+from stagegym.envs.toy import pixel_grid
 from stagegym.specs import TASKS
 
 __all__ = ["STAGE_SETS", "ToyStack", "toy_stack_expert_action"]
@@ -112,10 +113,7 @@ class ToyStack(StageEnv):
         self._height_a = 0.0
         self._block_b = np.zeros(2)
         self._held = False
-        n = self.image_size
-        centres = (np.arange(n) + 0.5) / n * 2.0 - 1.0
-        # pixel centres in world units for a camera spanning [-1, 1]^2, row 0 at the top
-        self._grid_x, self._grid_y = np.meshgrid(centres, -centres)
+        self._grid_x, self._grid_y = pixel_grid(self.image_size)
 
     def _sim_reset(self, seed: int, options: dict[str, Any]) -> None:
         rng = np.random.default_rng(seed)
