@@ -427,24 +427,28 @@ class Demo3Agent:
         the encoder)."""
         cfg, m = self.cfg, self.model
         stage = data["reward"].long()
+        # before the gate, random discriminators would only add noise to the targets
+        gated = self.disc_updates >= cfg.disc_gate
+        logits = None
         if disc_batch:
             disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
             disc_target = torch.as_tensor(disc_batch["target"], device=self.device)
-            disc_in = disc_obs
             if cfg.disc_input == "latent" and cfg.disc_encoder_grad:
                 with self._autocast():
                     disc_z = m.encode(disc_obs).float()
+            # two passes: one over both batches would backpropagate through the reward's rows
+            disc_loss = m.disc_loss(disc_stage, disc_target, disc_z, disc_obs)
+            if gated:
+                with torch.no_grad():
+                    logits = m.disc_logits(stage, next_z, next_obs)
         else:
-            disc_stage, disc_in = stage, next_obs
             progress = cfg.disc_target == "progress"
             disc_target = data["stage_target"] if progress else data["stage_label"].long()
-        disc_loss = m.disc_loss(disc_stage, disc_target, disc_z, disc_in)
-        if self.disc_updates >= cfg.disc_gate:
-            with torch.no_grad():
-                logits = m.disc_logits(stage, next_z, next_obs)
-                target_reward = dense_reward(data["reward"].float(), logits, self.num_stages,
-                                             cfg.beta)  # fmt: skip
-        else:  # random discriminators would only add noise to the targets
+            disc_loss, logits = m.disc_loss_and_logits(stage, disc_target, disc_z, next_obs)
+        if gated:
+            target_reward = dense_reward(data["reward"].float(), logits, self.num_stages,
+                                         cfg.beta)  # fmt: skip
+        else:
             target_reward = data["reward"].float()
         self.disc_updates += 1
         return disc_loss, target_reward

@@ -122,6 +122,19 @@ class WorldModel(nn.Module):
         ``obs`` with ``disc_input="obs"``, else on ``z``."""
         return self.discriminators.loss(self._disc_features(stage, z, obs), stage, target)
 
+    def disc_loss_and_logits(
+        self,
+        stage: torch.Tensor,
+        target: torch.Tensor,
+        z: torch.Tensor | None = None,
+        obs: Mapping[str, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`disc_loss` and the detached :meth:`disc_logits` of the same batch from one
+        encoder and discriminator pass (for the reward targets of the states they train on)."""
+        every = self.discriminators.all_logits(self._disc_features(stage, z, obs))
+        loss = self.discriminators.loss_of(every, stage, target)
+        return loss, self.discriminators.pick(every.detach(), stage)
+
     def _disc_features(
         self, stage: torch.Tensor, z: torch.Tensor | None, obs: Mapping[str, torch.Tensor] | None
     ) -> torch.Tensor:

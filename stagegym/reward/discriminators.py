@@ -189,8 +189,13 @@ class StageDiscriminators(nn.Module):
         ``z`` has shape ``(..., feature_dim)``, ``stage`` the matching ``(...)`` integer
         stage rewards; the result has shape ``(...)``.
         """
-        stage = torch.as_tensor(stage, device=z.device).long()
-        every = self.all_logits(z)
+        return self.pick(self.all_logits(z), stage)
+
+    def pick(self, every: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """From :meth:`all_logits`' ``(..., N)``, each sample's own stage's column (``0`` where
+        the stage is ``N``), so that one forward pass can serve both :meth:`loss_of` and the
+        reward of another batch."""
+        stage = torch.as_tensor(stage, device=every.device).long()
         index = stage.clamp(0, self.num_stages - 1).unsqueeze(-1)
         picked = every.gather(-1, index).squeeze(-1)
         return torch.where(stage >= self.num_stages, torch.zeros_like(picked), picked)
@@ -206,18 +211,24 @@ class StageDiscriminators(nn.Module):
         batch is left out of the mean; a batch with none below ``N`` gives a zero loss
         (still attached to the graph, so ``backward()`` works).
         """
-        stage = torch.as_tensor(stage, device=z.device).long()
-        label = torch.as_tensor(label, device=z.device)
-        if label.shape != stage.shape or z.shape[:-1] != stage.shape:
+        return self.loss_of(self.all_logits(z), stage, label)
+
+    def loss_of(
+        self, every: torch.Tensor, stage: torch.Tensor, label: torch.Tensor
+    ) -> torch.Tensor:
+        """:meth:`loss` from :meth:`all_logits`' output ``every`` ``(..., N)``."""
+        stage = torch.as_tensor(stage, device=every.device).long()
+        label = torch.as_tensor(label, device=every.device)
+        if label.shape != stage.shape or every.shape[:-1] != stage.shape:
             raise ValueError(
                 "z, stage and label must share their batch shape; got "
-                f"{tuple(z.shape)}, {tuple(stage.shape)}, {tuple(label.shape)}"
+                f"{tuple(every.shape[:-1])}, {tuple(stage.shape)}, {tuple(label.shape)}"
             )
         if label.dtype == torch.bool or label.is_floating_point():
             target = label
         else:
             target = label > stage
-        every = self.all_logits(z).reshape(-1, self.num_stages)
+        every = every.reshape(-1, self.num_stages)
         # one-hot over 0..N with the success column dropped: a sample at stage N trains nothing
         member = F.one_hot(stage.reshape(-1).clamp(0, self.num_stages), self.num_stages + 1)
         member = member[:, : self.num_stages].to(every.dtype)

@@ -194,3 +194,29 @@ def test_discount_follows_the_task_horizon() -> None:
     assert stack.effective_discount == pytest.approx(29 / 30)
     assert horizon_discount(10) == 0.95 and horizon_discount(10**6) == 0.995
     assert Demo3Config(**{**TINY, "discount": 0.9}).effective_discount == 0.9  # explicit
+
+
+@pytest.mark.parametrize(
+    ("shapes", "schedule"),
+    [({"state": (10,)}, "stagegym"), ({"state": (10,)}, "paper"),
+     ({"rgb_top": (64, 64, 3), "proprio": (5,)}, "stagegym")],
+)  # fmt: skip
+def test_one_discriminator_pass_gives_the_loss_and_reward_logits_of_two(
+    shapes: dict, schedule: str
+) -> None:
+    torch.manual_seed(0)
+    agent = Demo3Agent(Demo3Config(**TINY, schedule=schedule), shapes, 3, num_stages=2)
+    m, rng = agent.model, np.random.default_rng(0)
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(rng, shapes) for _ in range(3))
+    data = agent._batch(buf.sample(8, 3))
+    obs = {k: data[k][1:] for k in agent.obs_keys}
+    stage = data["reward"].long()
+    target = data["stage_target"] if "stage_target" in data else data["stage_label"].long()
+    with torch.no_grad():
+        z = m.encode(obs).float()
+    loss, logits = m.disc_loss_and_logits(stage, target, z, obs)
+    torch.testing.assert_close(loss, m.disc_loss(stage, target, z, obs))
+    torch.testing.assert_close(logits, m.disc_logits(stage, z, obs))
+    assert logits.shape == stage.shape and not logits.requires_grad
+    loss.backward()  # the loss keeps its graph
