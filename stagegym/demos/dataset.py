@@ -24,7 +24,7 @@ import warnings
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 from gymnasium import spaces
@@ -472,7 +472,18 @@ class DemoDataset:
         return gym.make(self.env_id, **self.env_kwargs_for(**overrides))
 
     # ------------------------------------------------------------------ episodes
-    def __getitem__(self, index: int) -> Episode:
+    @overload
+    def __getitem__(self, index: int) -> Episode: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[Episode]: ...
+    def __getitem__(self, index: int | slice) -> Episode | list[Episode]:
+        """Episode ``index`` (negative counts from the end), or a list of them for a slice
+        (``dataset[:3]``: the first three)."""
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        if not isinstance(index, (int, np.integer)) or isinstance(index, bool):
+            raise TypeError(f"episode indices are integers or slices, not {type(index).__name__}")
+        index = int(index)
         if not -len(self) <= index < len(self):
             raise IndexError(f"episode {index} out of range: {self.path} has {len(self)}")
         index %= len(self)

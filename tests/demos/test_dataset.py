@@ -126,6 +126,16 @@ def test_index_errors_and_summary(toy_file):
     assert "episodes=3" in repr(ds)
 
 
+def test_a_slice_gives_a_list_of_episodes(toy_file):
+    ds = load(toy_file)
+    assert [e.index for e in ds[:2]] == [0, 1]
+    assert [e.index for e in ds[::-2]] == [2, 0] and ds[5:] == []
+    np.testing.assert_array_equal(ds[1:][0].actions, ds[1].actions)
+    assert ds[np.int64(1)].index == 1
+    with pytest.raises(TypeError, match="integers or slices, not str"):
+        ds["0"]
+
+
 def test_compact_file(toy_compact):
     from stagegym.demos import DemoFormatError
 
