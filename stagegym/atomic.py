@@ -12,6 +12,8 @@ so that a later writer can tell a live writer's file from a killed one's
 - :func:`atomic_open`: the same, yielding an open file object (flushed and fsynced).
 - :func:`write_text`, :func:`write_bytes`, :func:`write_json`: one-call forms.
 - :func:`replace`: the commit step alone (gives the file the mode ``open()`` would).
+- :func:`ensure_free_space`: a clear ``ENOSPC`` error before a write that would not fit
+  (libraries that write by path, HDF5 and torch, fail badly on a full disk).
 
 Example:
     >>> import json, os, tempfile, pathlib
@@ -33,6 +35,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shutil
@@ -42,11 +45,13 @@ from pathlib import Path
 from typing import IO, Any
 
 __all__ = [
+    "FREE_SPACE_MARGIN",
     "TEMP_SUFFIX",
     "atomic_open",
     "atomic_path",
     "check_output_file",
     "discard",
+    "ensure_free_space",
     "replace",
     "stale_temp_files",
     "temp_owner",
@@ -87,6 +92,44 @@ def check_output_file(path: PathLike) -> Path:
                 raise NotADirectoryError(f"{path}: cannot be written, {parent} is a file")
             break
     return path
+
+
+#: room kept free beyond an estimate: HDF5 metadata, chunk indexes, the file system's own
+FREE_SPACE_MARGIN = 4 * 2**20
+
+
+def ensure_free_space(path: PathLike, needed: int, what: str) -> None:
+    """Raise ``OSError(ENOSPC)`` naming ``path`` unless its folder has ``needed`` bytes (plus
+    :data:`FREE_SPACE_MARGIN`) free. Writes that hit a full disk fail badly in the libraries
+    that write by path (a segmentation fault in h5py's flush, torch's ``unexpected pos``
+    naming neither the file nor the cause), so writers check first.
+
+    Example:
+        >>> import tempfile
+        >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 1, "a test")  # plenty free
+        >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 2**62, "a test")
+        Traceback (most recent call last):
+        ...
+        OSError: [Errno 28] No space left on device: ... needs about 4194304.0 TiB for a test, ...
+    """
+    folder = Path(path).parent
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), Path.cwd())
+    free = shutil.disk_usage(existing).free
+    if free < needed + FREE_SPACE_MARGIN:
+        raise OSError(
+            errno.ENOSPC,
+            f"No space left on device: {path} needs about {_size(needed)} for {what}, "
+            f"{_size(free)} are free in {folder}; nothing was written (free some space, or "
+            "write elsewhere)",
+        )
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024:
+            return f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TiB"
 
 
 def temp_path(path: PathLike, *, directory: bool = False) -> Path:

@@ -19,7 +19,6 @@ Example:
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import shutil
@@ -31,6 +30,7 @@ import numpy as np
 from gymnasium import spaces
 
 from stagegym import atomic
+from stagegym.atomic import ensure_free_space  # re-exported for existing imports
 from stagegym.core import is_image_key  # re-exported for existing imports
 from stagegym.errors import (  # re-exported for existing imports
     DemoError,
@@ -463,42 +463,6 @@ def _plain_attr(value: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- writing
-#: room kept free beyond an estimate: HDF5 metadata, chunk indexes, the file system's own
-FREE_SPACE_MARGIN = 4 * 2**20
-
-
-def ensure_free_space(path: str | os.PathLike[str], needed: int, what: str) -> None:
-    """Raise ``OSError(ENOSPC)`` naming ``path`` unless its folder has ``needed`` bytes (plus
-    :data:`FREE_SPACE_MARGIN`) free. HDF5 writes that hit a full disk can crash the process
-    (a segmentation fault in h5py's flush) instead of raising, so writers check first.
-
-    Example:
-        >>> import tempfile
-        >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 1, "a test")  # plenty free
-        >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 2**62, "a test")
-        Traceback (most recent call last):
-        ...
-        OSError: [Errno 28] No space left on device: ... needs about 4194304.0 TiB for a test, ...
-    """
-    folder = Path(path).parent
-    free = shutil.disk_usage(folder if folder.exists() else Path.cwd()).free
-    if free < needed + FREE_SPACE_MARGIN:
-        raise OSError(
-            errno.ENOSPC,
-            f"No space left on device: {path} needs about {_size(needed)} for {what}, "
-            f"{_size(free)} are free in {folder}; nothing was written (free some space, or "
-            "write elsewhere)",
-        )
-
-
-def _size(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB"):
-        if n < 1024:
-            return f"{n:.1f} {unit}"
-        n /= 1024
-    return f"{n:.1f} TiB"
-
-
 class AtomicH5:
     """An ``h5py.File`` that is written to a temporary file beside ``path`` and only replaces
     ``path`` on :meth:`commit`.
