@@ -2,12 +2,14 @@
 export-robomimic.
 
 Each command is a thin layer over the library functions of :mod:`stagegym.demos`; errors of
-the :class:`~stagegym.demos.format.DemoError` family print as one line and exit with 2.
+the :class:`~stagegym.demos.format.DemoError` family, and a full disk (``No space left on
+device``, naming the file), print as one line and exit with 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 from typing import Any
@@ -369,6 +371,13 @@ def _guard(func: Any) -> Any:
             return func(args)
         except (DemoError, UnknownTaskError, IsADirectoryError, NotADirectoryError) as exc:
             print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+                raise
+            # a full disk: the writers' own message names the file, else errno's and the file
+            detail = exc.strerror if exc.filename is None else f"{exc.strerror}: {exc.filename}"
+            print(f"error: {detail}", file=sys.stderr)
             return 2
 
     return run

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from stagegym.atomic import check_output_file
+from stagegym.atomic import check_output_file, ensure_free_space
 from stagegym.demos.format import (
     AtomicH5,
     DemoFormatError,
@@ -211,6 +211,8 @@ def export_robomimic(
         data.attrs["env_args"] = json.dumps(env_args)
         data.attrs["total"] = int(ds.total_steps)
         for name, episode in zip(names, ds, strict=True):
+            # HDF5 writes that hit a full disk crash the process: check before each demo
+            ensure_free_space(out, _robomimic_demo_bytes(episode), f"data/{name}")
             _write_robomimic_demo(data.create_group(name), episode)
         for split, members in (
             ("train", [n for n in names if n not in valid]),
@@ -218,6 +220,15 @@ def export_robomimic(
         ):
             f.create_dataset(f"mask/{split}", data=np.array(members, dtype="S"))
     return Path(out)
+
+
+def _robomimic_demo_bytes(episode: Any) -> int:
+    """An upper bound on what :func:`_write_robomimic_demo` adds (uncompressed sizes)."""
+    arrays = [episode.actions, episode.rewards, episode.terminations]
+    if episode.states is not None:
+        arrays.append(episode.states)
+    observations = sum(np.asarray(v).nbytes for v in episode.observations.values())
+    return 2 * observations + sum(np.asarray(a).nbytes for a in arrays) + 8 * len(episode.rewards)
 
 
 def _write_robomimic_demo(group: Any, episode: Any) -> None:

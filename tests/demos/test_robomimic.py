@@ -149,3 +149,33 @@ def test_export_robomimic_refuses_a_bad_fraction(toy_compact, tmp_path, capsys):
     assert exit_info.value.code == 2
     assert "--valid-fraction: must be in [0, 1), got 1" in capsys.readouterr().err
     assert not (tmp_path / "x.hdf5").exists()
+
+
+def test_export_robomimic_to_a_full_disk_is_one_line_and_leaves_nothing(
+    toy_compact, tmp_path, monkeypatch, capsys
+):
+    """HDF5 writes that hit a full disk segfaulted; the export checks before each demo."""
+    import hashlib
+    import shutil
+
+    full = tmp_path / "full"
+    full.mkdir()
+    out = full / "out.hdf5"
+    before = hashlib.sha256(toy_compact.read_bytes()).hexdigest()
+    real, asked = shutil.disk_usage, []
+
+    def disk_usage(path):
+        usage = real(path)
+        if os.fspath(path) != os.fspath(full):
+            return usage  # the render cache's disk has room
+        asked.append(path)
+        return usage._replace(free=usage.free if len(asked) == 1 else 100)  # room for demo_0
+
+    monkeypatch.setattr(shutil, "disk_usage", disk_usage)
+    args = ["demos", "export-robomimic", str(toy_compact), str(out), "--image-size", "16"]
+    assert main([*args, "--quiet"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: No space left on device: {out} ")
+    assert "data/demo_1" in lines[0]
+    assert list(full.iterdir()) == []  # no output, no .partial
+    assert hashlib.sha256(toy_compact.read_bytes()).hexdigest() == before
