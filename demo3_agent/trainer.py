@@ -45,7 +45,7 @@ from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym import training
-from stagegym.atomic import write_json
+from stagegym.atomic import ensure_free_space, write_errors, write_json
 from stagegym.checkpoints import CheckpointError, load_latest, reading
 from stagegym.core import is_image_key
 from stagegym.errors import DifferentRunError
@@ -189,6 +189,18 @@ def plain_state(state: Mapping[str, Any]) -> dict[str, Any]:
         raise TypeError(f"checkpoint state value {value!r} is not a plain value")
 
     return json.loads(json.dumps(dict(state), default=default))
+
+
+def _tensor_bytes(value: Any) -> int:
+    """The bytes of the tensors in ``value`` (nested dicts, lists and tuples): about what
+    ``torch.save`` writes of it."""
+    if isinstance(value, torch.Tensor):
+        return value.nelement() * value.element_size()
+    if isinstance(value, Mapping):
+        return sum(_tensor_bytes(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return sum(_tensor_bytes(v) for v in value)
+    return 0
 
 
 def _seed_everything(seed: int) -> None:
@@ -583,13 +595,22 @@ class Trainer:
 
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
-        becomes ``checkpoint.prev.pt``."""
+        becomes ``checkpoint.prev.pt``.
+
+        A full disk is an ``OSError`` (``ENOSPC``) naming the file and the step, raised
+        before anything is written when the checkpoint cannot fit, or when the write fails
+        all the same (torch reports that as ``unexpected pos``, naming neither); the earlier
+        checkpoints and the episodes stay as they were and no temporary file is left."""
         seconds, steps = self.clock.totals(self.state["step"])
         self.state["phase2_seconds"], self.state["phase2_steps"] = seconds, steps
+        what = f"the checkpoint at step {self.state['step']}"
         with training.checkpoint_path(self.checkpoint_file) as tmp:
             # plain values beside the tensors: the file loads with weights_only=True
             ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state)}
-            torch.save(ckpt, tmp)
+            ensure_free_space(self.checkpoint_file, _tensor_bytes(ckpt), what)
+            # a file object: torch's own writer would hide the OSError it meets
+            with write_errors(self.checkpoint_file, what), open(tmp, "wb") as f:
+                torch.save(ckpt, f)
         self._last_checkpoint = self.state["step"]
 
     def _load_checkpoint(self, path: Path) -> dict[str, Any]:

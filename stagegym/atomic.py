@@ -13,7 +13,8 @@ so that a later writer can tell a live writer's file from a killed one's
 - :func:`write_text`, :func:`write_bytes`, :func:`write_json`: one-call forms.
 - :func:`replace`: the commit step alone (gives the file the mode ``open()`` would).
 - :func:`ensure_free_space`: a clear ``ENOSPC`` error before a write that would not fit
-  (libraries that write by path, HDF5 and torch, fail badly on a full disk).
+  (libraries that write by path, HDF5 and torch, fail badly on a full disk);
+  :func:`write_errors`: the same message for a write that fails all the same.
 
 Example:
     >>> import json, os, tempfile, pathlib
@@ -57,6 +58,7 @@ __all__ = [
     "temp_owner",
     "temp_path",
     "write_bytes",
+    "write_errors",
     "write_json",
     "write_text",
 ]
@@ -122,6 +124,48 @@ def ensure_free_space(path: PathLike, needed: int, what: str) -> None:
             f"{_size(free)} are free in {folder}; nothing was written (free some space, or "
             "write elsewhere)",
         )
+
+
+@contextlib.contextmanager
+def write_errors(path: PathLike, what: str) -> Iterator[None]:
+    """Re-raise a write of ``path`` that failed for a reason of the system (a full disk, a
+    quota, an I/O error) as an ``OSError`` of that errno naming ``path`` and ``what``, even
+    when the library doing the writing reports something else: torch's zip writer, handed a
+    file object, turns the ``ENOSPC`` it met into ``RuntimeError: ... unexpected pos``.
+
+    Example:
+        >>> import errno, tempfile
+        >>> try:
+        ...     with write_errors(tempfile.gettempdir() + "/c.pt", "a checkpoint"):
+        ...         try:
+        ...             raise OSError(errno.ENOSPC, "No space left on device")
+        ...         except OSError:
+        ...             raise RuntimeError("unexpected pos 704 vs 598")
+        ... except OSError as exc:
+        ...     print(exc.errno == errno.ENOSPC, exc.strerror)  # doctest: +ELLIPSIS
+        True No space left on device: /.../c.pt: writing a checkpoint failed (... free in /...)
+    """
+    try:
+        yield
+    except (OSError, RuntimeError) as exc:
+        cause = _system_error(exc)
+        if cause is None:
+            raise
+        folder = Path(path).parent
+        free = shutil.disk_usage(folder).free if folder.exists() else None
+        room = "" if free is None else f" ({_size(free)} free in {folder})"
+        raise OSError(
+            cause.errno, f"{os.strerror(cause.errno)}: {path}: writing {what} failed{room}"
+        ) from exc
+
+
+def _system_error(exc: BaseException | None) -> OSError | None:
+    """The first ``OSError`` with an errno in ``exc``'s chain of causes, or ``None``."""
+    while exc is not None:
+        if isinstance(exc, OSError) and exc.errno:
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 def _size(n: float) -> str:

@@ -30,6 +30,7 @@ import argparse
 import ast
 import contextlib
 import dataclasses
+import errno
 import inspect
 import itertools
 import sys
@@ -52,6 +53,8 @@ __all__ = [
 ]
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+#: the errnos of a write that found no room: a full disk, a quota
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -148,10 +151,10 @@ class TrainingFailure:
 def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure]:
     """Report the run-folder problems a user can meet (another trainer holds the folder, an
     earlier run there without ``--resume``, a ``--resume`` of a different run, no readable
-    checkpoint) as ``<prog>: error: <message>`` and exit status 1 instead of a traceback, and
-    the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a stale lock, a
-    fallback checkpoint) as ``<prog>: warning: <message>``. The body's exception is
-    swallowed: check the yielded failure."""
+    checkpoint, a full disk) as ``<prog>: error: <message>`` and exit status 1 instead of a
+    traceback, and the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a
+    stale lock, a fallback checkpoint) as ``<prog>: warning: <message>``. The body's
+    exception is swallowed: check the yielded failure."""
     from stagegym.checkpoints import CheckpointError
     from stagegym.errors import DifferentRunError
     from stagegym.runlock import RunLockedError, RunWarning
@@ -178,6 +181,13 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
             yield failure
         except (RunLockedError, CheckpointError, DifferentRunError, FileExistsError) as exc:
             print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            failure.code = 1
+        except OSError as exc:
+            if exc.errno not in _DISK_FULL:
+                raise
+            # the trainers' message names the file (stagegym.atomic); else errno's and the file
+            detail = exc.strerror if exc.filename is None else f"{exc.strerror}: {exc.filename}"
+            print(f"{parser.prog}: error: {detail}", file=sys.stderr)
             failure.code = 1
 
 

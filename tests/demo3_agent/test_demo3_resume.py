@@ -4,16 +4,22 @@ checkpoint, from a corrupt checkpoint or episode file, and the CSV logs it leave
 from __future__ import annotations
 
 import csv
+import errno
+import io
 import json
+import os
+import shutil
 from pathlib import Path
 
 import pytest
 import torch
 from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
+from demo3_agent import trainer as trainer_module
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from demo3_agent.train import build_parser, main, train
+from demo3_agent.trainer import Trainer
 from stagegym.checkpoints import CheckpointError
 from stagegym.dataclass_cli import parse_config
 
@@ -129,3 +135,80 @@ def test_a_resumed_runs_speed_is_the_whole_runs(tmp_path: Path) -> None:
     whole = state["phase2_seconds"] / 3600 / 300 * 100_000
     assert _results(run)["hours_per_100k"] == pytest.approx(whole, rel=0.1)
     assert state["phase2_seconds"] >= first * 3600 * 200 / 100_000 * 0.9
+
+
+def _trainer(tmp_path: Path, *args: str, resume: bool = False) -> Trainer:
+    """A built trainer of the tiny run (envs, agent, buffers; nothing run yet)."""
+    argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", *args]
+    cfg = parse_config(build_parser(), Demo3Config, argv)[0]
+    return Trainer(cfg, tmp_path / "toy", resume=resume, progress=False)
+
+
+class _FullDisk(io.FileIO):
+    """A file on a disk that fills after 4 kB: what torch's writer meets on a full disk."""
+
+    written = 0
+
+    def write(self, data) -> int:
+        if self.written + len(data) > 4096:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.written += len(data)
+        return super().write(data)
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_a_full_disk_at_a_checkpoint_names_it_and_keeps_the_earlier_ones(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """torch.save on a full disk said only "unexpected pos"; now an ENOSPC naming the file."""
+    trainer = _trainer(tmp_path, "--steps=300")
+    run = trainer.run_dir
+    for _ in range(2):  # two episodes, a checkpoint after each (steps 100 and 200)
+        trainer.collect_episode()
+        trainer.save_checkpoint()
+    trainer.collect_episode()  # step 300: its episode is on disk, its checkpoint is not
+    kept = {k: v for k, v in _files(run).items() if k.startswith(("checkpoint", "episodes"))}
+    episodes = [f"episodes/episode_00000{i}.npz" for i in range(3)]
+    assert sorted(kept) == sorted(["checkpoint.pt", "checkpoint.prev.pt", *episodes])
+    latest = run / "checkpoint.pt"
+    # no room for it: refused before torch writes anything
+    usage = shutil.disk_usage(run)
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage._replace(free=100))
+    with pytest.raises(OSError) as info:
+        trainer.save_checkpoint()
+    assert info.value.errno == errno.ENOSPC
+    assert f"No space left on device: {latest} needs about " in str(info.value)
+    assert "for the checkpoint at step 300" in str(info.value)
+    monkeypatch.undo()
+    # room by the estimate, and the disk fills during the write all the same
+    monkeypatch.setattr(trainer_module, "open", lambda path, mode: _FullDisk(path, mode),
+                        raising=False)  # fmt: skip
+    with pytest.raises(OSError) as info:
+        trainer.save_checkpoint()
+    assert info.value.errno == errno.ENOSPC
+    assert info.value.strerror.startswith(
+        f"No space left on device: {latest}: writing the checkpoint at step 300 failed ("
+    )
+    monkeypatch.undo()
+    trainer.close()
+    after = _files(run)
+    assert {k: after[k] for k in kept} == kept  # the checkpoints and episodes as they were
+    assert not [p for p in run.rglob("*") if p.name.endswith(".partial")]
+    assert torch.load(latest, weights_only=True)["state"]["step"] == 200
+
+
+def test_a_full_disk_at_a_checkpoint_is_one_line(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.setattr(Trainer, "run", lambda self: self.save_checkpoint())
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage._replace(free=100))
+    assert main([*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=100"]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    checkpoint = tmp_path / "toy" / "checkpoint.pt"
+    assert lines[0].startswith(
+        f"python -m demo3_agent.train: error: No space left on device: {checkpoint} needs about"
+    )
+    assert not checkpoint.exists()
