@@ -12,7 +12,8 @@ SB3 baselines' (``python -m stagegym.baselines.train``).
 - :func:`run_results`: the ``results.json`` fields every trainer writes
   (:mod:`stagegym.evaluation`).
 - :func:`training_main`: the body of a trainer's ``main()`` (flags, errors, the
-  :func:`run_summary` line).
+  :func:`run_summary` line; Ctrl-C is one line saying how to resume, exit status 130),
+  :func:`resume_command` and :func:`invoked_as`: the command line that resumes a run.
 
 A config is any object with the fields of :class:`TrainingConfig` (both trainers' dataclasses
 have them).
@@ -29,7 +30,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import contextvars
 import dataclasses
+import shlex
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -51,10 +55,12 @@ __all__ = [
     "check_same_run",
     "checkpoint_path",
     "eval_seed",
+    "invoked_as",
     "load_demos",
     "make_env",
     "refuse_earlier_run",
     "relabel_stages",
+    "resume_command",
     "run_results",
     "run_summary",
     "training_main",
@@ -296,6 +302,58 @@ def run_summary(results: Mapping[str, Any], detail: str = "") -> str:
     )
 
 
+#: the command line a trainer was started with, when a wrapper started it (``stagegym
+#: train METHOD ...``): what :func:`resume_command` repeats
+_INVOKED_AS: contextvars.ContextVar[tuple[str, ...] | None] = contextvars.ContextVar(
+    "invoked_as", default=None
+)
+
+
+@contextlib.contextmanager
+def invoked_as(command: Sequence[str]) -> Iterator[None]:
+    """Within the block, the trainers' :func:`resume_command` repeats ``command`` (the
+    words the user typed: ``["stagegym", "train", "sac", "--task", ...]``), not the
+    arguments the wrapper handed the trainer's ``main``."""
+    token = _INVOKED_AS.set(tuple(command))
+    try:
+        yield
+    finally:
+        _INVOKED_AS.reset(token)
+
+
+def resume_command(prog: str, argv: Sequence[str] | None = None) -> str:
+    """The shell command that resumes the run a trainer was started for: the command as it
+    was typed (see :func:`invoked_as`; ``sys.argv`` when ``argv`` is ``None``, a console
+    script such as ``demo3-train`` by its name, ``python -m ...`` as ``prog``), with
+    ``--resume`` added unless it is there.
+
+    Example:
+        >>> resume_command("python -m demo3_agent.train", ["--task", "Toy Pick", "--steps=300"])
+        "python -m demo3_agent.train --task 'Toy Pick' --steps=300 --resume"
+    """
+    typed = _INVOKED_AS.get()
+    if typed is not None:
+        words = list(typed)
+    elif argv is not None:
+        words = [*prog.split(), *argv]
+    else:
+        script = Path(sys.argv[0]).name
+        base = prog.split() if not script or script.endswith(".py") else [script]
+        words = [*base, *sys.argv[1:]]
+    if "--resume" not in words:
+        words.append("--resume")
+    return shlex.join(words)
+
+
+def _close_progress_bars() -> None:
+    """Close the tqdm bars a stopped run left open (each prints its last state and ends
+    its line)."""
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", ())):
+        bar.close()
+
+
 def training_main(
     parser: argparse.ArgumentParser,
     config_class: type,
@@ -308,10 +366,24 @@ def training_main(
     error), ``train(cfg, resume=..., progress=...)``, print :func:`run_summary` (with
     ``detail(results)``) and which of the ``outputs`` (names in the run folder, folders
     ending in ``/``) the run wrote; the exit status (1, with the message,
-    for the run-folder problems of :func:`stagegym.dataclass_cli.training_errors`)."""
+    for the run-folder problems of :func:`stagegym.dataclass_cli.training_errors`).
+
+    Ctrl-C (``KeyboardInterrupt``) stops the run without a traceback: one line on stderr
+    says it stopped and gives the command that resumes it (:func:`resume_command`; the
+    checkpoints written so far are kept, a checkpoint being written is dropped), and the
+    exit status is 130, as a shell reports a process stopped by SIGINT."""
     cfg, args = parse_config(parser, config_class, argv)
-    with training_errors(parser) as failed:
-        results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    try:
+        with training_errors(parser) as failed:
+            results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        _close_progress_bars()  # each ends its line: the message starts its own
+        print(
+            f"{parser.prog}: stopped by Ctrl-C; resume the run in "
+            f"{Path(cfg.run_dir) / cfg.name} with: {resume_command(parser.prog, argv)}",
+            file=sys.stderr,
+        )
+        return 130
     if failed:
         return failed.code
     print(run_summary(results, detail(results) if detail else ""))

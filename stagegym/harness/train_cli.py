@@ -61,7 +61,11 @@ def run_method(name: str, flags: Sequence[str]) -> int:
         return 2
     main = getattr(trainer, "main", None)
     if callable(main):
-        return int(main(trainer_argv(method, flags)) or 0)
+        from stagegym.training import invoked_as
+
+        # a stopped run's resume hint repeats this command, not the trainer's arguments
+        with invoked_as(["stagegym", "train", method.name, *flags]):
+            return int(main(trainer_argv(method, flags)) or 0)
     return subprocess.run(trainer_command(method, flags)).returncode
 
 

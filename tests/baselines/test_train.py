@@ -264,3 +264,36 @@ def test_import_stays_light():
         "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_ctrl_c_is_one_line_with_the_command_that_resumes(tmp_path, monkeypatch, capsys):
+    """Also through ``stagegym train``: the hint repeats the command that was typed."""
+    import shlex
+
+    from stagegym.baselines.train import EvalCheckpointCallback
+    from stagegym.cli import main as stagegym_main
+
+    def interrupted(self):
+        if self.num_timesteps >= 50:
+            raise KeyboardInterrupt
+        return True
+
+    monkeypatch.setattr(EvalCheckpointCallback, "_on_step", interrupted)
+    flags = ["--task", TOY, "--obs", "state", "--steps", "200", "--device", "cpu",
+             "--threads", "1", f"--run-dir={tmp_path}", "--run-name", "run"]  # fmt: skip
+    for command, prog in (
+        (["stagegym", "train", "sac", *flags], "python -m stagegym.baselines.train"),
+        (["python", "-m", "stagegym.baselines.train", *flags], None),
+    ):
+        code = stagegym_main(command[1:]) if prog else main(command[3:])
+        assert code == 130
+        # the progress bar's line (redrawn with "\r", closed where it stopped), the message's
+        lines = capsys.readouterr().err.strip().split("\n")
+        assert len(lines) == 2 and lines[0].startswith("sac ToyPickPlace:"), lines
+        said, again = lines[1].split(" with: ")
+        assert said == (
+            "python -m stagegym.baselines.train: stopped by Ctrl-C; resume the run in "
+            f"{tmp_path / 'run'}"
+        )
+        assert shlex.split(again) == [*command, "--resume"]
+        command.append("--resume")  # the next round resumes the run

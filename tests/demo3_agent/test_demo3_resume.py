@@ -8,7 +8,12 @@ import errno
 import io
 import json
 import os
+import shlex
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -212,3 +217,38 @@ def test_a_full_disk_at_a_checkpoint_is_one_line(tmp_path: Path, monkeypatch, ca
         f"python -m demo3_agent.train: error: No space left on device: {checkpoint} needs about"
     )
     assert not checkpoint.exists()
+
+
+def test_ctrl_c_is_one_line_with_the_command_that_resumes(tmp_path: Path, monkeypatch, capsys):
+    def interrupted(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Trainer, "collect_episode", interrupted)
+    argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=100"]
+    assert main(argv) == 130
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    said, command = lines[0].split(" with: ")
+    assert said == (
+        f"python -m demo3_agent.train: stopped by Ctrl-C; resume the run in {tmp_path / 'toy'}"
+    )
+    assert shlex.split(command) == ["python", "-m", "demo3_agent.train", *argv, "--resume"]
+    assert not (tmp_path / "toy" / "run.lock").exists()  # the folder is free to resume
+
+
+def test_sigint_stops_the_trainer_without_a_traceback(tmp_path: Path) -> None:
+    run = tmp_path / "toy"
+    argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=300"]
+    trainer = subprocess.Popen([sys.executable, "-m", "demo3_agent.train", *argv],
+                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not (run / "episodes").is_dir() and trainer.poll() is None:
+        assert time.monotonic() < deadline, "the trainer never started"
+        time.sleep(0.1)
+    trainer.send_signal(signal.SIGINT)
+    _, err = trainer.communicate(timeout=120)
+    assert trainer.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("python -m demo3_agent.train: stopped by Ctrl-C; resume the run")
+    assert lines[0].endswith(f"{shlex.join(argv)} --resume")
