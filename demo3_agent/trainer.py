@@ -304,6 +304,8 @@ class Trainer:
             "bc_eval": None,
         }
         loaded = resume and any(p.exists() for p in checkpoints)
+        if resume and not loaded:
+            training.nothing_to_resume(self.run_dir)
         if loaded:
             self.state.update(load_latest(self.checkpoint_file, self._load_checkpoint)[0])
             self._check_budget()

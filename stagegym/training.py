@@ -6,7 +6,8 @@ SB3 baselines' (``python -m stagegym.baselines.train``).
 - :func:`eval_seed`: the seed of a run's evaluation episodes.
 - :class:`RunClock`: wall-clock hours per 100k environment steps.
 - :func:`refuse_earlier_run`, :func:`check_same_run`, :func:`checkpoint_path`: a run folder
-  is continued only with ``--resume``, and only by the run it holds; a checkpoint is written
+  is continued only with ``--resume``, and only by the run it holds (a ``--resume`` that finds
+  no checkpoint starts a new run and says so, :func:`nothing_to_resume`); a checkpoint is written
   beside its target and committed with :func:`stagegym.checkpoints.commit` (the one it
   replaces kept as the fallback).
 - :func:`run_results`: the ``results.json`` fields every trainer writes
@@ -35,6 +36,7 @@ import dataclasses
 import shlex
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -46,7 +48,7 @@ import stagegym
 from stagegym.atomic import discard, stale_temp_files, temp_path
 from stagegym.checkpoints import commit, read_json
 from stagegym.dataclass_cli import parse_config, training_errors
-from stagegym.errors import DifferentRunError
+from stagegym.errors import DifferentRunError, RunWarning
 
 __all__ = [
     "DifferentRunError",
@@ -58,6 +60,7 @@ __all__ = [
     "invoked_as",
     "load_demos",
     "make_env",
+    "nothing_to_resume",
     "refuse_earlier_run",
     "relabel_stages",
     "resume_command",
@@ -205,6 +208,21 @@ def refuse_earlier_run(run_dir: Path, traces: Iterable[Path], resume: bool) -> N
         raise FileExistsError(
             f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
         )
+
+
+def nothing_to_resume(run_dir: Path) -> None:
+    """Say that a ``--resume`` found no checkpoint in ``run_dir`` (no run there yet, or one
+    stopped before its first checkpoint) and that a new run starts there: a
+    :class:`~stagegym.errors.RunWarning`, which the trainers print as one line.
+
+    A new run rather than a refusal: the harness passes ``--resume`` to every run whose
+    folder exists, and the command a stopped run prints to resume it has it too, so a run
+    stopped before its first checkpoint goes on being started the same way."""
+    warnings.warn(
+        f"--resume: no run in {run_dir} to resume (no checkpoint); starting a new one",
+        RunWarning,
+        stacklevel=2,
+    )
 
 
 def check_same_run(cfg: TrainingConfig, run_dir: Path, identity: Sequence[str]) -> None:

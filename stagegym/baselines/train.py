@@ -99,6 +99,7 @@ from stagegym.training import (
     check_same_run,
     checkpoint_path,
     eval_seed,
+    nothing_to_resume,
     refuse_earlier_run,
     run_results,
     training_main,
@@ -560,6 +561,8 @@ def _train(cfg: BaselineConfig, run_dir: Path, *, resume: bool, progress: bool) 
         raise FileNotFoundError(
             f"--resume: {run_dir} has {RESULTS_FILE} but no checkpoint (checkpoint=false?)"
         )
+    if resume and not has_checkpoint:
+        nothing_to_resume(run_dir)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     built: list[Any] = []

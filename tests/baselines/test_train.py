@@ -297,3 +297,15 @@ def test_ctrl_c_is_one_line_with_the_command_that_resumes(tmp_path, monkeypatch,
         )
         assert shlex.split(again) == [*command, "--resume"]
         command.append("--resume")  # the next round resumes the run
+
+
+def test_resume_with_no_run_there_says_so_and_starts_one(tmp_path, capsys):
+    flags = ["--task", TOY, "--obs", "state", "--steps", "100", "--learning-starts", "100",
+             "--eval-every", "100", "--eval-episodes", "1", "--device", "cpu", "--threads",
+             "1", f"--run-dir={tmp_path}", "--run-name", "run", "--no-progress"]  # fmt: skip
+    assert main([*flags, "--resume"]) == 0
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"python -m stagegym.baselines.train: warning: --resume: no run in {tmp_path / 'run'} "
+        "to resume (no checkpoint); starting a new one"
+    ]
+    assert read_results(tmp_path / "run")["complete"]

@@ -252,3 +252,14 @@ def test_sigint_stops_the_trainer_without_a_traceback(tmp_path: Path) -> None:
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("python -m demo3_agent.train: stopped by Ctrl-C; resume the run")
     assert lines[0].endswith(f"{shlex.join(argv)} --resume")
+
+
+def test_resume_with_no_run_there_says_so_and_starts_one(tmp_path: Path, monkeypatch, capsys):
+    monkeypatch.setattr(Trainer, "run", Trainer.finish)  # the start is the point, not the run
+    argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=100", "--resume"]
+    assert main(argv) == 0
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"python -m demo3_agent.train: warning: --resume: no run in {tmp_path / 'toy'} to "
+        "resume (no checkpoint); starting a new one"
+    ]
+    assert (tmp_path / "toy" / "config.json").exists()
