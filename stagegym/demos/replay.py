@@ -12,7 +12,8 @@ purpose: restoring a state also resets what the vector does not hold (controller
 warm starts), which can disturb the next step more than a sub-centimetre drift would.
 
 :func:`render_file` writes a whole file re-rendered; :func:`cached_render` does so once per
-(source file, settings) into ``$STAGEGYM_CACHE/demos`` (default ``~/.cache/stagegym``).
+(source file, settings) into ``$STAGEGYM_CACHE/demos`` (default ``~/.cache/stagegym``), and
+again when the cached file is found truncated.
 """
 
 from __future__ import annotations
@@ -311,7 +312,12 @@ def cached_render(
     *,
     progress: bool = True,
 ) -> Path:
-    """The re-rendered version of ``source`` for ``overrides``, rendered on first use."""
+    """The re-rendered version of ``source`` for ``overrides``, rendered on first use.
+
+    The cache's writes are atomic, but a cached file can still be cut short afterwards (a
+    copy or a sync of the cache folder that ran out of room, a disk error): one that HDF5
+    cannot open is rendered again, with a ``RuntimeWarning`` naming it, instead of being
+    returned (and refused by every later load) for good."""
     source = Path(source)
     key = json.dumps(
         {"sha256": sha256_of(source), "overrides": dict(overrides), "v": FORMAT_VERSION},
@@ -320,6 +326,27 @@ def cached_render(
     )
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     out = cache_dir() / "demos" / f"{source.stem}-{digest}.hdf5"
+    problem = _unreadable(out) if out.exists() else None
+    if problem is not None:
+        warnings.warn(
+            f"{out}: the cached rendering of {source} is truncated or unreadable ({problem}); "
+            "rendering it again",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        out.unlink(missing_ok=True)
     if not out.exists():
         render_file(source, out, overrides, progress=progress)
     return out
+
+
+def _unreadable(path: Path) -> str | None:
+    """Why HDF5 cannot open ``path`` (a truncated file: its end is short of the one its
+    superblock records), or ``None``. Only the superblock and the root group are read."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r"):
+            return None
+    except OSError as exc:
+        return str(exc)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import warnings
 
 import gymnasium as gym
 import h5py
@@ -84,6 +85,22 @@ def test_cached_render_is_reused(toy_compact):
     again = load(toy_compact, image_size=24)
     assert again.path == first and first.stat().st_mtime_ns == stamp
     assert cached_render(toy_compact, {"image_size": 16}, progress=False) != first
+
+
+def test_a_truncated_render_cache_entry_is_rendered_again(toy_compact):
+    """It was trusted for good: every later load refused the cache's file, naming it."""
+    cached = load(toy_compact, image_size=16)
+    path, episodes = cached.path, len(cached)
+    cached.close()
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])  # a copy of the cache that ran out of room, say
+    with pytest.warns(RuntimeWarning, match=r"truncated or unreadable .*; rendering it again"):
+        again = load(toy_compact, image_size=16)
+    assert again.path == path and len(again) == episodes
+    assert again[1].observations["rgb_top"].shape[1:] == (16, 16, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # intact now: used as it is
+        assert load(toy_compact, image_size=16).path == path
 
 
 def test_load_task_id_renders_compact_demos_for_the_default_env():
