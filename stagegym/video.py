@@ -22,13 +22,14 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from stagegym.atomic import atomic_path
 from stagegym.core import is_image_key
 
-__all__ = ["compose_frame", "write_mp4"]
+__all__ = ["check_fps", "compose_frame", "write_mp4"]
 
 _BAR_EMPTY = 40
 _BAR_FILLED = (60, 200, 90)
@@ -50,6 +51,22 @@ def compose_frame(obs: Mapping[str, np.ndarray], stage: int, num_stages: int) ->
     return np.concatenate([row, bar], axis=0)
 
 
+def check_fps(fps: Any, where: str = "video") -> float:
+    """``fps`` if it is a frame rate (a number above 0), else a ``ValueError`` naming
+    ``where``: ffmpeg fails on a negative rate with a traceback of its own and writes a
+    rate of 0 as 16 fps.
+
+    Example:
+        >>> check_fps(0, "demo.mp4")
+        Traceback (most recent call last):
+        ...
+        ValueError: demo.mp4: fps must be a number above 0 (frames per second), got 0
+    """
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not fps > 0:
+        raise ValueError(f"{where}: fps must be a number above 0 (frames per second), got {fps!r}")
+    return fps
+
+
 def write_mp4(
     path: str | os.PathLike[str],
     frames: Iterable[np.ndarray],
@@ -63,6 +80,7 @@ def write_mp4(
     import imageio_ffmpeg
 
     path = Path(path)
+    check_fps(fps, f"write_mp4({path})")
     frames = iter(frames)
     first = next(frames, None)
     if first is None:

@@ -57,3 +57,11 @@ def test_rollout_cli_writes_a_video(tmp_path, capsys) -> None:
     assert printed[1].startswith("episode 1 seed 1: success=True")
     assert printed[-1] == f"video: {out}"
     assert _read(out).shape == (2 * 101, 70, 128, 3)  # every observation of both episodes
+
+
+@pytest.mark.parametrize("fps", [0, -5, float("nan"), True])
+def test_write_mp4_refuses_a_frame_rate_that_is_not_above_zero(tmp_path, fps) -> None:
+    frame = np.zeros((8, 8, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"fps must be a number above 0 \(frames per second\)"):
+        write_mp4(tmp_path / "clip.mp4", [frame] * 2, fps=fps)
+    assert list(tmp_path.iterdir()) == []

@@ -251,6 +251,19 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _fps(text: str) -> int:
+    """An argparse type: frames per second, a whole number of 1 or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(
+            f"frames per second must be a whole number of 1 or more, got {text!r}"
+        )
+    return value
+
+
 def _options(args: argparse.Namespace, *names: str) -> dict[str, Any]:
     """The flags ``names`` of ``args`` as keyword arguments of the same names."""
     return {name: getattr(args, name) for name in names}
@@ -285,7 +298,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("file", help="demo file or task id")
     p.add_argument("out", help="output .mp4")
     p.add_argument("--episodes", type=int, nargs="+", default=None, help="default: first 3")
-    p.add_argument("--fps", type=int, default=10)
+    p.add_argument("--fps", type=_fps, default=10, help="frames per second (default 10)")
     p.add_argument("--image-size", type=int, default=None)
     p.set_defaults(func=_guard(_cmd_video))
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from stagegym.core import is_image_key
 from stagegym.demos.episode import Episode
-from stagegym.video import compose_frame, write_mp4
+from stagegym.video import check_fps, compose_frame, write_mp4
 
 __all__ = ["episode_frames", "write_video"]
 
@@ -55,6 +55,7 @@ def write_video(
     from stagegym.demos.dataset import load
 
     check_output_file(out)  # before rendering and encoding, not after
+    check_fps(fps, str(out))
     ds = load(source, image_size=image_size, progress=True)
     if not ds.has_images:
         ds = load(ds.path, render=True, image_size=image_size, progress=True)

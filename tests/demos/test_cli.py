@@ -63,6 +63,22 @@ def test_video(toy_compact, tmp_path):
     assert frames[0].shape[0] >= 256 and frames[0].std() > 10  # upscaled, not blank
 
 
+@pytest.mark.parametrize("fps", ["-5", "0", "2.5"])
+def test_video_refuses_a_frame_rate_below_one_when_parsing(fps, tmp_path, monkeypatch, capsys):
+    """-5 was an ffmpeg traceback after the rendering, 0 a video at 16 fps."""
+    monkeypatch.setattr("stagegym.demos.video.write_video", _never)
+    out = tmp_path / "v.mp4"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demos", "video", TOY, str(out), "--fps", fps])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == (
+        "stagegym demos video: error: argument --fps: frames per second must be a whole "
+        f"number of 1 or more, got '{fps}'"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_generate_and_report(tmp_path, capsys):
     out = tmp_path / "g.hdf5"
     assert main(["demos", "generate", "ToyPickPlace", "-n", "2", "--out", str(out), "--quiet"]) == 0
