@@ -108,7 +108,8 @@ def load_demos(
     """The first ``cfg.num_demos`` episodes (``None``: the paper's count, else all) of
     ``cfg.demos`` (``None``: the task's shipped demos) as :class:`stagegym.demos.Episode`
     objects, rendered at ``image_size`` and ``cameras`` (``None``: the task's), or state
-    vectors only with ``obs="state"``. No episode is a ``ValueError``."""
+    vectors only with ``obs="state"``. A file with no episodes is a ``ValueError`` naming it
+    (the given file, not the render cache's copy)."""
     from stagegym.demos import load
 
     spec = stagegym.get_spec(cfg.task)
@@ -118,10 +119,15 @@ def load_demos(
     else:
         cameras = None if cameras is None else list(cameras)
         ds = load(source, image_size=image_size, cameras=cameras, progress=progress)
+    if not len(ds):
+        # the user's file, not the render cache's copy of it (ds.path)
+        where = cfg.demos if cfg.demos else f"the shipped demos of {spec.id}"
+        raise ValueError(
+            f"{where}: holds no episodes, no demonstrations to train on (pass --demos with a "
+            "file that has some)"
+        )
     count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
     episodes = [ds[i] for i in range(min(count, len(ds)))]
-    if not episodes:
-        raise ValueError(f"{ds.path}: no demonstrations to train on")
     if getattr(cfg, "stages", None) is not None:
         episodes = relabel_stages(episodes, make_env(cfg))
     return episodes

@@ -217,7 +217,8 @@ def load_demos(
     those settings so that the observations fit the env; a file that stores observations is
     read as it is. A file or dataset recorded on another task, or with another stage count
     than ``num_stages``, is refused with :class:`~stagegym.demos.DemoMismatchError` before
-    any observation is read.
+    any observation is read, and a file or task with no episodes with a ``ValueError`` naming
+    it (not the render cache's copy).
     """
     if demos is None:
         return []
@@ -234,6 +235,9 @@ def load_demos(
         if Path(demos).exists() or Path(demos).suffix in (".hdf5", ".h5"):
             header = demo_io.load(demos, render=False)
             check_demo_header(header, env_id, num_stages)
+            if not len(header):  # before a render, whose cached copy errors would name
+                header.close()
+                raise ValueError(f"{demos}: holds no episodes, no demonstrations to learn from")
             if not header.compact:  # stored observations are used as they are
                 return header
             header.close()  # a compact file is rendered like the env
@@ -243,6 +247,8 @@ def load_demos(
         # the bare name: the loader reads an id with a "/" as a path
         dataset = demo_io.load(get_spec(str(demos)).name, **match)
         check_demo_header(dataset, env_id, num_stages)
+        if not len(dataset):
+            raise ValueError(f"the shipped demos of {demos} hold no episodes")
         return dataset
     if isinstance(demos, Mapping):
         raise TypeError(

@@ -550,3 +550,13 @@ def test_sb3_sac_trains_through_the_wrapper_on_metaworld() -> None:
     assert env.learner.num_updates == 5 * 10
     assert np.isfinite(env.learner.last_stats["loss"])
     assert stagegym.get_spec(MW).num_stages == env.unwrapped.num_stages
+
+
+@pytest.mark.parametrize("compact", [True, False])
+def test_a_demo_file_with_no_episodes_is_refused_naming_it(empty_demo_file, tmp_path, compact):
+    """It was taken silently: a reward learned from no demos."""
+    path = empty_demo_file(compact=compact)
+    with pytest.raises(ValueError, match="holds no episodes") as info:
+        DiscriminatorRewardWrapper(gym.make(TOY, **STATE), demos=path)
+    assert str(info.value) == f"{path}: holds no episodes, no demonstrations to learn from"
+    assert not (tmp_path / "cache").exists()  # refused before anything was rendered
