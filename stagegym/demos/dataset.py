@@ -699,11 +699,17 @@ class DemoDataset:
         """Check that this file fits ``env``: id, stage count, observation keys, image sizes,
         dtypes and shapes, action space; raises :class:`DemoMismatchError` naming the file and
         every mismatch. Then (with or without ``env``) check every episode's data against the
-        header: shapes and dtypes (already at load), that actions, rewards, states and
-        low-dimensional observations are finite, that actions lie inside the action space,
-        rewards are stage rewards (``0..N``) and ``max_stage`` agrees with them; raises
-        :class:`DemoFormatError` naming the file, the episode and the key. Images are not
-        read."""
+        header: shapes and dtypes (already at load), an action space of real numbers (not
+        bool), that actions, rewards, states and low-dimensional observations are finite,
+        that actions lie inside the action space, rewards are stage rewards (``0..N``) and
+        ``max_stage`` agrees with them; raises :class:`DemoFormatError` naming the file, the
+        episode and the key. Images are not read."""
+        dtype = getattr(self.action_space, "dtype", None)
+        if dtype is not None and np.dtype(dtype).kind not in "fiu":
+            raise DemoFormatError(
+                f"{self.path}: the action space has dtype {dtype}; demo actions are float32, "
+                "so the space must be of real numbers (not bool or complex)"
+            )
         if env is not None:
             self._validate_env(env)
         for meta in self._meta:

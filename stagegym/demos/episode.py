@@ -89,7 +89,15 @@ class Episode:
         return stage_labels(self.rewards)
 
     def check(self, where: str = "episode") -> None:
-        """Raise ``ValueError`` naming ``where`` if the array lengths are inconsistent."""
+        """Raise ``ValueError`` naming ``where`` if the array lengths are inconsistent or the
+        actions are not real numbers (bool or complex actions would be stored as float32:
+        ``True`` as 1.0, a complex number without its imaginary part)."""
+        dtype = np.asarray(self.actions).dtype
+        if dtype.kind not in "fiu":
+            raise ValueError(
+                f"{where}: actions have dtype {dtype}; demo files store actions as float32, so "
+                "they must be real numbers (not bool or complex)"
+            )
         t = self.num_samples
         problems = []
         for name in ("rewards", "terminations", "truncations"):

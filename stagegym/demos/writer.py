@@ -63,6 +63,16 @@ def env_kwargs_to_json(kwargs: Mapping[str, Any]) -> str:
     return json.dumps(dict(kwargs), sort_keys=True, default=default)
 
 
+def _check_action_space(path: Path, space: spaces.Space) -> None:
+    """Refuse an action space whose actions a demo file cannot store: actions are float32, so
+    a ``Box`` of bools (or any dtype but a real number's) would come back as something else."""
+    if isinstance(space, spaces.Box) and np.dtype(space.dtype).kind not in "fiu":
+        raise ValueError(
+            f"{path}: the action space has dtype {np.dtype(space.dtype)}; demo files store "
+            "actions as float32, so they must be real numbers (not bool or complex)"
+        )
+
+
 class DemoWriter:
     """Adds episodes to the demo file at ``path``; nothing reaches ``path`` before
     :meth:`commit`.
@@ -109,6 +119,7 @@ class DemoWriter:
         if mode not in ("a", "w"):
             raise ValueError(f"mode must be 'a' (append) or 'w' (overwrite), got {mode!r}")
         self.path = atomic.check_output_file(path)
+        _check_action_space(self.path, action_space)
         header = {
             "format": FORMAT_NAME,
             "format_version": FORMAT_VERSION,

@@ -241,6 +241,13 @@ def huge_action_space(folder: Path) -> Path:
     )
 
 
+def bool_action_space(folder: Path) -> Path:
+    space = '{"type": "Box", "shape": [3], "dtype": "bool", "low": 0, "high": 1}'
+    return _edit(
+        folder, "bool-action-space.hdf5", lambda f: f.attrs.__setitem__("action_space", space)
+    )
+
+
 def deep_env_kwargs(folder: Path) -> Path:
     deep = '{"a": ' * 100_000 + "1" + "}" * 100_000
     return _edit(folder, "deep-env-kwargs.hdf5", lambda f: f.attrs.__setitem__("env_kwargs", deep))
@@ -440,6 +447,12 @@ CASES = [
         DemoFormatError,
         r"data/demo_1/actions has 1 value\(s\) outside the action space's bounds, first 1e\+06 "
         r"at row 2 \(bounds -1 \.\. 1\)",
+    ),
+    BadFile(
+        bool_action_space,
+        DemoFormatError,
+        r"the action space has dtype bool; demo actions are float32, so the space must be of "
+        r"real numbers \(not bool or complex\)",
     ),
     BadFile(
         negative_seed,

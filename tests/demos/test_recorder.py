@@ -301,6 +301,32 @@ def test_an_episode_readers_would_refuse_is_not_written(tmp_path):
     assert load(path).seeds == [0, 1, 2]
 
 
+def test_bool_or_complex_actions_are_refused(tmp_path):
+    """They were stored as float32: True as 1.0, a complex number without its imaginary part."""
+    from gymnasium import spaces
+
+    from .bad_files import synthetic_episode
+
+    path = tmp_path / "actions.hdf5"
+    env = gym.make(TOY)
+    w = DemoWriter.for_env(path, env, env_id=TOY, env_kwargs={}, source="test", mode="w")
+    good = synthetic_episode(env, 0)
+    for dtype in ("bool", "complex64"):
+        good.actions = good.actions.astype(dtype)
+        with pytest.raises(ValueError) as info:
+            w.add_episode(good)
+        assert str(info.value) == (
+            f"{path}: data/demo_0: actions have dtype {dtype}; demo files store actions as "
+            "float32, so they must be real numbers (not bool or complex)"
+        )
+    w.abort()
+    with pytest.raises(ValueError, match=rf"{path}: the action space has dtype bool; demo"):
+        DemoWriter(path, env_id=TOY, env_kwargs={}, num_stages=2,
+                   observation_space=env.observation_space, source="test",
+                   action_space=spaces.Box(0, 1, (3,), bool))  # fmt: skip
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_second_writer_of_the_same_file_is_refused_naming_the_first(tmp_path):
     from stagegym.runlock import RunLockedError
 
