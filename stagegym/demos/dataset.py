@@ -152,9 +152,13 @@ class DemoDataset:
         self._lowdim: list[dict[str, np.ndarray]] | None = None
         self._images: list[dict[str, np.ndarray]] | None = None
         if in_memory:
-            self._images = [
-                {k: self._read(f"{n}/obs/{k}") for k in self.image_keys} for n in self._names
-            ]
+            self._read_images()
+
+    def _read_images(self) -> None:
+        """Read every episode's images into memory (``in_memory=True``)."""
+        self._images = [
+            {k: self._read(f"{n}/obs/{k}") for k in self.image_keys} for n in self._names
+        ]
 
     def _read_header(self, attrs: Any) -> None:
         """The file attributes, each checked before it is used: JSON size and depth, space

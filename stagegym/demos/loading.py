@@ -77,12 +77,15 @@ def load(
         return _load_shipped(
             shipped_path(str(source)), overrides, render, in_memory, seed, progress
         )
-    if render is None and not overrides:
-        with DemoDataset(path) as ds:
-            render = ds.compact
     if render or overrides:
-        path = cached_render(path, overrides, progress=progress)
-    return DemoDataset(path, in_memory=in_memory, seed=seed)
+        return _rendered(path, overrides, in_memory, seed, progress)
+    # Opened once: reading a file's header and episode table is what costs (seconds for
+    # thousands of episodes), so the dataset that tells whether to render is the one returned
+    # or the one rendered from.
+    ds = DemoDataset(path, seed=seed)
+    if render is None and ds.compact:
+        return _rendered(ds, overrides, in_memory, seed, progress)
+    return _in_memory(ds) if in_memory else ds
 
 
 def _load_shipped(
@@ -93,10 +96,31 @@ def _load_shipped(
     seed: int | None,
     progress: bool,
 ) -> DemoDataset:
-    if render is not False:
-        ds = DemoDataset(path)
-        needs = not ds.has_images or bool(overrides)
-        ds.close()
-        if needs:
-            path = cached_render(path, {"obs_mode": "rgb", **overrides}, progress=progress)
+    ds = DemoDataset(path, seed=seed)
+    if render is not False and (not ds.has_images or overrides):
+        return _rendered(ds, {"obs_mode": "rgb", **overrides}, in_memory, seed, progress)
+    return _in_memory(ds) if in_memory else ds
+
+
+def _rendered(
+    source: Path | DemoDataset,
+    overrides: dict[str, Any],
+    in_memory: bool,
+    seed: int | None,
+    progress: bool,
+) -> DemoDataset:
+    try:
+        path = cached_render(source, overrides, progress=progress)
+    finally:
+        if isinstance(source, DemoDataset):
+            source.close()  # what was rendered from it is read from the cache
     return DemoDataset(path, in_memory=in_memory, seed=seed)
+
+
+def _in_memory(ds: DemoDataset) -> DemoDataset:
+    try:
+        ds._read_images()
+    except BaseException:
+        ds.close()
+        raise
+    return ds

@@ -228,15 +228,16 @@ def replay_kwargs(recorded: Mapping[str, Any], overrides: Mapping[str, Any]) -> 
 
 
 def render_file(
-    source: str | os.PathLike[str],
+    source: str | os.PathLike[str] | DemoDataset,
     out: str | os.PathLike[str],
     overrides: Mapping[str, Any] | None = None,
     *,
     progress: bool = True,
     strict: bool = False,
 ) -> Path:
-    """Write ``out``: every episode of ``source`` replayed with kwargs updated by ``overrides``
-    (e.g. ``{"image_size": 96, "cameras": ["top"]}``). Recorded rewards are kept; replayed
+    """Write ``out``: every episode of ``source`` (a demo file, or a :class:`DemoDataset` of
+    one, used as it is) replayed with kwargs updated by ``overrides`` (e.g.
+    ``{"image_size": 96, "cameras": ["top"]}``). Recorded rewards are kept; replayed
     rewards that differ produce a warning (``strict=True``: an error). Each episode records
     ``replay_reward_mismatches`` and ``replay_resyncs`` (see :class:`ReplayResult`)."""
     import gymnasium as gym
@@ -245,7 +246,8 @@ def render_file(
     import stagegym  # noqa: F401 - registers the ids
 
     check_output_file(out)  # before every episode is replayed, not after
-    src = DemoDataset(source)
+    src = source if isinstance(source, DemoDataset) else DemoDataset(source)
+    where = src.path
     kwargs = replay_kwargs(src.env_kwargs, overrides or {})
     env = gym.make(src.env_id, **kwargs)
     writer = DemoWriter.for_env(
@@ -255,14 +257,12 @@ def render_file(
         env_id=src.env_id,
         env_kwargs=kwargs,
         source=src.source,
-        extra_attrs={"rendered_from": str(Path(source).name)},
+        extra_attrs={"rendered_from": where.name},
     )
     bad: list[str] = []
     try:
-        for episode in tqdm(
-            src, total=len(src), desc=f"render {Path(source).name}", disable=not progress
-        ):
-            result = replay_in_file(env, episode, source)
+        for episode in tqdm(src, total=len(src), desc=f"render {where.name}", disable=not progress):
+            result = replay_in_file(env, episode, where)
             if not result.rewards_match:
                 bad.append(f"demo_{episode.index} ({result.reward_mismatches} steps)")
             # provenance: how faithfully this episode was re-rendered
@@ -270,7 +270,7 @@ def render_file(
             result.episode.attrs["replay_resyncs"] = result.resyncs
             writer.add_episode(result.episode)
         if bad and strict:
-            raise DemoFormatError(f"{source}: replayed rewards differ in {', '.join(bad)}")
+            raise DemoFormatError(f"{where}: replayed rewards differ in {', '.join(bad)}")
         path = writer.commit()
     except BaseException:
         writer.abort()
@@ -280,7 +280,7 @@ def render_file(
         src.close()
     if bad:
         warnings.warn(
-            f"{source}: replayed rewards differ from the recorded ones in {', '.join(bad)}; "
+            f"{where}: replayed rewards differ from the recorded ones in {', '.join(bad)}; "
             "observations show the recorded states",
             RuntimeWarning,
             stacklevel=2,
@@ -307,18 +307,20 @@ def cache_dir() -> Path:
 
 
 def cached_render(
-    source: str | os.PathLike[str],
+    source: str | os.PathLike[str] | DemoDataset,
     overrides: Mapping[str, Any],
     *,
     progress: bool = True,
 ) -> Path:
-    """The re-rendered version of ``source`` for ``overrides``, rendered on first use.
+    """The re-rendered version of ``source`` (a demo file, or a :class:`DemoDataset` of one,
+    not opened again) for ``overrides``, rendered on first use.
 
     The cache's writes are atomic, but a cached file can still be cut short afterwards (a
     copy or a sync of the cache folder that ran out of room, a disk error): one that HDF5
     cannot open is rendered again, with a ``RuntimeWarning`` naming it, instead of being
     returned (and refused by every later load) for good."""
-    source = Path(source)
+    dataset = source if isinstance(source, DemoDataset) else None
+    source = dataset.path if dataset is not None else Path(source)
     key = json.dumps(
         {"sha256": sha256_of(source), "overrides": dict(overrides), "v": FORMAT_VERSION},
         sort_keys=True,
@@ -336,7 +338,7 @@ def cached_render(
         )
         out.unlink(missing_ok=True)
     if not out.exists():
-        render_file(source, out, overrides, progress=progress)
+        render_file(source if dataset is None else dataset, out, overrides, progress=progress)
     return out
 
 

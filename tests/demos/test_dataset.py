@@ -304,3 +304,36 @@ def test_three_stage_labels_histogram_and_slices(tmp_path):
         np.testing.assert_array_equal(
             batch["stage_labels"][i], episode.stage_labels()[start : start + 4]
         )
+
+
+@pytest.mark.parametrize("in_memory", [False, True])
+def test_load_opens_a_file_once(toy_file, toy_compact, monkeypatch, in_memory):
+    """A 10,000-episode file took 83 s to load: its header and episode table were read twice
+    (once to see whether it is compact, then again as the dataset returned)."""
+    from collections import Counter
+    from pathlib import Path
+
+    import h5py
+
+    opened: Counter[Path] = Counter()
+
+    class CountingFile(h5py.File):
+        def __init__(self, name, *args, **kwargs):
+            opened[Path(name)] += 1
+            super().__init__(name, *args, **kwargs)
+
+    monkeypatch.setattr(h5py, "File", CountingFile)
+    with load(toy_file, in_memory=in_memory) as ds:
+        assert len(ds) == 3 and ds.has_images
+    assert opened[toy_file] == 1
+    for _ in range(2):  # rendered from it into the cache, then read from the cache
+        opened.clear()
+        with load(toy_compact, in_memory=in_memory) as ds:
+            assert len(ds) == 2 and ds.path != toy_compact
+        assert opened[toy_compact] == 1, opened
+    from stagegym.demos.manifest import shipped_path
+
+    opened.clear()
+    with load("ToyPickPlace", render=False) as ds:
+        assert ds.compact
+    assert opened == {shipped_path("ToyPickPlace"): 1}
