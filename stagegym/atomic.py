@@ -14,7 +14,8 @@ so that a later writer can tell a live writer's file from a killed one's
 - :func:`replace`: the commit step alone (gives the file the mode ``open()`` would).
 - :func:`ensure_free_space`: a clear ``ENOSPC`` error before a write that would not fit
   (libraries that write by path, HDF5 and torch, fail badly on a full disk);
-  :func:`write_errors`: the same message for a write that fails all the same.
+  :func:`write_errors`: the same message for a write that fails all the same;
+  :func:`disk_full_message`: the one line a command prints for either.
 
 Example:
     >>> import json, os, tempfile, pathlib
@@ -52,6 +53,7 @@ __all__ = [
     "atomic_path",
     "check_output_file",
     "discard",
+    "disk_full_message",
     "ensure_free_space",
     "replace",
     "stale_temp_files",
@@ -157,6 +159,24 @@ def write_errors(path: PathLike, what: str) -> Iterator[None]:
         raise OSError(
             cause.errno, f"{os.strerror(cause.errno)}: {path}: writing {what} failed{room}"
         ) from exc
+
+
+def disk_full_message(exc: OSError) -> str | None:
+    """The one line a command prints for ``exc`` when it is a full disk or quota
+    (``ENOSPC``, ``EDQUOT``): the writers' own message (:func:`ensure_free_space`,
+    :func:`write_errors`), which names the file, or errno's with the file; ``None`` for any
+    other error.
+
+    Example:
+        >>> import errno
+        >>> disk_full_message(OSError(errno.ENOSPC, "No space left on device", "/tmp/x.hdf5"))
+        'No space left on device: /tmp/x.hdf5'
+        >>> disk_full_message(OSError(errno.EACCES, "Permission denied")) is None
+        True
+    """
+    if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+        return None
+    return exc.strerror if exc.filename is None else f"{exc.strerror}: {exc.filename}"
 
 
 def _system_error(exc: BaseException | None) -> OSError | None:

@@ -30,7 +30,6 @@ import argparse
 import ast
 import contextlib
 import dataclasses
-import errno
 import inspect
 import itertools
 import sys
@@ -53,8 +52,6 @@ __all__ = [
 ]
 
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
-#: the errnos of a write that found no room: a full disk, a quota
-_DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -155,6 +152,7 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
     traceback, and the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a
     stale lock, a fallback checkpoint) as ``<prog>: warning: <message>``. The body's
     exception is swallowed: check the yielded failure."""
+    from stagegym.atomic import disk_full_message
     from stagegym.checkpoints import CheckpointError
     from stagegym.errors import DifferentRunError
     from stagegym.runlock import RunLockedError, RunWarning
@@ -183,11 +181,10 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
             print(f"{parser.prog}: error: {exc}", file=sys.stderr)
             failure.code = 1
         except OSError as exc:
-            if exc.errno not in _DISK_FULL:
+            message = disk_full_message(exc)
+            if message is None:
                 raise
-            # the trainers' message names the file (stagegym.atomic); else errno's and the file
-            detail = exc.strerror if exc.filename is None else f"{exc.strerror}: {exc.filename}"
-            print(f"{parser.prog}: error: {detail}", file=sys.stderr)
+            print(f"{parser.prog}: error: {message}", file=sys.stderr)
             failure.code = 1
 
 

@@ -9,7 +9,6 @@ device``, naming the file), print as one line and exit with 2.
 from __future__ import annotations
 
 import argparse
-import errno
 import sys
 from pathlib import Path
 from typing import Any
@@ -377,6 +376,7 @@ def add_parser(subparsers: Any) -> None:
 
 def _guard(func: Any) -> Any:
     def run(args: argparse.Namespace) -> int:
+        from stagegym.atomic import disk_full_message
         from stagegym.demos.format import DemoError
         from stagegym.specs import UnknownTaskError
 
@@ -386,11 +386,10 @@ def _guard(func: Any) -> Any:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         except OSError as exc:
-            if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            message = disk_full_message(exc)
+            if message is None:
                 raise
-            # a full disk: the writers' own message names the file, else errno's and the file
-            detail = exc.strerror if exc.filename is None else f"{exc.strerror}: {exc.filename}"
-            print(f"error: {detail}", file=sys.stderr)
+            print(f"error: {message}", file=sys.stderr)
             return 2
 
     return run
