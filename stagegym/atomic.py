@@ -114,7 +114,7 @@ def ensure_free_space(path: PathLike, needed: int, what: str) -> None:
         >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 2**62, "a test")
         Traceback (most recent call last):
         ...
-        OSError: [Errno 28] No space left on device: ... needs about 4194304.0 TiB for a test, ...
+        OSError: [Errno 28] No space left on device: ... needs about 4194304.0 TiB for a test ...
     """
     folder = Path(path).parent
     existing = next((p for p in (folder, *folder.parents) if p.exists()), Path.cwd())
@@ -122,9 +122,9 @@ def ensure_free_space(path: PathLike, needed: int, what: str) -> None:
     if free < needed + FREE_SPACE_MARGIN:
         raise OSError(
             errno.ENOSPC,
-            f"No space left on device: {path} needs about {_size(needed)} for {what}, "
-            f"{_size(free)} are free in {folder}; nothing was written (free some space, or "
-            "write elsewhere)",
+            f"No space left on device: {path} needs about {_size(needed)} for {what} and "
+            f"{_size(FREE_SPACE_MARGIN)} to spare, {_size(free)} are free in {folder}; nothing "
+            "was written (free some space, or write elsewhere)",
         )
 
 
