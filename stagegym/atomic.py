@@ -12,6 +12,10 @@ so that a later writer can tell a live writer's file from a killed one's
 - :func:`atomic_open`: the same, yielding an open file object (flushed and fsynced).
 - :func:`write_text`, :func:`write_bytes`, :func:`write_json`: one-call forms.
 - :func:`replace`: the commit step alone (gives the file the mode ``open()`` would).
+- :func:`ensure_free_space`: a clear ``ENOSPC`` error before a write that would not fit
+  (libraries that write by path, HDF5 and torch, fail badly on a full disk);
+  :func:`write_errors`: the same message for a write that fails all the same;
+  :func:`disk_full_message`: the one line a command prints for either.
 
 Example:
     >>> import json, os, tempfile, pathlib
@@ -33,6 +37,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shutil
@@ -42,16 +47,20 @@ from pathlib import Path
 from typing import IO, Any
 
 __all__ = [
+    "FREE_SPACE_MARGIN",
     "TEMP_SUFFIX",
     "atomic_open",
     "atomic_path",
     "check_output_file",
     "discard",
+    "disk_full_message",
+    "ensure_free_space",
     "replace",
     "stale_temp_files",
     "temp_owner",
     "temp_path",
     "write_bytes",
+    "write_errors",
     "write_json",
     "write_text",
 ]
@@ -87,6 +96,104 @@ def check_output_file(path: PathLike) -> Path:
                 raise NotADirectoryError(f"{path}: cannot be written, {parent} is a file")
             break
     return path
+
+
+#: room kept free beyond an estimate: HDF5 metadata, chunk indexes, the file system's own
+FREE_SPACE_MARGIN = 4 * 2**20
+
+
+def ensure_free_space(path: PathLike, needed: int, what: str) -> None:
+    """Raise ``OSError(ENOSPC)`` naming ``path`` unless its folder has ``needed`` bytes (plus
+    :data:`FREE_SPACE_MARGIN`) free. Writes that hit a full disk fail badly in the libraries
+    that write by path (a segmentation fault in h5py's flush, torch's ``unexpected pos``
+    naming neither the file nor the cause), so writers check first.
+
+    Example:
+        >>> import tempfile
+        >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 1, "a test")  # plenty free
+        >>> ensure_free_space(tempfile.mkdtemp() + "/x.hdf5", 2**62, "a test")
+        Traceback (most recent call last):
+        ...
+        OSError: [Errno 28] No space left on device: ... needs about 4194304.0 TiB for a test ...
+    """
+    folder = Path(path).parent
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), Path.cwd())
+    free = shutil.disk_usage(existing).free
+    if free < needed + FREE_SPACE_MARGIN:
+        raise OSError(
+            errno.ENOSPC,
+            f"No space left on device: {path} needs about {_size(needed)} for {what} and "
+            f"{_size(FREE_SPACE_MARGIN)} to spare, {_size(free)} are free in {folder}; nothing "
+            "was written (free some space, or write elsewhere)",
+        )
+
+
+@contextlib.contextmanager
+def write_errors(path: PathLike, what: str) -> Iterator[None]:
+    """Re-raise a write of ``path`` that failed for a reason of the system (a full disk, a
+    quota, an I/O error) as an ``OSError`` of that errno naming ``path`` and ``what``, even
+    when the library doing the writing reports something else: torch's zip writer, handed a
+    file object, turns the ``ENOSPC`` it met into ``RuntimeError: ... unexpected pos``.
+
+    Example:
+        >>> import errno, tempfile
+        >>> try:
+        ...     with write_errors(tempfile.gettempdir() + "/c.pt", "a checkpoint"):
+        ...         try:
+        ...             raise OSError(errno.ENOSPC, "No space left on device")
+        ...         except OSError:
+        ...             raise RuntimeError("unexpected pos 704 vs 598")
+        ... except OSError as exc:
+        ...     print(exc.errno == errno.ENOSPC, exc.strerror)  # doctest: +ELLIPSIS
+        True No space left on device: /.../c.pt: writing a checkpoint failed (... free in /...)
+    """
+    try:
+        yield
+    except (OSError, RuntimeError) as exc:
+        cause = _system_error(exc)
+        if cause is None:
+            raise
+        folder = Path(path).parent
+        free = shutil.disk_usage(folder).free if folder.exists() else None
+        room = "" if free is None else f" ({_size(free)} free in {folder})"
+        raise OSError(
+            cause.errno, f"{os.strerror(cause.errno)}: {path}: writing {what} failed{room}"
+        ) from exc
+
+
+def disk_full_message(exc: OSError) -> str | None:
+    """The one line a command prints for ``exc`` when it is a full disk or quota
+    (``ENOSPC``, ``EDQUOT``): the writers' own message (:func:`ensure_free_space`,
+    :func:`write_errors`), which names the file, or errno's with the file; ``None`` for any
+    other error.
+
+    Example:
+        >>> import errno
+        >>> disk_full_message(OSError(errno.ENOSPC, "No space left on device", "/tmp/x.hdf5"))
+        'No space left on device: /tmp/x.hdf5'
+        >>> disk_full_message(OSError(errno.EACCES, "Permission denied")) is None
+        True
+    """
+    if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+        return None
+    return exc.strerror if exc.filename is None else f"{exc.strerror}: {exc.filename}"
+
+
+def _system_error(exc: BaseException | None) -> OSError | None:
+    """The first ``OSError`` with an errno in ``exc``'s chain of causes, or ``None``."""
+    while exc is not None:
+        if isinstance(exc, OSError) and exc.errno:
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024:
+            return f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TiB"
 
 
 def temp_path(path: PathLike, *, directory: bool = False) -> Path:

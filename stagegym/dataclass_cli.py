@@ -148,10 +148,11 @@ class TrainingFailure:
 def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure]:
     """Report the run-folder problems a user can meet (another trainer holds the folder, an
     earlier run there without ``--resume``, a ``--resume`` of a different run, no readable
-    checkpoint) as ``<prog>: error: <message>`` and exit status 1 instead of a traceback, and
-    the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a stale lock, a
-    fallback checkpoint) as ``<prog>: warning: <message>``. The body's exception is
-    swallowed: check the yielded failure."""
+    checkpoint, a full disk) as ``<prog>: error: <message>`` and exit status 1 instead of a
+    traceback, and the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a
+    stale lock, a fallback checkpoint) as ``<prog>: warning: <message>``. The body's
+    exception is swallowed: check the yielded failure."""
+    from stagegym.atomic import disk_full_message
     from stagegym.checkpoints import CheckpointError
     from stagegym.errors import DifferentRunError
     from stagegym.runlock import RunLockedError, RunWarning
@@ -178,6 +179,12 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
             yield failure
         except (RunLockedError, CheckpointError, DifferentRunError, FileExistsError) as exc:
             print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            failure.code = 1
+        except OSError as exc:
+            message = disk_full_message(exc)
+            if message is None:
+                raise
+            print(f"{parser.prog}: error: {message}", file=sys.stderr)
             failure.code = 1
 
 

@@ -6,13 +6,15 @@ SB3 baselines' (``python -m stagegym.baselines.train``).
 - :func:`eval_seed`: the seed of a run's evaluation episodes.
 - :class:`RunClock`: wall-clock hours per 100k environment steps.
 - :func:`refuse_earlier_run`, :func:`check_same_run`, :func:`checkpoint_path`: a run folder
-  is continued only with ``--resume``, and only by the run it holds; a checkpoint is written
+  is continued only with ``--resume``, and only by the run it holds (a ``--resume`` that finds
+  no checkpoint starts a new run and says so, :func:`nothing_to_resume`); a checkpoint is written
   beside its target and committed with :func:`stagegym.checkpoints.commit` (the one it
   replaces kept as the fallback).
 - :func:`run_results`: the ``results.json`` fields every trainer writes
   (:mod:`stagegym.evaluation`).
 - :func:`training_main`: the body of a trainer's ``main()`` (flags, errors, the
-  :func:`run_summary` line).
+  :func:`run_summary` line; Ctrl-C is one line saying how to resume, exit status 130),
+  :func:`resume_command` and :func:`invoked_as`: the command line that resumes a run.
 
 A config is any object with the fields of :class:`TrainingConfig` (both trainers' dataclasses
 have them).
@@ -29,8 +31,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import contextvars
 import dataclasses
+import shlex
+import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -42,7 +48,7 @@ import stagegym
 from stagegym.atomic import discard, stale_temp_files, temp_path
 from stagegym.checkpoints import commit, read_json
 from stagegym.dataclass_cli import parse_config, training_errors
-from stagegym.errors import DifferentRunError
+from stagegym.errors import DifferentRunError, RunWarning
 
 __all__ = [
     "DifferentRunError",
@@ -51,10 +57,13 @@ __all__ = [
     "check_same_run",
     "checkpoint_path",
     "eval_seed",
+    "invoked_as",
     "load_demos",
     "make_env",
+    "nothing_to_resume",
     "refuse_earlier_run",
     "relabel_stages",
+    "resume_command",
     "run_results",
     "run_summary",
     "training_main",
@@ -99,7 +108,8 @@ def load_demos(
     """The first ``cfg.num_demos`` episodes (``None``: the paper's count, else all) of
     ``cfg.demos`` (``None``: the task's shipped demos) as :class:`stagegym.demos.Episode`
     objects, rendered at ``image_size`` and ``cameras`` (``None``: the task's), or state
-    vectors only with ``obs="state"``. No episode is a ``ValueError``."""
+    vectors only with ``obs="state"``. A file with no episodes is a ``ValueError`` naming it
+    (the given file, not the render cache's copy)."""
     from stagegym.demos import load
 
     spec = stagegym.get_spec(cfg.task)
@@ -109,10 +119,15 @@ def load_demos(
     else:
         cameras = None if cameras is None else list(cameras)
         ds = load(source, image_size=image_size, cameras=cameras, progress=progress)
+    if not len(ds):
+        # the user's file, not the render cache's copy of it (ds.path)
+        where = cfg.demos if cfg.demos else f"the shipped demos of {spec.id}"
+        raise ValueError(
+            f"{where}: holds no episodes, no demonstrations to train on (pass --demos with a "
+            "file that has some)"
+        )
     count = cfg.num_demos if cfg.num_demos is not None else (spec.paper_demos or len(ds))
     episodes = [ds[i] for i in range(min(count, len(ds)))]
-    if not episodes:
-        raise ValueError(f"{ds.path}: no demonstrations to train on")
     if getattr(cfg, "stages", None) is not None:
         episodes = relabel_stages(episodes, make_env(cfg))
     return episodes
@@ -199,6 +214,21 @@ def refuse_earlier_run(run_dir: Path, traces: Iterable[Path], resume: bool) -> N
         raise FileExistsError(
             f"{run_dir} holds an earlier run: pass --resume to continue it, or another --run-name"
         )
+
+
+def nothing_to_resume(run_dir: Path) -> None:
+    """Say that a ``--resume`` found no checkpoint in ``run_dir`` (no run there yet, or one
+    stopped before its first checkpoint) and that a new run starts there: a
+    :class:`~stagegym.errors.RunWarning`, which the trainers print as one line.
+
+    A new run rather than a refusal: the harness passes ``--resume`` to every run whose
+    folder exists, and the command a stopped run prints to resume it has it too, so a run
+    stopped before its first checkpoint goes on being started the same way."""
+    warnings.warn(
+        f"--resume: no run in {run_dir} to resume (no checkpoint); starting a new one",
+        RunWarning,
+        stacklevel=2,
+    )
 
 
 def check_same_run(cfg: TrainingConfig, run_dir: Path, identity: Sequence[str]) -> None:
@@ -296,6 +326,58 @@ def run_summary(results: Mapping[str, Any], detail: str = "") -> str:
     )
 
 
+#: the command line a trainer was started with, when a wrapper started it (``stagegym
+#: train METHOD ...``): what :func:`resume_command` repeats
+_INVOKED_AS: contextvars.ContextVar[tuple[str, ...] | None] = contextvars.ContextVar(
+    "invoked_as", default=None
+)
+
+
+@contextlib.contextmanager
+def invoked_as(command: Sequence[str]) -> Iterator[None]:
+    """Within the block, the trainers' :func:`resume_command` repeats ``command`` (the
+    words the user typed: ``["stagegym", "train", "sac", "--task", ...]``), not the
+    arguments the wrapper handed the trainer's ``main``."""
+    token = _INVOKED_AS.set(tuple(command))
+    try:
+        yield
+    finally:
+        _INVOKED_AS.reset(token)
+
+
+def resume_command(prog: str, argv: Sequence[str] | None = None) -> str:
+    """The shell command that resumes the run a trainer was started for: the command as it
+    was typed (see :func:`invoked_as`; ``sys.argv`` when ``argv`` is ``None``, a console
+    script such as ``demo3-train`` by its name, ``python -m ...`` as ``prog``), with
+    ``--resume`` added unless it is there.
+
+    Example:
+        >>> resume_command("python -m demo3_agent.train", ["--task", "Toy Pick", "--steps=300"])
+        "python -m demo3_agent.train --task 'Toy Pick' --steps=300 --resume"
+    """
+    typed = _INVOKED_AS.get()
+    if typed is not None:
+        words = list(typed)
+    elif argv is not None:
+        words = [*prog.split(), *argv]
+    else:
+        script = Path(sys.argv[0]).name
+        base = prog.split() if not script or script.endswith(".py") else [script]
+        words = [*base, *sys.argv[1:]]
+    if "--resume" not in words:
+        words.append("--resume")
+    return shlex.join(words)
+
+
+def _close_progress_bars() -> None:
+    """Close the tqdm bars a stopped run left open (each prints its last state and ends
+    its line)."""
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", ())):
+        bar.close()
+
+
 def training_main(
     parser: argparse.ArgumentParser,
     config_class: type,
@@ -308,10 +390,24 @@ def training_main(
     error), ``train(cfg, resume=..., progress=...)``, print :func:`run_summary` (with
     ``detail(results)``) and which of the ``outputs`` (names in the run folder, folders
     ending in ``/``) the run wrote; the exit status (1, with the message,
-    for the run-folder problems of :func:`stagegym.dataclass_cli.training_errors`)."""
+    for the run-folder problems of :func:`stagegym.dataclass_cli.training_errors`).
+
+    Ctrl-C (``KeyboardInterrupt``) stops the run without a traceback: one line on stderr
+    says it stopped and gives the command that resumes it (:func:`resume_command`; the
+    checkpoints written so far are kept, a checkpoint being written is dropped), and the
+    exit status is 130, as a shell reports a process stopped by SIGINT."""
     cfg, args = parse_config(parser, config_class, argv)
-    with training_errors(parser) as failed:
-        results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    try:
+        with training_errors(parser) as failed:
+            results = train(cfg, resume=args.resume, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        _close_progress_bars()  # each ends its line: the message starts its own
+        print(
+            f"{parser.prog}: stopped by Ctrl-C; resume the run in "
+            f"{Path(cfg.run_dir) / cfg.name} with: {resume_command(parser.prog, argv)}",
+            file=sys.stderr,
+        )
+        return 130
     if failed:
         return failed.code
     print(run_summary(results, detail(results) if detail else ""))

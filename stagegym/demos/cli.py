@@ -2,7 +2,8 @@
 export-robomimic.
 
 Each command is a thin layer over the library functions of :mod:`stagegym.demos`; errors of
-the :class:`~stagegym.demos.format.DemoError` family print as one line and exit with 2.
+the :class:`~stagegym.demos.format.DemoError` family, and a full disk (``No space left on
+device``, naming the file), print as one line and exit with 2.
 """
 
 from __future__ import annotations
@@ -249,6 +250,19 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _fps(text: str) -> int:
+    """An argparse type: frames per second, a whole number of 1 or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(
+            f"frames per second must be a whole number of 1 or more, got {text!r}"
+        )
+    return value
+
+
 def _options(args: argparse.Namespace, *names: str) -> dict[str, Any]:
     """The flags ``names`` of ``args`` as keyword arguments of the same names."""
     return {name: getattr(args, name) for name in names}
@@ -283,7 +297,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("file", help="demo file or task id")
     p.add_argument("out", help="output .mp4")
     p.add_argument("--episodes", type=int, nargs="+", default=None, help="default: first 3")
-    p.add_argument("--fps", type=int, default=10)
+    p.add_argument("--fps", type=_fps, default=10, help="frames per second (default 10)")
     p.add_argument("--image-size", type=int, default=None)
     p.set_defaults(func=_guard(_cmd_video))
 
@@ -362,6 +376,7 @@ def add_parser(subparsers: Any) -> None:
 
 def _guard(func: Any) -> Any:
     def run(args: argparse.Namespace) -> int:
+        from stagegym.atomic import disk_full_message
         from stagegym.demos.format import DemoError
         from stagegym.specs import UnknownTaskError
 
@@ -369,6 +384,12 @@ def _guard(func: Any) -> Any:
             return func(args)
         except (DemoError, UnknownTaskError, IsADirectoryError, NotADirectoryError) as exc:
             print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            message = disk_full_message(exc)
+            if message is None:
+                raise
+            print(f"error: {message}", file=sys.stderr)
             return 2
 
     return run

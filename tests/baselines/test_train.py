@@ -264,3 +264,48 @@ def test_import_stays_light():
         "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_ctrl_c_is_one_line_with_the_command_that_resumes(tmp_path, monkeypatch, capsys):
+    """Also through ``stagegym train``: the hint repeats the command that was typed."""
+    import shlex
+
+    from stagegym.baselines.train import EvalCheckpointCallback
+    from stagegym.cli import main as stagegym_main
+
+    def interrupted(self):
+        if self.num_timesteps >= 50:
+            raise KeyboardInterrupt
+        return True
+
+    monkeypatch.setattr(EvalCheckpointCallback, "_on_step", interrupted)
+    flags = ["--task", TOY, "--obs", "state", "--steps", "200", "--device", "cpu",
+             "--threads", "1", f"--run-dir={tmp_path}", "--run-name", "run"]  # fmt: skip
+    for command, prog in (
+        (["stagegym", "train", "sac", *flags], "python -m stagegym.baselines.train"),
+        (["python", "-m", "stagegym.baselines.train", *flags], None),
+    ):
+        code = stagegym_main(command[1:]) if prog else main(command[3:])
+        assert code == 130
+        # the progress bar's line (redrawn with "\r", closed where it stopped), the message's
+        lines = capsys.readouterr().err.strip().split("\n")
+        assert len(lines) == 2 and lines[0].startswith("sac ToyPickPlace:"), lines
+        said, again = lines[1].split(" with: ")
+        assert said == (
+            "python -m stagegym.baselines.train: stopped by Ctrl-C; resume the run in "
+            f"{tmp_path / 'run'}"
+        )
+        assert shlex.split(again) == [*command, "--resume"]
+        command.append("--resume")  # the next round resumes the run
+
+
+def test_resume_with_no_run_there_says_so_and_starts_one(tmp_path, capsys):
+    flags = ["--task", TOY, "--obs", "state", "--steps", "100", "--learning-starts", "100",
+             "--eval-every", "100", "--eval-episodes", "1", "--device", "cpu", "--threads",
+             "1", f"--run-dir={tmp_path}", "--run-name", "run", "--no-progress"]  # fmt: skip
+    assert main([*flags, "--resume"]) == 0
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"python -m stagegym.baselines.train: warning: --resume: no run in {tmp_path / 'run'} "
+        "to resume (no checkpoint); starting a new one"
+    ]
+    assert read_results(tmp_path / "run")["complete"]
