@@ -235,7 +235,7 @@ def _cmd_export_minari(args: argparse.Namespace) -> int:
 def _cmd_export_robomimic(args: argparse.Namespace) -> int:
     from stagegym.demos.interop import export_robomimic
 
-    options = _options(args, "cameras", "image_size", "valid_fraction")
+    options = _options(args, "cameras", "image_size", "obs_mode", "valid_fraction")
     path = export_robomimic(args.file, args.out, progress=not args.quiet, **options)
     print(f"wrote robomimic dataset {path}")
     return 0
@@ -353,6 +353,13 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("out", help="output .hdf5")
     p.add_argument("--cameras", nargs="+", default=None, help="default: the recorded ones")
     p.add_argument("--image-size", type=int, default=None, help="default: the recorded one")
+    p.add_argument(
+        "--obs-mode",
+        choices=OBS_MODES,
+        default=None,
+        help="observations written: 'rgb' cameras + proprio, 'state' proprio + state (nothing "
+        "rendered), 'rgb+state' all (default: the recorded ones; 'rgb' for a compact file)",
+    )
     p.add_argument(
         "--valid-fraction", type=_fraction, default=0.1, help="share of demos in mask/valid"
     )

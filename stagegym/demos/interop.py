@@ -167,6 +167,7 @@ def export_robomimic(
     *,
     cameras: Sequence[str] | None = None,
     image_size: int | None = None,
+    obs_mode: str | None = None,
     valid_fraction: float = 0.1,
     split_seed: int = 0,
     progress: bool = False,
@@ -174,7 +175,11 @@ def export_robomimic(
     """Write the demo file (or task id) ``source`` as a robomimic dataset at ``out``.
 
     Observations are rendered as :func:`~stagegym.demos.loading.load` renders them (a
-    compact file at the task's cameras and image size, or ``cameras``/``image_size``). Per
+    compact file at the task's cameras and image size, or ``cameras``/``image_size``);
+    ``obs_mode`` picks the observations written: ``"rgb"`` (cameras and ``proprio``, plus
+    ``goal`` where the task has one), ``"state"`` (``proprio`` and the privileged ``state``,
+    nothing rendered) or ``"rgb+state"`` (all of them); default: the recorded ones, or
+    ``"rgb"`` for a compact file. Per
     episode ``data/demo_<i>`` holds ``obs/<key>`` (our rows ``0 .. T-1``) and
     ``next_obs/<key>`` (rows ``1 .. T``), ``actions``, ``rewards`` (the stage rewards),
     ``dones`` (1 where the episode terminated or was truncated, always at its last step),
@@ -194,12 +199,19 @@ def export_robomimic(
         ...     (demo["obs/rgb_top"].shape == (T, 64, 64, 3), demo["next_obs/proprio"].shape[0]
         ...      == T, int(demo["dones"][-1]), sorted(f["mask"]))
         (True, True, 1, ['train', 'valid'])
+        >>> state = out.with_name("toy_state.hdf5")
+        >>> _ = export_robomimic("ToyPickPlace", state, obs_mode="state")  # no camera rendered
+        >>> with h5py.File(state) as f:
+        ...     sorted(f["data/demo_0/obs"])
+        ['proprio', 'state']
     """
     if not 0.0 <= valid_fraction < 1.0:
         raise ValueError(f"valid_fraction must be in [0, 1), got {valid_fraction}")
     check_output_file(out)  # before the source is rendered, not after
     with (
-        load(source, cameras=cameras, image_size=image_size, progress=progress) as ds,
+        load(
+            source, cameras=cameras, image_size=image_size, obs_mode=obs_mode, progress=progress
+        ) as ds,
         AtomicH5(out) as f,
     ):
         env_args = {"env_name": ds.env_id, "type": ROBOMIMIC_GYM_TYPE, "env_kwargs": ds.env_kwargs}

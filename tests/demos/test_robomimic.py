@@ -149,3 +149,38 @@ def test_export_robomimic_refuses_a_bad_fraction(toy_compact, tmp_path, capsys):
     assert exit_info.value.code == 2
     assert "--valid-fraction: must be in [0, 1), got 1" in capsys.readouterr().err
     assert not (tmp_path / "x.hdf5").exists()
+
+
+@pytest.mark.parametrize(
+    ("obs_mode", "keys"),
+    [
+        ("state", ["proprio", "state"]),
+        ("rgb", ["proprio", "rgb_hand", "rgb_top"]),
+        ("rgb+state", ["proprio", "rgb_hand", "rgb_top", "state"]),
+    ],
+)
+def test_cli_export_robomimic_obs_mode_picks_the_observations(
+    obs_mode, keys, toy_compact, tmp_path, capsys
+):
+    out = tmp_path / f"{obs_mode}.hdf5"
+    args = ["demos", "export-robomimic", str(toy_compact), str(out), "--image-size", "16"]
+    assert main([*args, "--obs-mode", obs_mode, "--quiet"]) == 0
+    assert f"wrote robomimic dataset {out}" in capsys.readouterr().out
+    check_robomimic_layout(out, keys)
+    ours = load(toy_compact, obs_mode=obs_mode, image_size=16)
+    with h5py.File(out, "r") as f:
+        for episode in ours:
+            demo = f[f"data/demo_{episode.index}"]
+            assert sorted(demo["obs"]) == sorted(demo["next_obs"]) == keys
+            for key in keys:
+                rows = episode.observations[key]
+                np.testing.assert_array_equal(demo[f"obs/{key}"][()], rows[:-1])
+        assert json.loads(f["data"].attrs["env_args"])["env_kwargs"]["obs_mode"] == obs_mode
+
+
+def test_cli_export_robomimic_refuses_an_unknown_obs_mode(toy_compact, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demos", "export-robomimic", str(toy_compact), str(tmp_path / "x.hdf5"),
+              "--obs-mode", "depth"])  # fmt: skip
+    assert exit_info.value.code == 2
+    assert "invalid choice: 'depth'" in capsys.readouterr().err
