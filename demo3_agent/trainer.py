@@ -221,7 +221,9 @@ def _restore_episodes(folder: Path, state: Mapping[str, Any]) -> list[dict[str, 
     return episodes
 
 
-def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path: Path) -> None:
+def _plot_learned_reward(
+    agent: Demo3Agent, episodes: list[dict[str, Any]], path: Path, title: str
+) -> None:
     curves = []
     for i, ep in enumerate(episodes):
         obs = {k: v[1:] for k, v in ep["obs"].items()}  # the states each reward was earned in
@@ -229,7 +231,7 @@ def _plot_learned_reward(agent: Demo3Agent, episodes: list[dict[str, Any]], path
         curves.append({"dense": agent.learned_reward(obs, ep["reward"]), "stage": ep["reward"],
                        "label": label})  # fmt: skip
     plot_stage_rewards(curves, path, num_stages=agent.num_stages, beta=agent.cfg.beta,
-                       xlabel="step", ylabel="stage reward + learned term",
+                       title=title, xlabel="step", ylabel="stage reward + learned term",
                        figsize=(6, 3.2), dpi=110, legend_size=7)  # fmt: skip
 
 
@@ -299,7 +301,10 @@ class Trainer:
         write_json(self.run_dir / "config.json", cfg.to_dict())
         if resume:
             self.replay.extend(_restore_episodes(self.episodes_dir, self.state))
-        self.logger = Logger(self.run_dir, keep_until=self._kept_log_steps(loaded))
+        # phase 1 logs against BC updates: TensorBoard says so in the tags (bc_by_bc_step/...)
+        self.logger = Logger(
+            self.run_dir, keep_until=self._kept_log_steps(loaded), axes={"bc": "bc_step"}
+        )
         if loaded and self.state["curve"]:  # what a killed run wrote after its checkpoint goes
             write_results(self.run_dir, self.results(self.state.get("hours_per_100k", 0.0)))
         self._last_checkpoint = self.state["step"]
@@ -552,7 +557,10 @@ class Trainer:
         if cfg.learned_reward and self.demo_episodes:
             plot_eps = [dict(self.demo_episodes[0], label="demo (success)"),
                         dict(latest_episode, label="latest rollout")]  # fmt: skip
-            _plot_learned_reward(self.agent, plot_eps, self.run_dir / f"learned_reward_{step}.png")
+            title = f"{self.spec.name}: learned reward after {step} interactions"
+            _plot_learned_reward(
+                self.agent, plot_eps, self.run_dir / f"learned_reward_{step}.png", title
+            )
 
     def reward_quality(self) -> dict[str, Any] | None:
         """The learned reward's quality figures (:func:`stagegym.reward.quality.reward_quality`)

@@ -38,6 +38,7 @@ __all__ = [
     "RESULTS_VERSION",
     "ResultsError",
     "evaluate_policy",
+    "interaction_limits",
     "plot_success",
     "read_results",
     "scalar_metrics",
@@ -146,6 +147,19 @@ def read_results(path: str | Path) -> dict[str, Any]:
     return results
 
 
+def interaction_limits(steps: Sequence[float]) -> tuple[float, float]:
+    """The x limits of a plot against interactions: from 0 (where training starts) to 5 %
+    past the last step, so one point is drawn where it lies rather than in a window that
+    matplotlib would centre on it (a lone point at 2000 got 1900 to 2100).
+
+    Example:
+        >>> interaction_limits([2000]), interaction_limits([0, 500, 1000]), interaction_limits([])
+        ((-40.0, 2100.0), (-20.0, 1050.0), (-0.02, 1.05))
+    """
+    right = max([float(s) for s in steps] + [0.0]) or 1.0
+    return -0.02 * right, 1.05 * right
+
+
 def plot_success(
     curve: Sequence[Mapping[str, Any]],
     path: str | Path,
@@ -183,8 +197,10 @@ def plot_success(
     ax.set_ylabel("success rate")
     ax_stage.set_ylim(-0.1, num_stages + 0.1)
     ax_stage.set_ylabel("highest stage reached (mean)")
+    limits = interaction_limits([*steps, 0] if start is not None else steps)
     for a in (ax, ax_stage):
         a.set_xlabel("interactions")
+        a.set_xlim(*limits)
         a.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from stagegym.atomic import atomic_path, write_text
-from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
+from stagegym.evaluation import RESULTS_FILE, ResultsError, interaction_limits, read_results
 from stagegym.harness.methods import METHODS
 from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
 from stagegym.harness.stats import success_ci
@@ -413,8 +413,10 @@ def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
         ax_stage.set_ylim(-0.05, get_spec(task).num_stages + 0.05)
     except UnknownTaskError:  # a task registered by the user outside the table
         ax_stage.set_ylim(bottom=-0.05)
+    limits = interaction_limits([r.step for r in rows if r.step is not None])
     for a in (ax, ax_stage):
         a.set_xlabel("interactions")
+        a.set_xlim(*limits)
         a.legend(fontsize=7)
     fig.tight_layout()
     with atomic_path(path) as tmp:

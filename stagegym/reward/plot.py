@@ -29,6 +29,7 @@ from stagegym.atomic import atomic_path
 __all__ = ["plot_learned_reward", "plot_stage_rewards"]
 
 DENSE_REWARD_LABEL = "dense reward  r + beta tanh(delta_r(z))"
+_BAND_COLOR = "0.93"
 
 
 def plot_stage_rewards(
@@ -52,20 +53,28 @@ def plot_stage_rewards(
     entry; a label repeated by later curves is listed once) and ``color`` (default: the
     colour cycle). With ``num_stages`` the stage levels ``0..N`` are marked and the y axis is
     fitted to them; with ``beta`` too, the bands ``[k - beta, k + beta]`` of ``k < N`` are
-    shaded; ``stage_names`` (``N`` names) label the levels.
+    shaded; ``stage_names`` (``N`` names) label the levels. The legend names the curves, the
+    bands and the dashed stage line; ``title`` defaults to "learned dense stage reward".
     """
     import matplotlib
 
     matplotlib.use("Agg")  # headless: no display on the machines that run this
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     fig, ax = plt.subplots(figsize=figsize, dpi=dpi)
+    # legend entries for what is drawn once, not per curve: the bands and the dashed stage line
+    keys: list[Any] = []
     if num_stages is not None:
         for k in range(num_stages):
             if beta is not None:
-                ax.axhspan(k - beta, k + beta, color="0.93", zorder=0)
+                ax.axhspan(k - beta, k + beta, color=_BAND_COLOR, zorder=0)
             ax.axhline(k, color="0.75", lw=0.8, ls=":", zorder=1)
         ax.axhline(num_stages, color="0.75", lw=0.8, ls=":", zorder=1)
+        if beta is not None and num_stages > 0:
+            keys.append(Patch(color=_BAND_COLOR, label=f"stage k +- beta={beta:.2f}: where "
+                              "the learned term keeps stage k's reward"))  # fmt: skip
     labelled: set[str] = set()
     for curve in curves:
         label = curve.get("label")
@@ -89,6 +98,9 @@ def plot_stage_rewards(
             )
         if label is not None:
             labelled.add(label)
+    if any(curve.get("stage") is not None for curve in curves):
+        keys.append(Line2D([], [], color="0.4", lw=0.8, ls="--", alpha=0.6,
+                           label="sparse stage reward r (dashed, per curve)"))  # fmt: skip
     if num_stages is not None:
         ax.set_yticks(range(num_stages + 1))
         if stage_names is not None:
@@ -97,10 +109,10 @@ def plot_stage_rewards(
         ax.set_ylim(-0.5, num_stages + 0.25)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    if title is not None:
-        ax.set_title(title, fontsize=9)
-    if labelled:
-        ax.legend(loc="upper left", fontsize=legend_size)
+    ax.set_title(title or "learned dense stage reward", fontsize=9)
+    handles = ax.get_legend_handles_labels()[0] + keys
+    if handles:
+        ax.legend(handles=handles, loc="upper left", fontsize=legend_size)
     fig.tight_layout()
     out = Path(out)
     with atomic_path(out) as tmp:
@@ -124,10 +136,7 @@ def plot_learned_reward(runs: Mapping[str, Any], out: str | os.PathLike) -> Path
         }
         for run in runs["rollouts"]
     ]
-    title = (
-        f"{spec.name}: learned stage reward ({runs['obs_mode']} obs, beta={runs['beta']:.2f}); "
-        "dashed = sparse stage"
-    )
+    title = f"{spec.name}: learned stage reward ({runs['obs_mode']} obs, beta={runs['beta']:.2f})"
     return plot_stage_rewards(
         curves,
         out,
