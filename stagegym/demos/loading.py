@@ -32,7 +32,7 @@ def load(
     render: bool | None = None,
     in_memory: bool = False,
     seed: int | None = None,
-    progress: bool = False,
+    progress: bool = True,
 ) -> DemoDataset:
     """Open demonstrations from a file path or a task id.
 
@@ -46,7 +46,10 @@ def load(
     observations stored) or when ``image_size``, ``cameras`` or ``obs_mode`` are given (or
     ``render=True``); otherwise it is read as it is.
 
-    ``seed`` seeds :meth:`DemoDataset.sample`'s generator.
+    ``seed`` seeds :meth:`DemoDataset.sample`'s generator. ``progress``: when observations
+    are rendered (the first use of a file at given settings; later loads read the cache),
+    a line naming the cache file and a progress bar with an ETA, on stderr;
+    ``progress=False`` renders silently.
 
     Example:
         >>> from stagegym.demos import load

@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -40,6 +41,7 @@ __all__ = [
     "cache_dir",
     "cached_render",
     "render_file",
+    "render_settings",
     "replay_episode",
     "replay_in_file",
     "replay_kwargs",
@@ -259,7 +261,11 @@ def render_file(
     bad: list[str] = []
     try:
         for episode in tqdm(
-            src, total=len(src), desc=f"render {Path(source).name}", disable=not progress
+            src,
+            total=len(src),
+            desc=f"render {Path(source).name}",
+            unit="episode",
+            disable=not progress,
         ):
             result = replay_in_file(env, episode, source)
             if not result.rewards_match:
@@ -305,21 +311,63 @@ def cache_dir() -> Path:
     return Path(os.environ.get("STAGEGYM_CACHE") or Path.home() / ".cache" / "stagegym")
 
 
+def render_settings(source: str | os.PathLike[str], overrides: Mapping[str, Any]) -> dict:
+    """The ``gym.make`` kwargs that re-rendering ``source`` with ``overrides`` uses
+    (:func:`replay_kwargs`), with the task's default ``obs_mode``, cameras and image size
+    written out: two requests that render the same observations get the same settings, so
+    :func:`cached_render` renders them once (``load(task)`` asks for ``obs_mode="rgb"``,
+    ``load(path)`` of the same compact file for nothing, ``demos video`` for either).
+
+    Example:
+        >>> from stagegym.demos.manifest import shipped_path
+        >>> path = shipped_path("ToyPickPlace")
+        >>> render_settings(path, {}) == render_settings(path, {"obs_mode": "rgb"})
+        True
+        >>> render_settings(path, {"image_size": 32})["image_size"]
+        32
+    """
+    from stagegym.specs import get_spec
+
+    with DemoDataset(source) as src:
+        kwargs = replay_kwargs(src.env_kwargs, overrides)
+        spec = get_spec(src.env_id)
+    kwargs.setdefault("obs_mode", "rgb")
+    if kwargs["obs_mode"] != "state":  # camera settings matter only where images are drawn
+        if kwargs.get("cameras") is None:
+            kwargs["cameras"] = list(spec.cameras)
+        kwargs.setdefault("image_size", spec.image_size)
+    return kwargs
+
+
 def cached_render(
     source: str | os.PathLike[str],
     overrides: Mapping[str, Any],
     *,
     progress: bool = True,
 ) -> Path:
-    """The re-rendered version of ``source`` for ``overrides``, rendered on first use."""
+    """The re-rendered version of ``source`` for ``overrides``, rendered on first use into
+    ``cache_dir()/demos`` and read from there afterwards; the cache key is the source's
+    sha256 and :func:`render_settings`. ``progress``: while rendering, a line naming the
+    cache file and a progress bar with an ETA, on stderr."""
     source = Path(source)
+    settings = render_settings(source, overrides)
     key = json.dumps(
-        {"sha256": sha256_of(source), "overrides": dict(overrides), "v": FORMAT_VERSION},
+        {"sha256": sha256_of(source), "settings": settings, "v": FORMAT_VERSION},
         sort_keys=True,
         default=list,
     )
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     out = cache_dir() / "demos" / f"{source.stem}-{digest}.hdf5"
     if not out.exists():
+        if progress:
+            with DemoDataset(source) as src:
+                episodes = len(src)
+            what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
+            print(
+                f"stagegym: rendering {episodes} episodes of {source.name} ({what}) once, "
+                f"into the cache {out} (later loads read it; $STAGEGYM_CACHE moves it)",
+                file=sys.stderr,
+                flush=True,
+            )
         render_file(source, out, overrides, progress=progress)
     return out

@@ -86,6 +86,51 @@ def test_cached_render_is_reused(toy_compact):
     assert cached_render(toy_compact, {"image_size": 16}, progress=False) != first
 
 
+def test_first_render_shows_the_cache_path_and_a_progress_bar(toy_compact, capfd):
+    ds = load(toy_compact, image_size=20)  # progress is on by default
+    err = capfd.readouterr().err
+    assert f"rendering 2 episodes of {toy_compact.name}" in err
+    assert str(ds.path) in err and str(cache_dir()) in err
+    # tqdm's bar: count, elapsed<remaining (the ETA) and the rate
+    assert "2/2 [" in err and "<" in err
+    assert "episode/s" in err or "s/episode" in err
+    load(toy_compact, image_size=20)
+    assert capfd.readouterr().err == ""  # the cache is read silently
+    load(toy_compact, image_size=22, progress=False)
+    assert capfd.readouterr().err == ""
+
+
+def test_the_same_observations_are_rendered_once(toy_compact, monkeypatch):
+    from stagegym.demos import replay
+    from stagegym.demos.video import write_video
+
+    first = load(toy_compact, progress=False)  # a compact path: obs_mode rgb, default cameras
+    spelled_out = {"obs_mode": "rgb", "cameras": ["top", "hand"], "image_size": 64}
+    assert cached_render(toy_compact, spelled_out, progress=False) == first.path
+    assert cached_render(toy_compact, {"obs_mode": "rgb"}, progress=False) == first.path
+    assert cached_render(toy_compact, {"image_size": 64}, progress=False) == first.path
+
+    def no_render(*args, **kwargs):
+        raise AssertionError("rendered again instead of reading the cache")
+
+    monkeypatch.setattr(replay, "render_file", no_render)
+    out = write_video(toy_compact, first.path.parent / "v.mp4", episodes=[0])
+    assert out.stat().st_size > 0
+
+
+def test_demos_video_of_a_task_reuses_what_load_rendered(monkeypatch, tmp_path, capfd):
+    from stagegym.demos import replay
+    from stagegym.demos.manifest import shipped_path
+    from stagegym.demos.video import write_video
+
+    load(TOY)
+    capfd.readouterr()
+    monkeypatch.setattr(replay, "render_file", lambda *a, **k: pytest.fail("rendered again"))
+    write_video(TOY, tmp_path / "id.mp4", episodes=[0])
+    write_video(shipped_path(TOY), tmp_path / "path.mp4", episodes=[0])  # the file by its path
+    assert "rendering" not in capfd.readouterr().err
+
+
 def test_load_task_id_renders_compact_demos_for_the_default_env():
     ds = load(TOY)
     assert ds.has_images and ds.path.is_relative_to(cache_dir())
