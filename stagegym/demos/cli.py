@@ -1,5 +1,5 @@
 """``stagegym demos ...``: inspect, render, video, generate, ship, import-maniskill, export-minari,
-export-robomimic.
+export-robomimic, export-lerobot.
 
 Each command is a thin layer over the library functions of :mod:`stagegym.demos`; errors of
 the :class:`~stagegym.demos.format.DemoError` family print as one line and exit with 2.
@@ -241,6 +241,33 @@ def _cmd_export_robomimic(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_lerobot(args: argparse.Namespace) -> int:
+    from stagegym.demos.lerobot import export_lerobot
+
+    out = args.out or f"{_stem(args.file)}-lerobot"
+    options = _options(args, "obs_mode", "cameras", "image_size", "fps", "task", "robot_type")
+    path = export_lerobot(
+        args.file, out, codebase_version=args.codebase_version, progress=not args.quiet, **options
+    )
+    print(f"wrote LeRobot dataset ({args.codebase_version}) {path}")
+    return 0
+
+
+def _stem(source: str) -> str:
+    """A demo file's stem, or a task's name."""
+    from stagegym.specs import get_spec
+
+    return Path(source).stem if Path(source).exists() else get_spec(source).name
+
+
+def _positive(text: str) -> int:
+    """An argparse type: a whole number above 0."""
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
+    return value
+
+
 def _fraction(text: str) -> float:
     """An argparse type: a number in ``[0, 1)``."""
     value = float(text)
@@ -366,6 +393,40 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_export_robomimic))
 
+    from stagegym.demos.lerobot import DEFAULT_FPS, LEROBOT_VERSIONS
+
+    p = sub.add_parser(
+        "export-lerobot",
+        help="write a LeRobot dataset folder (parquet + mp4 + meta/; needs pyarrow, not lerobot)",
+    )
+    p.add_argument("file", help="demo file or task id")
+    p.add_argument("--out", default=None, help="the folder (new or empty); default: <name>-lerobot")
+    p.add_argument(
+        "--obs-mode",
+        choices=OBS_MODES,
+        default=None,
+        help="'rgb': camera videos + observation.state; 'state': observation.state and "
+        "observation.environment_state, no videos; 'rgb+state': all (default: the recorded "
+        "ones; 'rgb' for a compact file)",
+    )
+    p.add_argument("--cameras", nargs="+", default=None, help="default: the recorded ones")
+    p.add_argument("--image-size", type=int, default=None, help="default: the recorded one")
+    p.add_argument(
+        "--fps", type=_positive, default=DEFAULT_FPS, help="frames per second (one per step)"
+    )
+    p.add_argument(
+        "--codebase-version",
+        choices=LEROBOT_VERSIONS,
+        default=LEROBOT_VERSIONS[0],
+        help="LeRobot's layout: v3.0 (lerobot >= 0.4) or v2.1 (lerobot 0.3)",
+    )
+    p.add_argument(
+        "--task", default=None, help="the task text; default: its docstring's first line"
+    )
+    p.add_argument("--robot-type", default=None, help="info.json's robot_type (default: null)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_guard(_cmd_export_lerobot))
+
 
 def _guard(func: Any) -> Any:
     def run(args: argparse.Namespace) -> int:
@@ -374,7 +435,13 @@ def _guard(func: Any) -> Any:
 
         try:
             return func(args)
-        except (DemoError, UnknownTaskError, IsADirectoryError, NotADirectoryError) as exc:
+        except (
+            DemoError,
+            UnknownTaskError,
+            IsADirectoryError,
+            NotADirectoryError,
+            FileExistsError,
+        ) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
 
