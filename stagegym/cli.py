@@ -2,8 +2,8 @@
 
 ``stagegym list`` prints the task table, ``stagegym info <id>`` one task's spaces, stages and
 docstring, ``stagegym train METHOD`` one run of a method (``demo3``, ``sac``, ...). Other
-commands (``demos``, ``reward``, ``harness``, ``train``) live beside the code they drive and
-are attached here.
+commands (``demos``, ``reward``, ``harness``, ``train``, ``gallery``) live beside the code
+they drive and are attached here.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ _SUBCOMMAND_MODULES = (
     "stagegym.reward.cli",
     "stagegym.harness.cli",
     "stagegym.harness.train_cli",
+    "stagegym.gallery",
 )
 
 
