@@ -63,7 +63,7 @@ import importlib
 import json
 import os
 import shutil
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -306,7 +306,6 @@ class _Writer:
             enumerate(self.ds), total=len(self.ds), desc="export lerobot", unit="episode",
             disable=not progress,
         )  # fmt: skip
-        v3_videos: dict[str, list[np.ndarray]] = {feature_name(k): [] for k in self.images}
         for number, episode in episodes:
             columns = self.columns(episode, number, infos[number])
             stats = {k: _stats(v) for k, v in columns.items()}
@@ -317,10 +316,7 @@ class _Writer:
                 histograms[name] += counts
                 stats[name] = _image_stats(counts, len(frames))
                 if self.version == "v2.1":
-                    path = root / _v21_video_path(name, number)
-                    _write_video(path, frames, self.fps)
-                else:
-                    v3_videos[name].append(frames)
+                    _write_video(root / _v21_video_path(name, number), frames, self.fps)
             for k, v in columns.items():
                 numeric[k].append(v)
             episode_stats.append(stats)
@@ -336,7 +332,7 @@ class _Writer:
         if self.version == "v2.1":
             self._write_v21_meta(root, features, episode_stats)
         else:
-            self._write_v30(root, features, tables, v3_videos, episode_stats)
+            self._write_v30(root, features, tables, episode_stats)
 
     def _info(self, features: dict[str, Any]) -> dict[str, Any]:
         episodes = len(self.lengths)
@@ -396,19 +392,17 @@ class _Writer:
         write_text(root / "meta/episodes_stats.jsonl", _jsonl(stats_rows))
 
     def _write_v30(
-        self,
-        root: Path,
-        features: dict,
-        tables: list[Any],
-        videos: Mapping[str, list[np.ndarray]],
-        episode_stats: list[dict],
+        self, root: Path, features: dict, tables: list[Any], episode_stats: list[dict]
     ) -> None:
         import pyarrow as pa
 
         _write_parquet(pa.concat_tables(tables), root / "data/chunk-000/file-000.parquet")
-        for name, frames in videos.items():
-            path = root / f"videos/{name}/chunk-000/file-000.mp4"
-            _write_video(path, np.concatenate(frames), self.fps)
+        videos = [feature_name(key) for key in self.images]
+        for key, name in zip(self.images, videos, strict=True):
+            # one camera's frames of every episode, streamed: a whole dataset's images need
+            # not fit in memory
+            frames = (frame for episode in self.ds for frame in episode.observations[key][:-1])
+            _write_video(root / f"videos/{name}/chunk-000/file-000.mp4", frames, self.fps)
         rows: list[dict[str, Any]] = []
         for i, n in enumerate(self.lengths):
             start = int(self.starts[i])
@@ -523,10 +517,10 @@ def _write_parquet(table: Any, path: Path) -> None:
         pq.write_table(table, tmp)
 
 
-def _write_video(path: Path, frames: np.ndarray, fps: int) -> None:
+def _write_video(path: Path, frames: Iterable[np.ndarray], fps: int) -> None:
     from stagegym.video import write_mp4
 
-    write_mp4(path, iter(frames), fps=fps, quality=_VIDEO_QUALITY)
+    write_mp4(path, frames, fps=fps, quality=_VIDEO_QUALITY)
 
 
 def _stats(values: np.ndarray) -> dict[str, np.ndarray]:
