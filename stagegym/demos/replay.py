@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ __all__ = [
     "cache_dir",
     "cached_render",
     "render_file",
+    "render_settings",
     "replay_episode",
     "replay_in_file",
     "replay_kwargs",
@@ -261,7 +263,9 @@ def render_file(
     )
     bad: list[str] = []
     try:
-        for episode in tqdm(src, total=len(src), desc=f"render {where.name}", disable=not progress):
+        for episode in tqdm(
+            src, total=len(src), desc=f"render {where.name}", unit="episode", disable=not progress
+        ):
             result = replay_in_file(env, episode, where)
             if not result.rewards_match:
                 bad.append(f"demo_{episode.index} ({result.reward_mismatches} steps)")
@@ -306,6 +310,38 @@ def cache_dir() -> Path:
     return Path(os.environ.get("STAGEGYM_CACHE") or Path.home() / ".cache" / "stagegym")
 
 
+def render_settings(
+    source: str | os.PathLike[str] | DemoDataset, overrides: Mapping[str, Any]
+) -> dict:
+    """The ``gym.make`` kwargs that re-rendering ``source`` with ``overrides`` uses
+    (:func:`replay_kwargs`), with the task's default ``obs_mode``, cameras and image size
+    written out: two requests that render the same observations get the same settings, so
+    :func:`cached_render` renders them once (``load(task)`` asks for ``obs_mode="rgb"``,
+    ``load(path)`` of the same compact file for nothing, ``demos video`` for either).
+
+    Example:
+        >>> from stagegym.demos.manifest import shipped_path
+        >>> path = shipped_path("ToyPickPlace")
+        >>> render_settings(path, {}) == render_settings(path, {"obs_mode": "rgb"})
+        True
+        >>> render_settings(path, {"image_size": 32})["image_size"]
+        32
+    """
+    from stagegym.specs import get_spec
+
+    if isinstance(source, DemoDataset):  # already open: read its header, not the file again
+        kwargs, spec = replay_kwargs(source.env_kwargs, overrides), get_spec(source.env_id)
+    else:
+        with DemoDataset(source) as src:
+            kwargs, spec = replay_kwargs(src.env_kwargs, overrides), get_spec(src.env_id)
+    kwargs.setdefault("obs_mode", "rgb")
+    if kwargs["obs_mode"] != "state":  # camera settings matter only where images are drawn
+        if kwargs.get("cameras") is None:
+            kwargs["cameras"] = list(spec.cameras)
+        kwargs.setdefault("image_size", spec.image_size)
+    return kwargs
+
+
 def cached_render(
     source: str | os.PathLike[str] | DemoDataset,
     overrides: Mapping[str, Any],
@@ -313,7 +349,10 @@ def cached_render(
     progress: bool = True,
 ) -> Path:
     """The re-rendered version of ``source`` (a demo file, or a :class:`DemoDataset` of one,
-    not opened again) for ``overrides``, rendered on first use.
+    not opened again) for ``overrides``, rendered on first use into ``cache_dir()/demos`` and
+    read from there afterwards; the cache key is the source's sha256 and
+    :func:`render_settings`. ``progress``: while rendering, a line naming the cache file and a
+    progress bar with an ETA, on stderr.
 
     The cache's writes are atomic, but a cached file can still be cut short afterwards (a
     copy or a sync of the cache folder that ran out of room, a disk error): one that HDF5
@@ -321,8 +360,9 @@ def cached_render(
     returned (and refused by every later load) for good."""
     dataset = source if isinstance(source, DemoDataset) else None
     source = dataset.path if dataset is not None else Path(source)
+    settings = render_settings(source if dataset is None else dataset, overrides)
     key = json.dumps(
-        {"sha256": sha256_of(source), "overrides": dict(overrides), "v": FORMAT_VERSION},
+        {"sha256": sha256_of(source), "settings": settings, "v": FORMAT_VERSION},
         sort_keys=True,
         default=list,
     )
@@ -338,6 +378,19 @@ def cached_render(
         )
         out.unlink(missing_ok=True)
     if not out.exists():
+        if progress:
+            if dataset is None:
+                with DemoDataset(source) as src:
+                    episodes = len(src)
+            else:
+                episodes = len(dataset)
+            what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
+            print(
+                f"stagegym: rendering {episodes} episodes of {source.name} ({what}) once, "
+                f"into the cache {out} (later loads read it; $STAGEGYM_CACHE moves it)",
+                file=sys.stderr,
+                flush=True,
+            )
         render_file(source if dataset is None else dataset, out, overrides, progress=progress)
     return out
 
