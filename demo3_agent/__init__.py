@@ -8,6 +8,14 @@
 - :mod:`demo3_agent.buffer`: episode replay for the demos and the agent's own episodes.
 - :mod:`demo3_agent.trainer`: the training loop of one run; :mod:`demo3_agent.train`: its
   command line, ``python -m demo3_agent.train``.
+
+It needs the ``agent`` extra (torch, tensorboard: ``pip install 'stagegym[agent]'``);
+without torch, importing the package raises an
+:class:`~stagegym.errors.ExtraNotInstalledError` that says so.
 """
 
+from stagegym.extras import require
+
 __all__: list[str] = []
+
+require("torch", "agent", "demo3_agent (the DEMO3 agent)")

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from stagegym.csvlog import CSVLog
+from stagegym.extras import require
 
 __all__ = ["Logger"]
 
@@ -45,6 +46,7 @@ class Logger:
         }
         self._tb = None
         if tensorboard:
+            require("tensorboard", "agent", "the DEMO3 run's tb/ logs")
             from torch.utils.tensorboard import SummaryWriter
 
             self._tb = SummaryWriter(str(self.run_dir / "tb"))

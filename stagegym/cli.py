@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from rich.console import Console
 from rich.table import Table
 
+from stagegym.errors import ExtraNotInstalledError
 from stagegym.specs import TASKS, UnknownTaskError, get_spec
 
 __all__ = ["main"]
@@ -173,6 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UnknownTaskError as exc:  # a typo in a task id: one line with the suggestions
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ExtraNotInstalledError as exc:  # torch, a simulator ...: the extra to install
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `stagegym list | head`: the reader has all it wanted

@@ -8,7 +8,12 @@ Example:
 
 from __future__ import annotations
 
-import torch
+from stagegym.extras import missing_extra
+
+try:
+    import torch
+except ImportError as exc:  # not in the core install
+    raise missing_extra("torch", "reward", __name__, exc) from exc
 
 __all__ = ["describe_device", "resolve_device"]
 

@@ -35,6 +35,7 @@ __all__ = [
     "DemoNotFoundError",
     "DemoReplayError",
     "DifferentRunError",
+    "ExtraNotInstalledError",
     "HarnessError",
     "MujocoGLError",
     "RendererForkError",
@@ -76,14 +77,19 @@ class _UnknownNameError(StageGymError, KeyError, LookupError):
         return str(self.args[0]) if self.args else ""
 
 
-# --- tasks and simulators (stagegym.specs, stagegym.core, stagegym.envs) ---
+# --- optional dependencies, tasks and simulators (stagegym.extras, specs, core, envs) ---
 
 
 class UnknownTaskError(_UnknownNameError):
     """A task id that is not in the table; the message names the closest known ids."""
 
 
-class SimulatorNotInstalledError(StageGymError, ImportError):
+class ExtraNotInstalledError(StageGymError, ImportError):
+    """An optional dependency is not installed (torch, SB3, scipy ...); the message names the
+    pip extra that installs it (:func:`stagegym.extras.require`)."""
+
+
+class SimulatorNotInstalledError(ExtraNotInstalledError):
     """The simulator behind a task is not installed; the message names the pip extra."""
 
 

@@ -31,6 +31,7 @@ import numpy as np
 from stagegym.atomic import atomic_path, write_json
 from stagegym.episodes import run_episode
 from stagegym.errors import ResultsError  # re-exported for existing imports
+from stagegym.extras import require
 from stagegym.video import write_mp4
 
 __all__ = [
@@ -161,8 +162,7 @@ def plot_success(
     ``start`` is an evaluation drawn at 0 interactions (DEMO3's phase-1 BC policy); points
     with ``pi_success_rate`` (DEMO3's policy prior) get a second, dashed line.
     """
-    import matplotlib
-
+    matplotlib = require("matplotlib", "reward", "plot_success (a trainer's success.png)")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -19,6 +19,7 @@ OLD_HOMES = {
     "DemoNotFoundError": "stagegym.demos.format",
     "DemoReplayError": "stagegym.demos.format",
     "DifferentRunError": "stagegym.training",  # newer than stagegym.errors; raised there
+    "ExtraNotInstalledError": "stagegym.extras",  # newer too; raised there
     "HarnessError": "stagegym.harness.runner",
     "MujocoGLError": "stagegym.envs._mujoco",
     "RendererForkError": "stagegym.core",
@@ -40,6 +41,7 @@ BUILTIN_BASES = {
     "DemoMismatchError": ValueError,
     "DemoReplayError": RuntimeError,
     "DifferentRunError": ValueError,  # check_same_run raised a bare ValueError before
+    "ExtraNotInstalledError": ImportError,
     "HarnessError": RuntimeError,
     "MujocoGLError": RuntimeError,
     "RendererForkError": RuntimeError,

@@ -1,4 +1,4 @@
-"""Stable-baselines3 baselines (SAC, PPO) on any StageGym task (the ``sb3`` extra).
+"""Stable-baselines3 baselines (SAC, PPO) on any StageGym task (the ``baselines`` extra).
 
 Optionally on the learned dense stage reward of
 :class:`~stagegym.wrappers.DiscriminatorRewardWrapper`, and (SAC) with the task's demos in

@@ -25,18 +25,20 @@ from collections.abc import Callable, Hashable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
-import torch
 from gymnasium import spaces
 
+from stagegym.extras import missing_extra
+
+try:
+    import torch
+except ImportError as exc:  # not in the core install
+    raise missing_extra("torch", "baselines", __name__, exc) from exc
 try:
     from stable_baselines3.common.buffers import DictReplayBuffer
     from stable_baselines3.common.type_aliases import DictReplayBufferSamples
     from stable_baselines3.common.vec_env import VecNormalize
 except ImportError as exc:  # pragma: no cover - depends on the install
-    raise ImportError(
-        f"stagegym.baselines.buffers needs stable-baselines3 ({exc}); install the extra: "
-        "pip install 'stagegym[sb3]'"
-    ) from exc
+    raise missing_extra("stable_baselines3", "baselines", __name__, exc) from exc
 
 __all__ = ["DemoMixReplayBuffer", "DemoRewardFn"]
 

@@ -55,8 +55,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 
+from stagegym.extras import missing_extra, require
+
+try:
+    import torch
+except ImportError as exc:  # not in the core install
+    raise missing_extra("torch", "baselines", __name__, exc) from exc
 try:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -71,10 +76,7 @@ try:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 except ImportError as exc:  # pragma: no cover - depends on the install
-    raise ImportError(
-        f"stagegym.baselines needs stable-baselines3 ({exc}); install the extra: "
-        "pip install 'stagegym[sb3]'"
-    ) from exc
+    raise missing_extra("stable_baselines3", "baselines", __name__, exc) from exc
 from tqdm.auto import tqdm
 
 import stagegym
@@ -251,6 +253,7 @@ class _CSVLogFormat(KVWriter):
 def _make_logger(run_dir: Path, keep_until: int) -> Logger:
     """SB3's logger to ``progress.csv`` (cut to ``keep_until``) and ``tb/``."""
     csv_format = _CSVLogFormat(run_dir / "progress.csv", keep_until)
+    require("tensorboard", "baselines", "the SB3 baselines' tb/ logs")
     tensorboard = make_output_format("tensorboard", str(run_dir / "tb"))
     return Logger(str(run_dir), [csv_format, tensorboard])
 

@@ -45,6 +45,7 @@ from stagegym.demos.format import (
     open_demo_file,
     space_from_json,
 )
+from stagegym.extras import require
 from stagegym.sampling import sample_slices
 
 if TYPE_CHECKING:
@@ -646,8 +647,7 @@ class DemoDataset:
         out["episodes"] = episodes
         out["starts"] = starts
         if as_torch:
-            import torch
-
+            torch = require("torch", "torch", "DemoDataset.sample(as_torch=True)")
             out = {k: torch.from_numpy(v).to(device) for k, v in out.items()}
         return SliceBatch(out)
 

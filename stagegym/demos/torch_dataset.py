@@ -19,7 +19,13 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+from stagegym.extras import missing_extra
+
+try:
+    import torch
+except ImportError as exc:  # not in the core install
+    raise missing_extra("torch", "torch", "DemoDataset.torch_dataset()", exc) from exc
 from torch.utils.data import Dataset
 
 if TYPE_CHECKING:

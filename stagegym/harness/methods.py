@@ -4,7 +4,7 @@ Every learner is run as a subprocess with one flag contract (``--task --seed --s
 --run-dir --run-name --eval-every --eval-episodes --no-progress [--resume]``) and writes
 ``<run-dir>/<run-name>/results.json`` (:mod:`stagegym.evaluation`), so the harness never
 imports a learner: DEMO3 (``demo3_agent``, which stagegym must not import) and the SB3
-baselines (``stagegym.baselines``, behind the ``sb3`` extra) are alike to it.
+baselines (``stagegym.baselines``, behind the ``baselines`` extra) are alike to it.
 
 Example:
     >>> cmd = get_method("sac+reward").command(

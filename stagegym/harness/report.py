@@ -47,6 +47,7 @@ import numpy as np
 
 from stagegym.atomic import atomic_path, write_text
 from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
+from stagegym.extras import require
 from stagegym.harness.methods import METHODS
 from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
 from stagegym.harness.stats import success_ci
@@ -381,8 +382,7 @@ def _markdown(summary: Summary, sweep_dir: Path) -> str:
 
 
 def _plot_task(task: str, rows: list[SummaryRow], path: Path) -> None:
-    import matplotlib
-
+    matplotlib = require("matplotlib", "harness", "the harness report's plots")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from stagegym.errors import SpecError  # re-exported for existing imports
+from stagegym.extras import require
 from stagegym.harness.methods import get_method, run_name
 from stagegym.specs import BACKENDS, TASKS, TaskSpec, UnknownTaskError, get_spec
 
@@ -375,8 +376,7 @@ class SweepSpec:
         except OSError as exc:
             raise SpecError(f"cannot read sweep spec {path}: {exc}") from exc
         if path.suffix in (".yaml", ".yml"):
-            import yaml
-
+            yaml = require("yaml", "harness", f"{path} (a YAML sweep spec)")
             try:
                 data = yaml.safe_load(text) or {}
             except yaml.YAMLError as exc:

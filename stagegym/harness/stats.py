@@ -20,6 +20,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from stagegym.extras import require
+
 __all__ = ["BOOTSTRAP", "NO_CI", "WILSON", "bootstrap_ci", "success_ci", "wilson_ci"]
 
 BOOTSTRAP = "bootstrap over seeds"
@@ -36,7 +38,7 @@ def bootstrap_ci(
 ) -> tuple[float, float]:
     """Percentile-bootstrap interval of the mean of ``values`` (>= 2 of them); deterministic
     for a given ``seed``."""
-    from scipy.stats import bootstrap
+    bootstrap = require("scipy.stats", "harness", "bootstrap_ci").bootstrap
 
     data = np.asarray(values, dtype=float)
     if data.size < 2:
@@ -55,7 +57,7 @@ def bootstrap_ci(
 
 def wilson_ci(successes: int, trials: int, *, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a success proportion ``successes / trials``."""
-    from scipy.stats import binomtest
+    binomtest = require("scipy.stats", "harness", "wilson_ci").binomtest
 
     if trials < 1 or not 0 <= successes <= trials:
         raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}")

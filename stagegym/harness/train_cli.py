@@ -56,7 +56,7 @@ def run_method(name: str, flags: Sequence[str]) -> int:
         print("(the method's flags are set; a flag given again wins); the trainer's flags:\n")
     try:
         trainer = importlib.import_module(method.module)
-    except ImportError as exc:  # e.g. the sb3 extra missing: the message says what to install
+    except ImportError as exc:  # e.g. an extra missing: the message names it
         print(f"error: stagegym train {method.name}: {exc}", file=sys.stderr)
         return 2
     main = getattr(trainer, "main", None)

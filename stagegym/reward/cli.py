@@ -28,6 +28,7 @@ import numpy as np
 
 from stagegym.core import with_task_cameras
 from stagegym.episodes import run_episode
+from stagegym.extras import require
 from stagegym.reward.plot import plot_learned_reward
 from stagegym.specs import get_spec
 
@@ -275,6 +276,7 @@ def auto_demos(
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    require("torch", "reward", "stagegym reward plot")  # before any rollout is made
     runs = learned_reward_rollouts(
         args.task,
         successes=args.successes,
@@ -349,8 +351,7 @@ def quality_table(
     spec = get_spec(task)
     rows: dict[str, Any] = {}
     if run is not None:
-        import torch
-
+        torch = require("torch", "agent", "stagegym reward quality --run")
         from demo3_agent.evaluate import load_run
 
         torch.set_num_threads(1)
@@ -414,6 +415,7 @@ def parse_setting(text: str) -> tuple[str, Any]:
 def _cmd_quality(args: argparse.Namespace) -> int:
     import json
 
+    require("torch", "reward", "stagegym reward quality")  # before any rollout is made
     from stagegym.reward.quality import format_quality
 
     if sum(bool(x) for x in (args.run, args.learner, args.untrained)) > 1:

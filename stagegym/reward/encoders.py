@@ -12,8 +12,14 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-import torch
 from gymnasium import spaces
+
+from stagegym.extras import missing_extra
+
+try:
+    import torch
+except ImportError as exc:  # not in the core install
+    raise missing_extra("torch", "reward", __name__, exc) from exc
 from torch import nn
 from torch.nn import functional as F
 

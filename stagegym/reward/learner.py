@@ -22,8 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 from gymnasium import spaces
+
+from stagegym.extras import missing_extra
+
+try:
+    import torch
+except ImportError as exc:  # not in the core install
+    raise missing_extra("torch", "reward", __name__, exc) from exc
 from torch import nn
 
 from stagegym.atomic import atomic_path

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from stagegym.atomic import atomic_path
+from stagegym.extras import require
 
 __all__ = ["plot_learned_reward", "plot_stage_rewards"]
 
@@ -54,8 +55,7 @@ def plot_stage_rewards(
     fitted to them; with ``beta`` too, the bands ``[k - beta, k + beta]`` of ``k < N`` are
     shaded; ``stage_names`` (``N`` names) label the levels.
     """
-    import matplotlib
-
+    matplotlib = require("matplotlib", "reward", "stagegym.reward.plot")
     matplotlib.use("Agg")  # headless: no display on the machines that run this
     import matplotlib.pyplot as plt
 

@@ -43,7 +43,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.stats import rankdata, spearmanr
+
+from stagegym.extras import missing_extra
+
+try:
+    from scipy.stats import rankdata, spearmanr
+except ImportError as exc:  # not in the core install
+    raise missing_extra("scipy", "reward", __name__, exc) from exc
 
 from stagegym.reward.stages import steps_to_next_stage
 
