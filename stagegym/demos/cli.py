@@ -137,7 +137,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
                     progress=not args.quiet,
                 )
             )
-            print(f"wrote {results[-1].path}")
+            print(f"wrote {Path(results[-1].path).resolve()}")
     _print_results(results, title="expert success" if args.report else "generated demos")
     return 0
 
@@ -290,7 +290,7 @@ def add_parser(subparsers: Any) -> None:
     p = sub.add_parser("generate", help="record demos from a task's scripted expert")
     p.add_argument("ids", nargs="+", help="task ids or names, or 'all'")
     p.add_argument("-n", type=int, required=True, help="episodes (successful ones by default)")
-    p.add_argument("--out", default=None, help="default: stagegym/datasets/generated/<Name>.hdf5")
+    p.add_argument("--out", default=None, help="default: <Name>.hdf5 in the current folder")
     p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
     p.add_argument(
         "--report",

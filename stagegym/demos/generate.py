@@ -110,8 +110,9 @@ def generate(
     mode: str = "w",
     progress: bool = True,
 ) -> GenerateResult:
-    """Record ``n`` episodes of ``task``'s expert into ``out`` (default
-    ``stagegym/datasets/generated/<Name>.hdf5``).
+    """Record ``n`` episodes of ``task``'s expert into ``out`` (default ``<Name>.hdf5`` in the
+    current folder: never inside the installed package; :attr:`GenerateResult.path` says
+    where it went).
 
     By default the env runs headless (``obs_mode="state"``, no cameras) and its state
     observations are recorded; ``images=True`` records the task's cameras too;
@@ -130,15 +131,13 @@ def generate(
     """
     from tqdm.auto import tqdm
 
-    from stagegym.demos.manifest import datasets_dir
-
     spec = get_spec(task)
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
     if images and compact:
         raise ValueError("images=True and compact=True exclude each other")
     expert, kwargs = _expert_env(spec.id, images)
-    path = Path(out) if out is not None else datasets_dir() / "generated" / f"{spec.name}.hdf5"
+    path = Path(out) if out is not None else Path(f"{spec.name}.hdf5")
     check_output_file(path)  # before the expert runs, not when its episodes are written
     limit = max_attempts if max_attempts is not None else (2 * n + 10 if successful_only else n)
     result = GenerateResult(task=spec.id, expert=expert.name, path=path)

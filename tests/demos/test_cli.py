@@ -71,6 +71,18 @@ def test_generate_and_report(tmp_path, capsys):
     assert "100 %" in capsys.readouterr().out
 
 
+def test_generate_writes_to_the_current_folder_by_default(tmp_path, monkeypatch, capsys):
+    from stagegym.demos.manifest import datasets_dir
+
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in datasets_dir().rglob("*"))
+    assert main(["demos", "generate", "ToyPickPlace", "-n", "1", "--quiet"]) == 0
+    written = tmp_path / "ToyPickPlace.hdf5"
+    assert f"wrote {written.resolve()}" in capsys.readouterr().out  # where, in full
+    assert load(written).seeds == [0]
+    assert sorted(p.name for p in datasets_dir().rglob("*")) == before  # nothing in the package
+
+
 def test_generate_compact_and_report_a_three_stage_task(tmp_path, capsys):
     out = tmp_path / "stack.hdf5"
     argv = ["demos", "generate", "ToyStack", "-n", "2", "--compact", "--out", str(out)]
