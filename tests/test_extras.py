@@ -96,9 +96,9 @@ def test_missing_extra_names_the_extra_and_the_cpu_torch():
     exc = missing_extra("torch_not_here", "agent", "demo3_agent")
     assert isinstance(exc, ImportError) and exc.name == "torch_not_here"
     assert "pip install 'stagegym[agent]'" in str(exc) and "(not installed)" in str(exc)
-    torch_exc = missing_extra("torch", "reward", "x", ImportError("libfoo.so"))
-    assert "download.pytorch.org/whl/cpu" in str(torch_exc)
-    assert "failed to import: libfoo.so" in str(torch_exc)  # installed, but broken
+    assert "download.pytorch.org/whl/cpu" in str(missing_extra("torch", "reward", "x"))
+    broken = missing_extra("numpy", "reward", "x", ImportError("libfoo.so"))
+    assert "numpy (failed to import: libfoo.so)" in str(broken)  # installed, but broken
     with pytest.raises(ExtraNotInstalledError, match=r"stagegym\[harness\]"):
         require("no_such_module_here", "harness", "the report")
     assert issubclass(SimulatorNotInstalledError, ExtraNotInstalledError)
