@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -363,7 +363,7 @@ def ship(
                 "format_version": FORMAT_VERSION,
                 "bytes": path.stat().st_size,
                 "sha256": sha256_of(path),
-                "created": datetime.now(UTC).isoformat(timespec="seconds"),
+                "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 "command": f"stagegym demos ship {spec.name}",
             },
             folder,

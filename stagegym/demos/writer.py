@@ -10,7 +10,7 @@ import json
 import os
 import warnings
 from collections.abc import Mapping
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -153,7 +153,7 @@ class DemoWriter:
         f = self._h5.file
         if not appending:
             f.attrs.update(header)
-            f.attrs["created"] = datetime.now(UTC).isoformat(timespec="seconds")
+            f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
             if stage_names is not None:
                 f.attrs["stage_names"] = json.dumps(list(stage_names))
             from stagegym import __version__

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import importlib
 import re
-import tomllib
 from pathlib import Path
 
 import pytest
@@ -156,6 +155,7 @@ def test_explicit_flags_win_over_the_preset():
 
 
 def test_console_scripts_resolve():
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["demo3-train"] == "demo3_agent.train:main"
     assert scripts["demo3-eval"] == "demo3_agent.evaluate:main"
