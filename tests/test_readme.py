@@ -69,11 +69,12 @@ BUDGET: dict[str, str | None] = {
         "stagegym train sac+reward --task MetaWorldAssembly --seed 1 --steps 200 --obs state "
         "--eval-every 200 --eval-episodes 1"
     ),
+    # one short SAC run (DEMO3's trainer is run above), then the report
     "stagegym harness run --methods demo3,sac --tasks ToyPickPlace --seeds 1-2 --steps 2000 "
     "--extra 'demo3=--preset cpu' --extra 'sac=--obs state' --sweep-dir runs/toy --report": (
-        "stagegym harness run --methods demo3,sac --tasks ToyPickPlace --seeds 1 --steps 100 "
-        "--extra demo3='--preset smoke' --extra sac='--obs state --learning-starts 50' "
-        "--eval-every 100 --eval-episodes 1 --sweep-dir runs/toy --report --no-progress"
+        "stagegym harness run --methods sac --tasks ToyPickPlace --seeds 1 --steps 100 "
+        "--extra sac='--obs state --learning-starts 50' --eval-every 100 --eval-episodes 1 "
+        "--sweep-dir runs/toy --report --no-progress"
     ),
 }
 #: run-forms that make a block slow (beside any simulator's task)
