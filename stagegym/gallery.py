@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from stagegym.extras import require
 from stagegym.specs import TASKS, get_spec
 
 __all__ = ["GalleryEntry", "add_parser", "render_gallery", "stage_frames", "task_strip"]
@@ -92,6 +93,7 @@ def stage_frames(
 def task_strip(task: str, *, camera: str | None = None, size: int = 96) -> Any:
     """The gallery picture of ``task``: :func:`stage_frames` side by side, each over its step
     and stage, under the task's name (a ``PIL.Image``)."""
+    require("matplotlib", "reward", "stagegym gallery")  # Pillow and its font come with it
     from PIL import Image, ImageDraw
 
     spec = get_spec(task)

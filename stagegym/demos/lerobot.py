@@ -71,6 +71,7 @@ import numpy as np
 
 from stagegym.atomic import atomic_path, replace, temp_path, write_json, write_text
 from stagegym.core import is_image_key
+from stagegym.extras import require
 
 __all__ = [
     "DEFAULT_FPS",
@@ -147,13 +148,7 @@ def export_lerobot(
     :data:`LEROBOT_VERSIONS`. The folder appears whole or not at all (written beside it under
     a temporary name, then renamed).
     """
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError as exc:
-        raise ImportError(
-            f"export to LeRobot needs pyarrow ({exc}); install it with: "
-            "pip install 'stagegym[lerobot]'"
-        ) from exc
+    require("pyarrow", "lerobot", "stagegym demos export-lerobot")
     from stagegym.demos.interop import _replayed_infos
     from stagegym.demos.loading import load
 

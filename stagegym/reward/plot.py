@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from stagegym.atomic import atomic_path
+from stagegym.extras import require
 
 __all__ = ["plot_learned_reward", "plot_stage_rewards"]
 
@@ -56,8 +57,7 @@ def plot_stage_rewards(
     shaded; ``stage_names`` (``N`` names) label the levels. The legend names the curves, the
     bands and the dashed stage line; ``title`` defaults to "learned dense stage reward".
     """
-    import matplotlib
-
+    matplotlib = require("matplotlib", "reward", "stagegym.reward.plot")
     matplotlib.use("Agg")  # headless: no display on the machines that run this
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
