@@ -4,8 +4,9 @@ Defaults follow the DEMO3 paper's appendix (hyperparameter table) and TD-MPC2 wh
 paper defers to it. ``mode`` picks the paper's variants: ``"demo3"`` (everything on),
 ``"tdmpc2"`` (no learned reward, no pretraining, no demo oversampling) and ``"modem"``
 (pretraining + oversampling, no learned reward); the three switches can also be set one by one.
-``preset`` sets the size and budget (``smoke``, ``cpu``, ``paper``: see ``SIZE_PRESETS``);
-a field given explicitly wins over it.
+``preset`` sets the size and budget (``smoke``, ``cpu``, ``paper``: see ``SIZE_PRESETS``),
+``schedule`` the phase-2 switches (see ``SCHEDULES``); a field given explicitly wins over both.
+Where a value depends on the task's simulator, ``SIMULATOR_DEFAULTS`` holds it.
 
 Example:
     >>> cfg = Demo3Config(task="StageGym/ToyPickPlace-v0", mode="tdmpc2")
@@ -34,18 +35,16 @@ from stagegym.reward.config import ACTIVATIONS
 from stagegym.reward.stages import TARGETS, check_beta
 
 __all__ = [
-    "ANNEAL_STEPS",
-    "BC_LOSS",
-    "BC_NOISE",
+    "DEFAULT_SIMULATOR",
     "MODEL_SIZES",
-    "PRIOR_STD",
     "RESUMABLE_FIELDS",
     "SCHEDULES",
+    "SIMULATOR_DEFAULTS",
     "SIZE_PRESETS",
     "Demo3Config",
+    "SimulatorDefaults",
     "horizon_discount",
-    "task_anneal_steps",
-    "task_prior_std",
+    "simulator_defaults",
 ]
 
 #: model presets (TD-MPC2's sizes): latent, MLP and encoder widths
@@ -56,19 +55,14 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 
 #: size and budget presets (``Demo3Config.preset``): values of the fields left at ``None``
 #: (the widths at 0). A preset leaves out what it takes from ``paper``, and the widths
-#: ``model_size`` gives; ``paper`` holds the paper's (and TD-MPC2's) sizes.
+#: ``model_size`` gives.
 #:
 #: - ``smoke``: the tests' tiny agent (widths 32-64, 2 Q members, 16 samples x 2 MPPI
-#:   iterations, batch 16), 50 BC steps, 100 seeding steps so that updates run, 1 evaluation
-#:   episode: ``--steps 300`` on ToyPickPlace takes about 30 s of one CPU core, imports
-#:   included.
-#: - ``cpu``: the agent of ``make run`` and ``benchmarks/sweeps/toy.yaml`` (state
-#:   observations, the 1M model at latent 128, 128-wide MLPs, a 256-wide encoder, 128
-#:   samples x 3 iterations, 16 elites, 8 prior trajectories, batch 128, 4,000 BC steps):
-#:   about 10 h per 100k interactions on one CPU core (``benchmarks/results/toy-issue12``),
-#:   ``make run``'s 6,000 interactions in about 25 min on 2 cores.
-#: - ``paper``: pixels, the 5M model, 512 samples x 6 iterations, 64 elites, 24 prior
-#:   trajectories, batch 256, 20,000 BC steps: the paper's 100k-1M interactions are GPU jobs.
+#:   iterations, batch 16, 50 BC steps, 100 seeding steps, 1 evaluation episode).
+#: - ``cpu``: the agent of ``make run`` and the CPU sweeps (state observations, the 1M model
+#:   at latent 128, 128-wide MLPs, 128 samples x 3 iterations, batch 128, 4,000 BC steps).
+#: - ``paper``: the paper's and TD-MPC2's sizes (pixels, the 5M model, 512 samples x 6
+#:   iterations, batch 256, 20,000 BC steps), a GPU job.
 SIZE_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"obs": "rgb", "model_size": "5M", "num_q": 5, "num_samples": 512, "iterations": 6,
               "num_elites": 64, "num_pi_trajs": 24, "batch_size": 256, "bc_steps": 20_000,
@@ -82,7 +76,8 @@ SIZE_PRESETS: dict[str, dict[str, Any]] = {
               "seed_steps": 100, "eval_episodes": 1},
 }  # fmt: skip
 
-#: phase-2 schedule presets (``Demo3Config.schedule``): values of the switches left at None.
+#: phase-2 schedule presets (``Demo3Config.schedule``): values of the switches left at None;
+#: ``"task"`` takes the value from the task's simulator (``SIMULATOR_DEFAULTS``).
 #: ``seed_steps`` applies to BC-policy seeding; random seeding (no pretraining) always uses
 #: TD-MPC2's max(1000, 5 episodes) = 1000 steps with a burst, as the paper's TD-MPC2 does,
 #: and TD-MPC2's own planner (the ``mppi_*`` remedies are for demo-derived data).
@@ -92,71 +87,56 @@ SCHEDULES: dict[str, dict[str, Any]] = {
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
                  "disc_input": "obs", "disc_target": "progress", "disc_dim": 64,
                  "disc_layers": 2, "disc_activation": "relu",
-                 "bc_loss": "task", "mppi_prior_init": True, "bc_noise": "task",
+                 "bc_loss": "task", "mppi_prior_init": True, "mppi_prior_std": "task",
+                 "bc_noise": "task",
                  "mppi_eval_mean": True, "mppi_bc_anchor": True, "mppi_pessimism": True},
     "paper": {"seed_steps": 0, "seed_burst": False, "alpha0": 5e-5, "anneal_steps": 0,
               "pi_bc_coef": 0.0,
               "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
               "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
               "disc_layers": 1, "disc_activation": "sigmoid",
-              "bc_loss": "nll", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
+              "bc_loss": "nll", "mppi_prior_init": False, "mppi_prior_std": "task",
+              "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
     "public": {"seed_steps": 16_000, "seed_burst": True, "alpha0": 5e-5, "anneal_steps": "task",
                "pi_bc_coef": 0.0,
                "disc_gate": 0, "disc_balanced": True, "disc_encoder_grad": False,
                "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
                "disc_layers": 1, "disc_activation": "sigmoid",
-               "bc_loss": "mse", "mppi_prior_init": False, "bc_noise": 0.0, "mppi_eval_mean": False,
-              "mppi_bc_anchor": False, "mppi_pessimism": False},
+               "bc_loss": "mse", "mppi_prior_init": False, "mppi_prior_std": "task",
+               "bc_noise": 0.0, "mppi_eval_mean": False,
+               "mppi_bc_anchor": False, "mppi_pessimism": False},
 }  # fmt: skip
-#: linear annealing horizons by simulator (``SCHEDULES[...]["anneal_steps"] == "task"``): the
-#: public DEMO3 code's 30k ManiSkill, 20k Meta-World and 5k robosuite; 5k on the built-in task,
-#: measured there (``Demo3Config.anneal_steps``); Gymnasium-Robotics, unmeasured, takes
-#: Meta-World's (single-arm tabletop tasks of 100-280 steps).
-ANNEAL_STEPS: dict[str, int] = {
-    "maniskill": 30_000,
-    "metaworld": 20_000,
-    "robosuite": 5_000,
-    "builtin": 5_000,
-    "robotics": 20_000,
-}
-#: MPPI's initial std around the policy prior's trajectory by simulator
-#: (``Demo3Config.mppi_prior_std``), measured on MetaWorldPickPlace and ToyPickPlace; the
-#: other simulators, unmeasured, take Meta-World's (their models, like Meta-World's, stay
-#: young for many thousands of interactions on 4-8-D actions)
-PRIOR_STD: dict[str, float] = {
-    "maniskill": 0.05,
-    "metaworld": 0.05,
-    "robosuite": 0.05,
-    "builtin": 0.5,
-    "robotics": 0.05,
-}
-#: std of the noise on the BC policy's actions in phase 2 by simulator (``Demo3Config.bc_noise``
-#: when ``SCHEDULES[...]["bc_noise"] == "task"``): 0.3, which the schedule was built with on
-#: ToyPickPlace (``toy-issue12/DEVELOPMENT.md``, R4) and has run with on Meta-World, whose
-#: demo actions spread 0.2-0.55 per dimension; ManiSkill's motion-planned arm actions spread
-#: 0.01-0.07, and there 0.3 wipes out the BC policy (PickPlace, session 13: it grasps in 0 of
-#: 10 episodes at 0.3, 4 at 0.1, 7 without noise; 16 of 30 at 0.05, 17 at 0.03), so it takes
-#: 0.05, the planner's search width there. robosuite and Gymnasium-Robotics, unmeasured, keep 0.3.
-BC_NOISE: dict[str, float] = {
-    "maniskill": 0.05,
-    "metaworld": 0.3,
-    "robosuite": 0.3,
-    "builtin": 0.3,
-    "robotics": 0.3,
-}
-#: phase 1's loss by simulator (``Demo3Config.bc_loss`` when ``SCHEDULES[...]["bc_loss"] ==
-#: "task"``): NLL, measured on ToyPickPlace's 10 demos (0.25 success where MSE overfit to
-#: 0.05-0.10, ``toy-issue12/DEVELOPMENT.md``), and MSE on ManiSkill, measured on PickPlace's
-#: 100 demos (the BC policy grasps in 7 of 10 episodes against NLL's 3: a saturated +-1
-#: gripper dominates the tanh likelihood, and the arm's actions are a few hundredths). The
-#: other simulators, unmeasured, keep NLL.
-BC_LOSS: dict[str, str] = {
-    "maniskill": "mse",
-    "metaworld": "nll",
-    "robosuite": "nll",
-    "builtin": "nll",
-    "robotics": "nll",
+
+
+@dataclass(frozen=True)
+class SimulatorDefaults:
+    """The values a schedule's ``"task"`` entries take on one simulator.
+
+    A simulator without a row in ``SIMULATOR_DEFAULTS`` takes ``DEFAULT_SIMULATOR``, these
+    field defaults (Meta-World's values). ``docs/demo3-schedule.md`` records how each row was
+    chosen.
+    """
+
+    anneal_steps: int = 20_000
+    """linear annealing horizon T of the ``stagegym`` and ``public`` schedules"""
+    mppi_prior_std: float = 0.05
+    """MPPI's initial std around the policy prior's trajectory"""
+    bc_noise: float = 0.3
+    """std of the noise on the BC policy's phase-2 actions (``stagegym`` schedule)"""
+    bc_loss: str = "nll"
+    """phase 1's loss (``stagegym`` schedule)"""
+
+
+#: the defaults of a simulator without a row in ``SIMULATOR_DEFAULTS``
+DEFAULT_SIMULATOR = SimulatorDefaults()
+#: per-simulator defaults by ``TaskSpec.backend``: the public DEMO3 code's annealing horizons
+#: (30k ManiSkill, 20k Meta-World, 5k robosuite), and the values measured on ManiSkill and
+#: the built-in tasks; Meta-World and Gymnasium-Robotics take ``DEFAULT_SIMULATOR``
+SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
+    "maniskill": SimulatorDefaults(anneal_steps=30_000, bc_noise=0.05, bc_loss="mse"),
+    "robosuite": SimulatorDefaults(anneal_steps=5_000),
+    "builtin": SimulatorDefaults(anneal_steps=5_000, mppi_prior_std=0.5),
 }
 #: the fields a ``--resume`` may change (budget, logging, hardware, and ``preset``, whose
 #: values are compared field by field); every other field is the run's identity, which a
@@ -164,46 +144,32 @@ BC_LOSS: dict[str, str] = {
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
                               "save_video", "device", "bf16", "threads", "run_dir", "run_name",
                               "extra", "preset"})  # fmt: skip
-#: the switches a preset may set to ``"task"``: their value is then the task's simulator's
-_BY_SIMULATOR: dict[str, dict[str, Any]] = {"bc_loss": BC_LOSS, "bc_noise": BC_NOISE}
-#: the switches ``schedule`` fills (besides the seeding ones)
+#: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
-             "bc_loss", "bc_noise",
-             "mppi_prior_init", "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
+             "bc_loss", "bc_noise", "mppi_prior_init", "mppi_prior_std", "mppi_eval_mean",
+             "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
 #: TD-MPC2's discount rule (its ``config.yaml``: discount_denom, discount_min, discount_max)
 DISCOUNT_DENOM, DISCOUNT_MIN, DISCOUNT_MAX = 5, 0.95, 0.995
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
 RANDOM_SEED_STEPS = 1000
 
 
-def _simulator(task: str) -> str:
-    """The backend of ``task`` (a registered id, bare or full), the key of the tables above."""
-    from stagegym.specs import get_spec
-
-    return get_spec(task).backend
-
-
-def task_anneal_steps(task: str) -> int:
-    """The linear annealing horizon of ``task``'s simulator (``ANNEAL_STEPS``); an unknown id
+def simulator_defaults(task: str) -> SimulatorDefaults:
+    """The defaults of ``task``'s simulator (a registered id, bare or full); an unknown id
     raises :class:`stagegym.UnknownTaskError` with suggestions.
 
     Example:
-        >>> task_anneal_steps("MetaWorldPickPlace"), task_anneal_steps("StageGym/PickPlace-v0")
-        (20000, 30000)
+        >>> simulator_defaults("StageGym/PickPlace-v0").anneal_steps
+        30000
+        >>> simulator_defaults("ToyPickPlace").mppi_prior_std
+        0.5
+        >>> simulator_defaults("FetchPickAndPlace") == DEFAULT_SIMULATOR
+        True
     """
-    return ANNEAL_STEPS[_simulator(task)]
+    from stagegym.specs import get_spec
 
-
-def task_prior_std(task: str) -> float:
-    """MPPI's initial std around the prior's trajectory on ``task``'s simulator
-    (``PRIOR_STD``); an unknown id raises :class:`stagegym.UnknownTaskError`.
-
-    Example:
-        >>> task_prior_std("MetaWorldPickPlace"), task_prior_std("ToyPickPlace")
-        (0.05, 0.5)
-    """
-    return PRIOR_STD[_simulator(task)]
+    return SIMULATOR_DEFAULTS.get(get_spec(task).backend, DEFAULT_SIMULATOR)
 
 
 def horizon_discount(episode_length: int) -> float:
@@ -234,11 +200,8 @@ class Demo3Config:
     mode: str = "demo3"
     """Variant preset: ``demo3``, ``tdmpc2`` or ``modem`` (sets the three switches below)."""
     preset: str = "paper"
-    """Size and budget preset (``SIZE_PRESETS``), filling the observation, model, planner,
-    batch and BC fields left at ``None``: ``smoke`` (a tiny agent, about 30 s), ``cpu`` (the
-    ``make run`` agent: state observations, a small model and planner, about 10 h per 100k
-    interactions on a CPU core) or ``paper`` (the paper's sizes, a GPU job). Flags given
-    explicitly win over it; it is independent of ``mode`` and ``schedule``."""
+    """Size and budget preset, filling the fields left at ``None`` (``SIZE_PRESETS``): ``smoke``
+    (a tiny agent), ``cpu`` (the ``make run`` agent) or ``paper`` (the paper's sizes)."""
     learned_reward: bool | None = None
     """Train stage discriminators and predict the dense reward (None: from ``mode``)."""
     pretrain: bool | None = None
@@ -248,25 +211,24 @@ class Demo3Config:
     seed: int = 1
     """Seeds torch, numpy, the env and the buffers."""
     steps: int = 100_000
-    """The interaction budget: environment (agent) steps of phase 2. Phase 1, BC on the demos
-    (``bc_steps`` gradient steps, no interaction), runs before it."""
+    """Interaction budget: environment steps of phase 2 (phase 1's BC steps not counted)."""
     demos: str | None = None
     """Demo source: a file or a task id (``None``: the task's shipped demos)."""
     num_demos: int | None = None
     """Use only the first ``num_demos`` episodes (``None``: the paper's count)."""
     obs: str | None = None
-    """``rgb`` (cameras + proprio) or ``state`` (privileged state vector, for fast checks);
-    ``None``: from ``preset`` (``paper``: ``rgb``)."""
+    """``rgb`` (cameras + proprio) or ``state`` (privileged state vector); ``None``: from
+    ``preset``."""
     stages: int | None = None
-    """The task's stage granularity where it has one (``StageGym/ToyStack-v0``: 1, 2 or 3;
-    the demos' stage rewards are replayed at it); ``None``: the task's own."""
+    """The task's stage granularity where it has one (``ToyStack``: 1, 2 or 3); ``None``: the
+    task's own."""
     reward_mode: str = "stages"
-    """What the agent learns from: ``stages`` or ``dense``, the simulator's own dense reward
-    (the paper's reward-granularity ceiling; ``mode="tdmpc2"`` only)."""
+    """What the agent learns from: ``stages`` or ``dense``, the simulator's dense reward
+    (``mode="tdmpc2"`` only)."""
     image_size: int | None = None
     """Image size override (``None``: the task's)."""
     model_size: str | None = None
-    """``1M`` or ``5M`` (TD-MPC2 presets); ``None``: from ``preset`` (``paper``: ``5M``)."""
+    """``1M`` or ``5M`` (TD-MPC2 presets); ``None``: from ``preset``."""
     latent_dim: int = 0
     """Latent size (0: from ``model_size``)."""
     mlp_dim: int = 0
@@ -278,7 +240,7 @@ class Demo3Config:
     simnorm_dim: int = 8
     """Group size of SimNorm."""
     num_q: int | None = None
-    """Q-ensemble size (``None``: from ``preset``; ``paper``: 5)."""
+    """Q-ensemble size (``None``: from ``preset``)."""
     dropout: float = 0.01
     """Dropout in the first Q layer."""
     num_bins: int = 101
@@ -290,61 +252,38 @@ class Demo3Config:
     horizon: int = 3
     """Planning and model-rollout horizon H."""
     iterations: int | None = None
-    """MPPI iterations per step (``None``: from ``preset``; ``paper``: 6)."""
+    """MPPI iterations per step (``None``: from ``preset``)."""
     num_samples: int | None = None
-    """MPPI action sequences per iteration (``None``: from ``preset``; ``paper``: 512)."""
+    """MPPI action sequences per iteration (``None``: from ``preset``)."""
     num_elites: int | None = None
-    """Elite sequences kept per MPPI iteration (``None``: from ``preset``; ``paper``: 64)."""
+    """Elite sequences kept per MPPI iteration (``None``: from ``preset``)."""
     num_pi_trajs: int | None = None
-    """Sequences proposed by the policy prior per MPPI iteration (``None``: from ``preset``;
-    ``paper``: 24)."""
+    """Sequences proposed by the policy prior per MPPI iteration (``None``: from ``preset``)."""
     min_std: float = 0.05
     """Lower bound of the MPPI standard deviation."""
     max_std: float = 2.0
     """Initial MPPI standard deviation."""
     mppi_prior_init: bool | None = None
-    """Start MPPI's Gaussian at the policy prior's trajectory (the last plan's where it
-    continues one and no BC anchor is set) with std ``mppi_prior_std``, instead of at 0 with
-    ``max_std`` (TD-MPC2).
-    A model trained on demo-like data overrates far-off Gaussian samples it has never seen
-    (measured: the planner at 0 % beside a 40 % prior); ``None``: from ``schedule``."""
+    """Start MPPI's Gaussian at the policy prior's trajectory with std ``mppi_prior_std``
+    instead of at 0 with ``max_std`` (TD-MPC2); ``None``: from ``schedule``."""
     mppi_eval_mean: bool | None = None
-    """In evaluation, act with the first action of MPPI's score-weighted mean instead of an
-    elite drawn by score (TD-MPC2 draws one in both); training still draws, with noise, to
-    explore. ``None``: from ``schedule``."""
+    """In evaluation, act with MPPI's score-weighted mean instead of an elite drawn by score
+    (TD-MPC2); ``None``: from ``schedule``."""
     mppi_bc_anchor: bool | None = None
-    """With ``mppi_prior_init`` and a BC policy: centre MPPI's first action on the frozen
-    BC policy's action for the real observation (the rest of the trajectory on the prior's),
-    so that a planner whose model cannot rank actions yet acts like BC instead of worse, and
-    moves away from it where the model's values say so. ``None``: from ``schedule``."""
+    """With ``mppi_prior_init``: centre MPPI's first action on the frozen BC policy's action;
+    ``None``: from ``schedule``."""
     mppi_pessimism: bool | None = None
-    """Score MPPI's trajectories with the minimum over Q-ensemble members (all of them, or
-    ``mppi_pessimism_members``) instead of the mean of two random ones (TD-MPC2): pessimism
-    where the members disagree, i.e. on actions unlike the data. ``None``: from ``schedule``."""
+    """Score MPPI's trajectories with the minimum over Q members instead of the mean of two
+    random ones (TD-MPC2); ``None``: from ``schedule``."""
     mppi_pessimism_members: int = 0
-    """With ``mppi_pessimism``: the minimum over this many ensemble members drawn at random
-    per planning step; 0: over all ``num_q``. The score's terminal Q costs one head per
-    member (all 5: 2.2 ms, 3 % of an env step of the CPU sweep's agent on one core); 2 costs
-    what TD-MPC2's mean of two does; it learned about as well on ToyPickPlace (3 seeds, level
-    over the run; ``benchmarks/results/toy-issue12/pessimism/``) and MetaWorldPickPlace (3
-    seeds), worse on ManiSkill PickPlace (1 seed; ``benchmarks/results/pickplace-issue12/``)."""
+    """With ``mppi_pessimism``: the minimum over this many members drawn per planning step
+    (0: all ``num_q``)."""
     mppi_prior_std: float | None = None
-    """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
-    spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
-    the task's simulator's (``PRIOR_STD``): 0.05 on the simulators, 0.5 on the built-in task,
-    both by measurement (``benchmarks/results/*-issue12``): on MetaWorldPickPlace (seed 1,
-    20k interactions) the planner at 0.05 stays level with its BC policy (0.2-0.4 against
-    0.3 at every evaluation) where at 0.5 (the default until session 10, the ``@wide`` sweep
-    variants) it scores 0.0-0.1 for 12k interactions; on ToyPickPlace (3 seeds) 0.5 reaches
-    0.97 success at 10k against 0.87 at 0.05 (``@narrow``). A young model ranks actions only
-    near its data, so a wide search finds actions it overrates; the 2-D toy's model is
-    accurate within a few thousand interactions, and there the wider search pays."""
+    """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); ``None``:
+    the task's simulator's (``SIMULATOR_DEFAULTS``)."""
     bc_noise: float | None = None
-    """Std of Gaussian noise added to the frozen BC policy's actions in phase 2 (seeding and
-    annealing), so that Q sees actions beside the BC ones and can rank them (deterministic
-    BC data alone teaches it V(s), not Q(s, a)); ``None``: from ``schedule``, whose
-    ``stagegym`` preset takes the simulator's (``BC_NOISE``: 0.05 on ManiSkill, where the
-    demos' arm actions are a few hundredths, 0.3 elsewhere)."""
+    """Std of Gaussian noise on the frozen BC policy's phase-2 actions; ``None``: from
+    ``schedule`` (``stagegym``: the task's simulator's)."""
     temperature: float = 0.5
     """MPPI softmax temperature."""
     log_std_min: float = -10.0
@@ -354,7 +293,7 @@ class Demo3Config:
     entropy_coef: float = 1e-4
     """Policy prior entropy coefficient."""
     batch_size: int | None = None
-    """Batch size of every update (``None``: from ``preset``; ``paper``: 256)."""
+    """Batch size of every update (``None``: from ``preset``)."""
     buffer_size: int = 300_000
     """Replay capacity (transitions)."""
     lr: float = 3e-4
@@ -374,32 +313,22 @@ class Demo3Config:
     tau: float = 0.01
     """Target-Q polyak rate (momentum 0.99)."""
     discount: float = 0.0
-    """Discount; 0: TD-MPC2's rule from the task's episode length T (its horizon),
-    ``clip((T / 5 - 1) / (T / 5), 0.95, 0.995)``: 0.95 for 100 steps, 0.982 for 280 (see
-    ``horizon_discount``)."""
+    """Discount; 0: TD-MPC2's rule from the task's episode length (``horizon_discount``)."""
     utd: float = 1.0
     """Updates per environment step."""
     schedule: str = "stagegym"
-    """Phase-2 schedule preset that fills the schedule switches left at ``None`` below:
-    ``stagegym`` (the default, chosen by measurement on ToyPickPlace: BC-policy seeding
-    and a world-model burst, linear annealing over the task's simulator's horizon, the
-    policy prior's BC term, the learned term gated, balanced discriminator batches),
-    ``paper`` (Algorithm 1 as written: no seeding, alpha0 = 5e-5, live learned term, the
-    world-model batch for the discriminators) or ``public`` (the public DEMO3 code: 16k
-    BC-policy seeding steps + a burst, its linear annealing, balanced discriminator batches,
-    MSE BC; its UTD 0.25 and 100k BC iterations are the ``utd`` and ``bc_steps`` flags). See
-    ``SCHEDULES``."""
+    """Phase-2 schedule preset filling the switches left at ``None`` (``SCHEDULES``):
+    ``stagegym`` (the default), ``paper`` (Algorithm 1 as written) or ``public`` (the public
+    DEMO3 code)."""
     seed_steps: int | None = None
-    """Seeding interactions before the first update (``None``: from ``preset`` where it sets
-    them, ``smoke`` does, else from ``schedule``; with ``tdmpc2``'s random seeding TD-MPC2's
-    max(1000, 5 episodes))."""
+    """Seeding interactions before the first update (``None``: from ``preset`` or
+    ``schedule``; random seeding: TD-MPC2's 1000)."""
     seed_policy: str | None = None
-    """Who acts while seeding: ``bc`` (the frozen BC policy, MoDem and the public DEMO3
-    code) or ``random`` (uniform actions, TD-MPC2); ``None``: ``bc`` with ``pretrain``."""
+    """Who acts while seeding: ``bc`` (the frozen BC policy) or ``random`` (uniform actions,
+    TD-MPC2); ``None``: ``bc`` with ``pretrain``."""
     seed_burst: bool | None = None
-    """Run ``seed_steps * utd`` updates in one burst when seeding ends, so that the world
-    model has trained on the seed data before the planner acts (TD-MPC2, MoDem, public
-    DEMO3); ``None``: from ``schedule``."""
+    """Run ``seed_steps * utd`` updates in one burst when seeding ends; ``None``: from
+    ``schedule``."""
     demo_ratio: float = 0.5
     """Fraction of each batch from the demos (with ``demo_oversampling``)."""
     beta: float = 1 / 3
@@ -412,98 +341,64 @@ class Demo3Config:
     """The discriminators' hidden activation (``relu``, ``sigmoid``, ``elu``); ``None``: from
     ``schedule``."""
     disc_input: str | None = None
-    """What the discriminators read: ``obs`` (the observations through their own
-    :class:`stagegym.reward.StageEncoder`) or ``latent`` (the world model's, the paper's);
-    ``None``: from ``schedule``."""
+    """What the discriminators read: ``obs`` (through their own encoder) or ``latent`` (the
+    world model's, the paper's); ``None``: from ``schedule``."""
     disc_target: str | None = None
     """The discriminators' targets (:func:`stagegym.reward.stage_targets`): ``progress`` or
     ``max_stage`` (the paper's); ``None``: from ``schedule``."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
     reward_quality_episodes: int = 10
-    """Held-out expert rollouts per random-action rate that every evaluation scores the
-    learned reward on (:mod:`stagegym.reward.quality`; 0: none)."""
+    """Held-out expert rollouts per random-action rate on which every evaluation scores the
+    learned reward (:mod:`stagegym.reward.quality`; 0: none)."""
     disc_lr: float = 3e-4
     """Discriminator learning rate."""
     alpha0: float | None = None
-    """Annealing: P(plan) = min(1, alpha0 * t) at interaction t, else the frozen BC policy
-    acts (the paper: 5e-5). Used when ``anneal_steps`` resolves to 0; given explicitly (and
-    ``anneal_steps`` left at ``None``) it is the rule. ``None``: from ``schedule``."""
+    """Annealing rate: P(plan) = min(1, alpha0 * t) at interaction t, else the BC policy acts;
+    used when ``anneal_steps`` is 0; ``None``: from ``schedule``."""
     anneal_steps: int | None = None
-    """Linear annealing horizon T, the public code's P(BC) = (T - t) / T, i.e. ``alpha0`` =
-    1 / T; 0: the ``alpha0`` rule. ``None``: 0 without ``pretrain``, else from ``schedule``:
-    ``stagegym`` and ``public`` take the task's simulator's horizon (``ANNEAL_STEPS``: 30k
-    ManiSkill, 20k Meta-World, 5k robosuite and the built-in task), ``paper`` 0 (alpha0 =
-    5e-5). Chosen by measurement on ToyPickPlace (state, 10 demos, 3 seeds, 10k
-    interactions): T = 5000 gives 0.97 [0.90, 1.00] success at 10k against 0.73 [0.60, 0.90]
-    with alpha0 = 5e-5, which still lets BC take half the actions at 10k
-    (``benchmarks/results/toy-issue12``)."""
+    """Linear annealing horizon T, P(BC) = (T - t) / T (0: the ``alpha0`` rule); ``None``: 0
+    without ``pretrain`` or with ``alpha0`` given, else from ``schedule``."""
     pi_bc_coef: float | None = None
-    """Weight of a behaviour-cloning term (squared error of the prior's mean action) on the
-    demo part of every policy-prior update. Without it the prior forgets BC within a few
-    hundred updates while Q cannot yet rank actions (measured: prior success 0.5 -> 0.0),
-    and the planner's 24 prior trajectories are then no help. ``None``: from ``schedule``."""
+    """Weight of a BC term (squared error of the prior's mean action) on the demo rows of
+    every policy-prior update; ``None``: from ``schedule``."""
     pi_bc_encoder: bool = True
-    """Let the ``pi_bc_coef`` term train the encoder too (on the demo rows' latents), so that
-    the world-model losses do not overwrite the features BC found."""
+    """Let the ``pi_bc_coef`` term train the encoder too (on the demo rows' latents)."""
     disc_gate: int | None = None
-    """Discriminator updates before the learned term enters the reward targets (0: live
-    from the first update, with random discriminators); ``None``: from ``schedule``."""
+    """Discriminator updates before the learned term enters the reward targets (0: from the
+    first update); ``None``: from ``schedule``."""
     disc_balanced: bool | None = None
-    """Train the discriminators on class-balanced batches (``disc_per_class`` positives and
-    as many negatives per stage, drawn from demos and replay, as the public code does)
-    instead of the world-model batch; ``None``: from ``schedule``."""
+    """Train the discriminators on class-balanced batches from demos and replay instead of the
+    world-model batch; ``None``: from ``schedule``."""
     disc_per_class: int = 0
-    """With ``disc_balanced``: examples per class and stage in each discriminator batch, so
-    ``2 * N * disc_per_class`` encoded states per update (0: ``batch_size / 2``, how the
-    toy-task results were measured). The public code draws ``2 * batch_size`` states and cuts
-    each stage's classes to the smaller one, typically fewer than ``batch_size`` in all; at
-    ``batch_size / (2 N)`` ours encodes ``batch_size``. Not a speed lever: at the toy config
-    DEMO3's step costs +12.3 / +12.1 / +11.9 % over tdmpc2 at 64 / 32 / 16 per class
-    (``benchmarks/bench_agent.py --modes ...,demo3:disc_per_class=16``)."""
+    """With ``disc_balanced``: examples per class and stage in each discriminator batch
+    (0: ``batch_size / 2``)."""
     disc_window: int = 0
-    """With ``disc_balanced``: a state is a positive of its stage's discriminator only within
-    this many steps before its episode passes the stage; the episode's earlier states of that
-    stage become negatives (0: every state of an episode that passes the stage is a positive,
-    the paper's maximum-stage labels).
-    Why: measured on ToyPickPlace (state, seed 3 at 10k, the last 40 episodes), the paper's
-    labels make the stage-0 discriminator tell passing from failing episodes at every distance
-    from the block (mean tanh(delta_0) +0.73 against -0.99 at 0.3-0.5 from it, +0.01 right
-    beside it in passing episodes): it recognises the episode's block and goal, which do not
-    change before the grasp, rather than progress towards the next stage."""
+    """With ``disc_balanced``: positives only within this many steps before the episode
+    passes the stage, earlier ones negatives (0: the paper's maximum-stage labels)."""
     disc_encoder_grad: bool | None = None
-    """Let the discriminators' loss train the encoder, as the paper's total loss does
-    (Section 3.3); the public code trains them on detached latents with their own
-    optimiser, so the encoder never sees that loss. ``None``: from ``schedule``; the
-    ``stagegym`` preset detaches, measured on ToyPickPlace (seed 1, 10 episodes): the
-    planner at 0.1/0.3/0.4/0.7 at 1k-4k interactions detached against 0.0/0.2/0.4/0.3 with
-    the gradient, the prior at 0.3-0.5 against 0.1-0.2 (the encoder, shared with BC's
-    prior, is what the extra loss pulled away)."""
+    """Let the discriminators' loss train the encoder (the paper) instead of reading detached
+    latents (the public code); ``None``: from ``schedule``."""
     bc_steps: int | None = None
-    """Phase 1, behavioural cloning on the demos before the first interaction: maximum BC
-    gradient steps (no env steps, not counted in ``steps``). ``None``: from ``preset``:
-    ``paper`` 20,000 (7-15 min on a CPU core with the 5M model), ``cpu`` 4,000 (a few
-    minutes), ``smoke`` 50 (a second or two)."""
+    """Phase 1: maximum BC gradient steps on the demos (no interaction); ``None``: from
+    ``preset``."""
     bc_loss: str | None = None
-    """Phase 1 loss: ``nll`` (``-log pi(a|z)`` with the ``bc_min_log_std`` floor) or
-    ``mse`` (squared error of the squashed mean, the public code's); ``None``: ``schedule``,
-    whose ``stagegym`` preset takes the simulator's (``BC_LOSS``: MSE on ManiSkill, NLL
-    elsewhere)."""
+    """Phase 1 loss: ``nll`` (``-log pi(a|z)``, floored by ``bc_min_log_std``) or ``mse``
+    (of the squashed mean); ``None``: from ``schedule`` (``stagegym``: the simulator's)."""
     bc_lr: float = 3e-4
     """Phase 1 learning rate (policy and encoder)."""
     bc_min_log_std: float = 0.0
     """Phase 1: floor of the policy's log std inside the BC likelihood (see
-    ``WorldModel.log_prob_of``: without it the likelihood of saturated scripted actions
-    collapses sigma instead of fitting the mean)."""
+    ``WorldModel.log_prob_of``)."""
     bc_eval_every: int | None = None
-    """Phase 1: evaluate the BC policy every this many steps (early stopping on the best);
-    ``None``: from ``preset`` (``paper``: 2,000)."""
+    """Phase 1: evaluate the BC policy every this many steps, early stopping on the best;
+    ``None``: from ``preset``."""
     bc_patience: int = 3
     """Phase 1: stop after this many evaluations without improvement."""
     eval_every: int = 10_000
     """Phase 2: evaluate every this many env steps."""
     eval_episodes: int | None = None
-    """Episodes per evaluation (``None``: from ``preset``; ``paper``: 10)."""
+    """Episodes per evaluation (``None``: from ``preset``)."""
     checkpoint_every: int = 5_000
     """Save a resumable checkpoint every this many env steps (and at every episode end
     after it)."""
@@ -551,23 +446,16 @@ class Demo3Config:
             # an explicit alpha0 is the rule; without a BC policy nothing anneals
             if self.alpha0 is not None or not self.pretrain:
                 self.anneal_steps = 0
-            elif preset["anneal_steps"] == "task":
-                self.anneal_steps = task_anneal_steps(self.task)
             else:
-                self.anneal_steps = int(preset["anneal_steps"])
-        if self.mppi_prior_std is None:
-            self.mppi_prior_std = task_prior_std(self.task)
-        if self.mppi_prior_std <= 0:
-            raise ValueError(f"mppi_prior_std must be > 0, got {self.mppi_prior_std}")
+                self.anneal_steps = int(self._schedule_value(self.schedule, "anneal_steps"))
         for key in _SWITCHES:
             if getattr(self, key) is None:
                 # the planner remedies answer demo-derived data: without pretraining (plain
                 # TD-MPC2, random seeding) the planner is TD-MPC2's own
                 own = key.startswith("mppi_") and not self.pretrain
-                value = SCHEDULES["paper"][key] if own else preset[key]
-                if value == "task":
-                    value = _BY_SIMULATOR[key][_simulator(self.task)]
-                setattr(self, key, value)
+                setattr(self, key, self._schedule_value("paper" if own else self.schedule, key))
+        if self.mppi_prior_std <= 0:
+            raise ValueError(f"mppi_prior_std must be > 0, got {self.mppi_prior_std}")
         if self.anneal_steps < 0:
             raise ValueError(f"anneal_steps must be >= 0, got {self.anneal_steps}")
         if self.anneal_steps > 0:
@@ -625,6 +513,14 @@ class Demo3Config:
         if self.obs not in ("rgb", "state"):
             raise ValueError(f"obs must be 'rgb' or 'state', got {self.obs!r}")
         self._check_ranges()
+
+    def _schedule_value(self, schedule: str, key: str) -> Any:
+        """``SCHEDULES[schedule][key]``, a ``"task"`` entry read from the task's simulator
+        (:func:`simulator_defaults`)."""
+        value = SCHEDULES[schedule][key]
+        if value == "task":
+            value = getattr(simulator_defaults(self.task), key)
+        return value
 
     def _check_ranges(self) -> None:
         """The counts, ratios and rates a run divides by or loops over, in the SB3 trainer's

@@ -13,15 +13,15 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import (
-    ANNEAL_STEPS,
-    BC_LOSS,
-    BC_NOISE,
-    PRIOR_STD,
+    DEFAULT_SIMULATOR,
     SCHEDULES,
+    SIMULATOR_DEFAULTS,
     Demo3Config,
+    simulator_defaults,
 )
 from demo3_agent.train import main
-from stagegym import UnknownTaskError, get_spec
+from stagegym import UnknownTaskError
+from stagegym.specs import TASKS
 
 
 def _demo_like_episode(rng: np.random.Generator) -> dict:
@@ -55,15 +55,27 @@ def test_presets_fill_only_the_switches_left_unset() -> None:
         Demo3Config(task="ToyPickPlace", bc_loss="l1")
 
 
+def test_simulator_defaults_fill_the_schedules_task_entries() -> None:
+    """Every ``"task"`` entry of a schedule resolves to the task's simulator's row, or the one
+    default for a simulator without a row."""
+    backends = {spec.backend for spec in TASKS.values()}
+    assert set(SIMULATOR_DEFAULTS) < backends  # at least one simulator takes the default
+    for task, spec in TASKS.items():
+        row = SIMULATOR_DEFAULTS.get(spec.backend, DEFAULT_SIMULATOR)
+        assert simulator_defaults(task) is row
+        cfg = Demo3Config(task=task)
+        assert (cfg.anneal_steps, cfg.mppi_prior_std, cfg.bc_noise, cfg.bc_loss) == (
+            row.anneal_steps, row.mppi_prior_std, row.bc_noise, row.bc_loss)  # fmt: skip
+    with pytest.raises(UnknownTaskError):
+        simulator_defaults("ToyPickPlac")
+
+
 def test_prior_std_follows_the_tasks_simulator_unless_told() -> None:
-    """MPPI's search width around the prior: 0.05 on the simulators (measured on
-    Meta-World: at 0.5 the planner fell to 0.0-0.1 beside a BC policy at 0.3), 0.5 on the
-    built-in task (measured: 0.97 against 0.87 at 10k); an explicit value wins, and the
-    resolved one is what config.json keeps."""
+    """MPPI's search width around the prior: 0.05 on the simulators, 0.5 on the built-in
+    task; an explicit value wins, and the resolved one is what config.json keeps."""
     for task, std in [("ToyPickPlace", 0.5), ("MetaWorldPickPlace", 0.05), ("PickPlace", 0.05),
                       ("RobosuiteLift", 0.05), ("FetchPickAndPlace", 0.05)]:  # fmt: skip
         assert Demo3Config(task=task).mppi_prior_std == std
-    assert set(PRIOR_STD) == set(ANNEAL_STEPS)  # every simulator has both
     assert Demo3Config(task="ToyPickPlace", mppi_prior_std=0.05).mppi_prior_std == 0.05
     cfg = Demo3Config(task="MetaWorldPickPlace")
     assert Demo3Config.from_dict(cfg.to_dict()) == cfg
@@ -72,14 +84,12 @@ def test_prior_std_follows_the_tasks_simulator_unless_told() -> None:
 
 
 def test_bc_noise_follows_the_tasks_simulator_unless_told() -> None:
-    """The noise on the BC policy's phase-2 actions: 0.05 on ManiSkill, whose demos' arm
-    actions are a few hundredths (at 0.3 the PickPlace BC policy grasped in 0 of 10
-    episodes, without noise in 7), 0.3 elsewhere; an explicit value wins, the paper's and
-    the public code's schedules add none, and the resolved value is what config.json keeps."""
+    """The noise on the BC policy's phase-2 actions: 0.05 on ManiSkill, 0.3 elsewhere; an
+    explicit value wins, the paper's and the public code's schedules add none, and the
+    resolved value is what config.json keeps."""
     for task, noise in [("ToyPickPlace", 0.3), ("MetaWorldPickPlace", 0.3), ("PickPlace", 0.05),
                         ("HumanoidPlaceApple", 0.05), ("RobosuiteLift", 0.3)]:  # fmt: skip
         assert Demo3Config(task=task).bc_noise == noise
-    assert set(BC_NOISE) == set(ANNEAL_STEPS)
     assert Demo3Config(task="PickPlace", bc_noise=0.3).bc_noise == 0.3
     assert Demo3Config(task="PickPlace", schedule="paper").bc_noise == 0.0
     cfg = Demo3Config(task="PickPlace")
@@ -87,13 +97,11 @@ def test_bc_noise_follows_the_tasks_simulator_unless_told() -> None:
 
 
 def test_bc_loss_follows_the_tasks_simulator_unless_told() -> None:
-    """Phase 1's loss: MSE on ManiSkill (its PickPlace BC policy grasps in 7 of 10 episodes
-    against NLL's 3), NLL elsewhere (on the built-in task's 10 demos MSE overfits); an
-    explicit value wins, the paper's schedule keeps NLL, the public code's MSE."""
+    """Phase 1's loss: MSE on ManiSkill, NLL elsewhere; an explicit value wins, the paper's
+    schedule keeps NLL, the public code's MSE."""
     for task, loss in [("ToyPickPlace", "nll"), ("MetaWorldPickPlace", "nll"), ("PickPlace", "mse"),
                        ("StackCube", "mse"), ("RobosuiteLift", "nll")]:  # fmt: skip
         assert Demo3Config(task=task).bc_loss == loss
-    assert set(BC_LOSS) == set(ANNEAL_STEPS)
     assert Demo3Config(task="PickPlace", bc_loss="nll").bc_loss == "nll"
     assert Demo3Config(task="PickPlace", schedule="paper").bc_loss == "nll"
     assert Demo3Config(task="ToyPickPlace", schedule="public").bc_loss == "mse"
@@ -103,14 +111,13 @@ def test_bc_loss_follows_the_tasks_simulator_unless_told() -> None:
 
 def test_annealing_follows_the_tasks_simulator_unless_told() -> None:
     """``stagegym`` and ``public`` anneal linearly over the simulator's horizon (the public
-    code's 30k / 20k / 5k; 5k measured on the built-in task), ``paper`` by alpha0 = 5e-5; an
-    explicit ``anneal_steps`` or ``alpha0`` wins."""
+    code's 30k / 20k / 5k, 5k on the built-in task), ``paper`` by alpha0 = 5e-5; an explicit
+    ``anneal_steps`` or ``alpha0`` wins."""
     for task, steps in [("ToyPickPlace", 5000), ("MetaWorldPickPlace", 20_000),
                         ("PickPlace", 30_000), ("RobosuiteLift", 5000)]:  # fmt: skip
         for schedule in ("stagegym", "public"):
             cfg = Demo3Config(task=task, schedule=schedule)
             assert (cfg.anneal_steps, cfg.alpha0) == (steps, pytest.approx(1 / steps))
-        assert ANNEAL_STEPS[get_spec(task).backend] == steps
     paper = Demo3Config(task="MetaWorldPickPlace", schedule="paper")
     assert (paper.anneal_steps, paper.alpha0) == (0, 5e-5)
     assert Demo3Config(task="PickPlace", anneal_steps=0).alpha0 == 5e-5  # the alpha0 rule
