@@ -27,8 +27,8 @@ from torch.nn import functional as F
 from demo3_agent.config import Demo3Config
 from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
+from stagegym.devices import describe_device, resolve_device
 from stagegym.reward import dense_reward
-from stagegym.wrappers import describe_device, resolve_device
 
 __all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
 

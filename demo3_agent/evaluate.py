@@ -35,8 +35,9 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.config import Demo3Config
 from demo3_agent.trainer import agent_obs_shapes, evaluate, load_checkpoint
 from stagegym import training
-from stagegym.checkpoints import CheckpointError, previous_path, read_json, reading
+from stagegym.checkpoints import previous_path, read_json, reading
 from stagegym.dataclass_cli import training_errors
+from stagegym.errors import CheckpointError
 
 __all__ = ["POLICIES", "build_parser", "evaluate_run", "load_run", "main", "read_run_config"]
 

@@ -13,9 +13,6 @@ Outputs in ``runs/<name>/``: ``config.json``, ``train.csv``/``eval.csv``/``bc.cs
 TensorBoard logs, ``checkpoint.pt``/``checkpoint.prev.pt``, ``episodes/``,
 ``videos/eval_<step>.mp4``, ``learned_reward_<step>.png``, ``results.json`` and
 ``success.png`` (success rate vs interactions).
-
-``make_env`` (:mod:`stagegym.training`) and ``agent_obs_shapes``, ``evaluate``,
-``load_demos`` (:mod:`demo3_agent.trainer`) are re-exported here, where they were first.
 """
 
 from __future__ import annotations
@@ -25,18 +22,14 @@ from pathlib import Path
 from typing import Any
 
 from demo3_agent.config import Demo3Config
-from demo3_agent.trainer import Trainer, agent_obs_shapes, evaluate, load_demos
+from demo3_agent.trainer import Trainer
 from stagegym.dataclass_cli import training_parser
 from stagegym.runlock import RunLock
-from stagegym.training import make_env, training_main
+from stagegym.training import training_main
 
 __all__ = [
-    "agent_obs_shapes",
     "build_parser",
-    "evaluate",
-    "load_demos",
     "main",
-    "make_env",
     "train",
 ]
 

@@ -46,9 +46,9 @@ from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym import training
 from stagegym.atomic import ensure_free_space, write_errors, write_json
-from stagegym.checkpoints import CheckpointError, load_latest, reading
+from stagegym.checkpoints import load_latest, reading
 from stagegym.core import is_image_key
-from stagegym.errors import DifferentRunError
+from stagegym.errors import CheckpointError, DifferentRunError
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.reward.cli import plot_env_kwargs
 from stagegym.reward.plot import plot_stage_rewards

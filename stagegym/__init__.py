@@ -11,9 +11,10 @@ Example:
     (0, 0, 2)
 """
 
-from stagegym.core import SimulatorNotInstalledError, StageEnv, stage_reward
+from stagegym.core import StageEnv, stage_reward
+from stagegym.errors import SimulatorNotInstalledError, UnknownTaskError
 from stagegym.registration import make, register_all, registered_ids
-from stagegym.specs import TASKS, TaskSpec, UnknownTaskError, get_spec
+from stagegym.specs import TASKS, TaskSpec, get_spec
 
 __version__ = "0.1.0"
 

@@ -39,11 +39,9 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from stagegym.atomic import temp_path
-from stagegym.errors import CheckpointError  # re-exported for existing imports
-from stagegym.runlock import RunWarning
+from stagegym.errors import CheckpointError, RunWarning
 
 __all__ = [
-    "CheckpointError",
     "commit",
     "load_latest",
     "previous_path",

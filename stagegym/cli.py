@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from rich.console import Console
 from rich.table import Table
 
-from stagegym.errors import ExtraNotInstalledError
-from stagegym.specs import TASKS, UnknownTaskError, get_spec
+from stagegym.errors import ExtraNotInstalledError, UnknownTaskError
+from stagegym.specs import TASKS, get_spec
 
 __all__ = ["main"]
 

@@ -37,8 +37,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from stagegym.errors import (  # re-exported
-    RendererForkError,
+from stagegym.errors import (
     SimulatorNotInstalledError,
     StageGymDeprecationWarning,
 )
@@ -48,10 +47,7 @@ __all__ = [
     "OBS_MODES",
     "REWARD_MODES",
     "STATE_OBS_MODES",
-    "RendererForkError",
-    "SimulatorNotInstalledError",
     "StageEnv",
-    "StageGymDeprecationWarning",
     "check_simulator_installed",
     "is_image_key",
     "parse_bool",

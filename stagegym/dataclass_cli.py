@@ -153,9 +153,7 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
     stale lock, a fallback checkpoint) as ``<prog>: warning: <message>``. The body's
     exception is swallowed: check the yielded failure."""
     from stagegym.atomic import disk_full_message
-    from stagegym.checkpoints import CheckpointError
-    from stagegym.errors import DifferentRunError
-    from stagegym.runlock import RunLockedError, RunWarning
+    from stagegym.errors import CheckpointError, DifferentRunError, RunLockedError, RunWarning
 
     failure = TrainingFailure()
     with warnings.catch_warnings():

@@ -3,9 +3,8 @@
 All errors derive from :class:`StageGymError` and all warnings from :class:`StageGymWarning`,
 so ``except StageGymError`` catches anything StageGym raises on purpose. Each class also keeps
 the built-in base a caller would expect (:class:`UnknownTaskError` is a ``KeyError``,
-:class:`DemoNotFoundError` a ``FileNotFoundError``, ...), so code written against those keeps
-working. The modules that raise them re-export them (``from stagegym.specs import
-UnknownTaskError`` is the same class).
+:class:`DemoNotFoundError` a ``FileNotFoundError``, ...). Import them from here (the
+packages ``stagegym``, ``stagegym.demos`` and ``stagegym.harness`` also export their own).
 
 This module imports nothing from StageGym at import time, so any module can import it.
 

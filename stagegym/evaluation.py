@@ -30,14 +30,13 @@ import numpy as np
 
 from stagegym.atomic import atomic_path, write_json
 from stagegym.episodes import run_episode
-from stagegym.errors import ResultsError  # re-exported for existing imports
+from stagegym.errors import ResultsError
 from stagegym.extras import require
 from stagegym.video import write_mp4
 
 __all__ = [
     "RESULTS_FILE",
     "RESULTS_VERSION",
-    "ResultsError",
     "evaluate_policy",
     "interaction_limits",
     "plot_success",

@@ -27,9 +27,14 @@ import importlib
 import importlib.util
 from types import ModuleType
 
-from stagegym.errors import ExtraNotInstalledError  # re-exported
+from stagegym.errors import ExtraNotInstalledError
 
-__all__ = ["EXTRAS", "TORCH_CPU_HINT", "ExtraNotInstalledError", "missing_extra", "require"]
+__all__ = [
+    "EXTRAS",
+    "TORCH_CPU_HINT",
+    "missing_extra",
+    "require",
+]
 
 #: the extras of the code (pyproject.toml's optional-dependencies lists their packages), and
 #: what each is for; ``sb3`` is the old name of ``baselines``, ``all`` every extra but ``dev``,

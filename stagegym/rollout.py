@@ -1,9 +1,8 @@
 """``stagegym rollout``: run a policy (scripted expert or random) on a task and write a video.
 
 Each video frame puts the task's cameras side by side with the stage reward drawn as a bar
-underneath (:func:`stagegym.video.compose_frame`, re-exported here for code that imported it
-from this module), so a person can watch the stages being reached. The episodes run through
-:func:`stagegym.episodes.run_episode`.
+underneath (:func:`stagegym.video.compose_frame`), so a person can watch the stages being
+reached. The episodes run through :func:`stagegym.episodes.run_episode`.
 """
 
 from __future__ import annotations
@@ -19,9 +18,12 @@ import numpy as np
 from stagegym.core import with_task_cameras
 from stagegym.episodes import run_episode
 from stagegym.specs import get_spec
-from stagegym.video import compose_frame, write_mp4
+from stagegym.video import write_mp4
 
-__all__ = ["add_parser", "compose_frame", "rollout"]
+__all__ = [
+    "add_parser",
+    "rollout",
+]
 
 
 def rollout(

@@ -34,9 +34,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from stagegym.errors import RunLockedError, RunWarning  # re-exported for existing imports
+from stagegym.errors import RunLockedError, RunWarning
 
-__all__ = ["LOCK_FILE", "RunLock", "RunLockedError", "RunWarning", "file_lock"]
+__all__ = [
+    "LOCK_FILE",
+    "RunLock",
+    "file_lock",
+]
 
 LOCK_FILE = "run.lock"
 

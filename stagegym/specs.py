@@ -18,14 +18,13 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass, field
 
-from stagegym.errors import UnknownTaskError  # re-exported for existing imports
+from stagegym.errors import UnknownTaskError
 
 __all__ = [
     "BACKENDS",
     "NAMESPACE",
     "TASKS",
     "TaskSpec",
-    "UnknownTaskError",
     "get_spec",
     "suggest_ids",
     "task_id",

@@ -51,7 +51,6 @@ from stagegym.dataclass_cli import parse_config, training_errors
 from stagegym.errors import DifferentRunError, RunWarning
 
 __all__ = [
-    "DifferentRunError",
     "RunClock",
     "TrainingConfig",
     "check_same_run",

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from stagegym.core import SimulatorNotInstalledError, require_simulator, stage_reward
+from stagegym.core import require_simulator, stage_reward
 from stagegym.envs.toy import ToyPickPlace, toy_expert_action
+from stagegym.errors import SimulatorNotInstalledError
 from stagegym.specs import BACKENDS
 
 TOY = "StageGym/ToyPickPlace-v0"

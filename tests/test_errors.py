@@ -1,8 +1,7 @@
-"""stagegym.errors: one home for every exception, still importable from where it is raised."""
+"""stagegym.errors: one home for every exception and warning."""
 
 from __future__ import annotations
 
-import importlib
 import pickle
 import warnings
 
@@ -10,37 +9,15 @@ import pytest
 
 from stagegym import errors
 
-# where each exception lived before stagegym.errors; users import them from there
-OLD_HOMES = {
-    "CheckpointError": "stagegym.checkpoints",
-    "DemoError": "stagegym.demos.format",
-    "DemoFormatError": "stagegym.demos.format",
-    "DemoMismatchError": "stagegym.demos.format",
-    "DemoNotFoundError": "stagegym.demos.format",
-    "DemoReplayError": "stagegym.demos.format",
-    "DifferentRunError": "stagegym.training",  # newer than stagegym.errors; raised there
-    "ExtraNotInstalledError": "stagegym.extras",  # newer too; raised there
-    "HarnessError": "stagegym.harness.runner",
-    "MujocoGLError": "stagegym.envs._mujoco",
-    "RendererForkError": "stagegym.core",
-    "ResultsError": "stagegym.evaluation",
-    "RunLockedError": "stagegym.runlock",
-    "RunWarning": "stagegym.runlock",
-    "SimulatorNotInstalledError": "stagegym.core",
-    "SpecError": "stagegym.harness.spec",
-    "StageGymDeprecationWarning": "stagegym.core",  # newer than stagegym.errors; core issues it
-    "UnknownMethodError": "stagegym.harness.methods",
-    "UnknownTaskError": "stagegym.specs",
-    "VulkanUnavailableError": "stagegym.envs.maniskill",
-}
-# the built-in base each one had before, which callers may catch
+# the built-in base of each, which callers may catch
 BUILTIN_BASES = {
     "CheckpointError": RuntimeError,
+    "DemoError": Exception,
     "DemoNotFoundError": FileNotFoundError,
     "DemoFormatError": ValueError,
     "DemoMismatchError": ValueError,
     "DemoReplayError": RuntimeError,
-    "DifferentRunError": ValueError,  # check_same_run raised a bare ValueError before
+    "DifferentRunError": ValueError,
     "ExtraNotInstalledError": ImportError,
     "HarnessError": RuntimeError,
     "MujocoGLError": RuntimeError,
@@ -59,22 +36,15 @@ ROOTS = {"StageGymError", "StageGymWarning"}
 
 
 def test_every_class_is_listed_here() -> None:
-    assert set(errors.__all__) == set(OLD_HOMES) | ROOTS
+    assert set(errors.__all__) == set(BUILTIN_BASES) | ROOTS
 
 
 @pytest.mark.parametrize("name", sorted(set(errors.__all__) - ROOTS))
-def test_one_root_and_the_old_base(name: str) -> None:
+def test_one_root_and_the_builtin_base(name: str) -> None:
     cls = getattr(errors, name)
     root = errors.StageGymWarning if issubclass(cls, Warning) else errors.StageGymError
     assert issubclass(cls, root)
-    assert issubclass(cls, BUILTIN_BASES.get(name, Exception))
-
-
-@pytest.mark.parametrize("name", sorted(OLD_HOMES))
-def test_old_import_path_is_the_same_class(name: str) -> None:
-    old = importlib.import_module(OLD_HOMES[name])
-    assert getattr(old, name) is getattr(errors, name)
-    assert name in old.__all__
+    assert issubclass(cls, BUILTIN_BASES[name])
 
 
 def test_package_level_exports_are_the_same_classes() -> None:

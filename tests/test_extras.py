@@ -34,7 +34,6 @@ NEED_AN_EXTRA = {
     "stagegym.reward.quality": "reward",
     "stagegym.wrappers": "reward",
     "stagegym.wrappers.discriminator": "reward",
-    "stagegym.wrappers.encoders": "reward",
     "stagegym.demos.torch_dataset": "torch",
     "stagegym.baselines.buffers": "baselines",
     "stagegym.baselines.train": "baselines",

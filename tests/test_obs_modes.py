@@ -16,10 +16,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import stagegym  # noqa: F401 - registers the ids
-from stagegym.core import OBS_MODES, StageGymDeprecationWarning, upgrade_obs_mode
+from stagegym.core import OBS_MODES, upgrade_obs_mode
 from stagegym.demos import DemoDataset, RecordDemos
 from stagegym.demos.replay import render_file, replay_kwargs
 from stagegym.envs.toy import ToyPickPlace, toy_expert_action
+from stagegym.errors import StageGymDeprecationWarning
 from stagegym.reward.cli import plot_env_kwargs
 
 TOY = "StageGym/ToyPickPlace-v0"

@@ -61,7 +61,8 @@ def test_a_second_trainer_on_a_live_run_folder_is_refused(tmp_path: Path, capsys
 
 
 def test_lock_unit_behaviour(tmp_path: Path) -> None:
-    from stagegym.runlock import LOCK_FILE, RunLock, RunLockedError, RunWarning
+    from stagegym.errors import RunLockedError, RunWarning
+    from stagegym.runlock import LOCK_FILE, RunLock
 
     with RunLock(tmp_path) as lock:
         record = (tmp_path / LOCK_FILE).read_text()

@@ -9,7 +9,8 @@ import gymnasium as gym
 import pytest
 
 import stagegym
-from stagegym.specs import TASKS, UnknownTaskError, get_spec, suggest_ids
+from stagegym.errors import UnknownTaskError
+from stagegym.specs import TASKS, get_spec, suggest_ids
 
 PAPER_DEMOS = {
     "PegInsertion": 100, "PickPlace": 100, "StackCube": 25, "PokeCube": 5, "LiftPegUpright": 5,

@@ -47,7 +47,7 @@ def test_write_mp4_is_atomic(tmp_path) -> None:
 
 
 def test_rollout_cli_writes_a_video(tmp_path, capsys) -> None:
-    from stagegym.rollout import compose_frame as reexported
+    from stagegym.video import compose_frame as reexported
 
     assert reexported is compose_frame
     out = tmp_path / "toy.mp4"

@@ -83,10 +83,12 @@ import stagegym
 from stagegym.atomic import write_json
 from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import MIN_IMAGE_SIZE, BaselineConfig
-from stagegym.checkpoints import CheckpointError, load_latest, read_json, reading
+from stagegym.checkpoints import load_latest, read_json, reading
 from stagegym.core import is_image_key
 from stagegym.csvlog import CSVLog
 from stagegym.dataclass_cli import training_parser
+from stagegym.devices import describe_device, resolve_device
+from stagegym.errors import CheckpointError
 from stagegym.evaluation import (
     RESULTS_FILE,
     evaluate_policy,
@@ -108,7 +110,7 @@ from stagegym.training import (
 )
 from stagegym.training import load_demos as _load_demos
 from stagegym.training import make_env as _make_env
-from stagegym.wrappers import DiscriminatorRewardWrapper, describe_device, resolve_device
+from stagegym.wrappers import DiscriminatorRewardWrapper
 
 __all__ = [
     "DIGESTS_FILE",

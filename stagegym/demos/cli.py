@@ -445,8 +445,7 @@ def add_parser(subparsers: Any) -> None:
 def _guard(func: Any) -> Any:
     def run(args: argparse.Namespace) -> int:
         from stagegym.atomic import disk_full_message
-        from stagegym.demos.format import DemoError
-        from stagegym.specs import UnknownTaskError
+        from stagegym.errors import DemoError, UnknownTaskError
 
         try:
             return func(args)

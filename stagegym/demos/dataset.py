@@ -29,22 +29,20 @@ from typing import TYPE_CHECKING, Any, overload
 import numpy as np
 from gymnasium import spaces
 
-from stagegym.core import upgrade_obs_mode
+from stagegym.core import is_image_key, upgrade_obs_mode
 from stagegym.demos.episode import Episode, stage_labels
 from stagegym.demos.format import (
     MAX_EPISODE_STEPS,
     MAX_LOWDIM_BYTES,
     MAX_STAGES,
     REQUIRED_EPISODE_ATTRS,
-    DemoFormatError,
-    DemoMismatchError,
     check_env_id,
     check_seed,
-    is_image_key,
     load_header_json,
     open_demo_file,
     space_from_json,
 )
+from stagegym.errors import DemoFormatError, DemoMismatchError
 from stagegym.extras import require
 from stagegym.sampling import sample_slices
 

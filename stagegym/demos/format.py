@@ -30,14 +30,10 @@ import numpy as np
 from gymnasium import spaces
 
 from stagegym import atomic
-from stagegym.atomic import ensure_free_space  # re-exported for existing imports
-from stagegym.core import is_image_key  # re-exported for existing imports
-from stagegym.errors import (  # re-exported for existing imports
-    DemoError,
+from stagegym.atomic import ensure_free_space
+from stagegym.errors import (
     DemoFormatError,
-    DemoMismatchError,
     DemoNotFoundError,
-    DemoReplayError,
 )
 
 __all__ = [
@@ -56,15 +52,9 @@ __all__ = [
     "SEED_MAX",
     "UNKNOWN_SEED",
     "AtomicH5",
-    "DemoError",
-    "DemoFormatError",
-    "DemoMismatchError",
-    "DemoNotFoundError",
-    "DemoReplayError",
     "check_env_id",
     "check_seed",
     "check_self_contained",
-    "is_image_key",
     "load_header_json",
     "open_demo_file",
     "space_from_json",

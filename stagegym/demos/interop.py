@@ -29,14 +29,10 @@ from typing import Any
 import numpy as np
 
 from stagegym.atomic import check_output_file, ensure_free_space
-from stagegym.demos.format import (
-    AtomicH5,
-    DemoFormatError,
-    DemoNotFoundError,
-    check_self_contained,
-    is_image_key,
-)
+from stagegym.core import is_image_key
+from stagegym.demos.format import AtomicH5, check_self_contained
 from stagegym.demos.loading import load
+from stagegym.errors import DemoFormatError, DemoNotFoundError
 
 __all__ = [
     "MINARI_INFO_KEYS",

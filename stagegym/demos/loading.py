@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from stagegym.demos.dataset import DemoDataset
-from stagegym.demos.format import DemoNotFoundError
 from stagegym.demos.manifest import shipped_path
 from stagegym.demos.replay import cached_render
-from stagegym.specs import UnknownTaskError, get_spec
+from stagegym.errors import DemoNotFoundError, UnknownTaskError
+from stagegym.specs import get_spec
 
 __all__ = ["load"]
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from stagegym.atomic import write_text
-from stagegym.demos.format import DemoFormatError, DemoNotFoundError
+from stagegym.errors import DemoFormatError, DemoNotFoundError
 from stagegym.specs import get_spec
 
 __all__ = [

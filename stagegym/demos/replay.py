@@ -33,9 +33,10 @@ import numpy as np
 from stagegym.atomic import check_output_file
 from stagegym.demos.dataset import DemoDataset
 from stagegym.demos.episode import Episode
-from stagegym.demos.format import FORMAT_VERSION, DemoError, DemoFormatError, DemoReplayError
+from stagegym.demos.format import FORMAT_VERSION
 from stagegym.demos.manifest import sha256_of
 from stagegym.demos.writer import DemoWriter
+from stagegym.errors import DemoError, DemoFormatError, DemoReplayError
 
 __all__ = [
     "ReplayResult",

@@ -18,21 +18,19 @@ import numpy as np
 from gymnasium import spaces
 
 from stagegym import atomic
+from stagegym.atomic import ensure_free_space
+from stagegym.core import is_image_key
 from stagegym.demos.episode import Episode
 from stagegym.demos.format import (
     FORMAT_NAME,
     FORMAT_VERSION,
     IMAGE_COMPRESSION,
     AtomicH5,
-    DemoError,
-    DemoFormatError,
-    DemoMismatchError,
     check_seed,
-    ensure_free_space,
-    is_image_key,
     open_demo_file,
     space_to_json,
 )
+from stagegym.errors import DemoError, DemoFormatError, DemoMismatchError
 from stagegym.runlock import file_lock
 
 __all__ = ["DemoWriter", "env_kwargs_to_json", "recover_partials"]

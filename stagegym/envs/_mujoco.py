@@ -42,15 +42,14 @@ from typing import Any
 
 import numpy as np
 
-from stagegym.core import RendererForkError, StageEnv, renderer_fork_message
-from stagegym.errors import MujocoGLError  # re-exported for existing imports
+from stagegym.core import StageEnv, renderer_fork_message
+from stagegym.errors import MujocoGLError, RendererForkError
 
 __all__ = [
     "FAST_SCENE_FLAGS_OFF",
     "GL_BACKENDS",
     "RENDER_QUALITIES",
     "CameraRenderer",
-    "MujocoGLError",
     "MujocoStageEnv",
     "ensure_mujoco_gl",
     "get_physics_state",

@@ -36,8 +36,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from stagegym.core import RendererForkError, StageEnv, renderer_fork_message, stage_reward
-from stagegym.errors import VulkanUnavailableError  # re-exported for existing imports
+from stagegym.core import StageEnv, renderer_fork_message, stage_reward
+from stagegym.errors import RendererForkError, VulkanUnavailableError
 from stagegym.specs import TASKS
 
 __all__ = [
@@ -50,7 +50,6 @@ __all__ = [
     "PokeCube",
     "RendererForkError",
     "StackCube",
-    "VulkanUnavailableError",
 ]
 
 #: StageGym camera name -> ManiSkill sensor uid

@@ -10,9 +10,6 @@ the direction of one or two palm axes) into joint targets, and
 :func:`~stagegym.experts.g1_kinematics.joint_action` turns those into the
 ``pd_joint_delta_pos`` action.
 
-``G1Kinematics`` and ``joint_action`` are re-exported here from their home,
-:mod:`stagegym.experts.g1_kinematics`.
-
 Example:
     >>> import gymnasium as gym, stagegym
     >>> from stagegym.experts import get_expert
@@ -53,10 +50,8 @@ from stagegym.experts.g1_kinematics import (
 from stagegym.experts.phases import Phase, PhaseMachine
 
 __all__ = [
-    "G1Kinematics",
     "HumanoidPlaceAppleExpert",
     "HumanoidTransportBoxExpert",
-    "joint_action",
 ]
 
 

@@ -13,10 +13,11 @@ Example:
     [500000, 500000, 500000, 500000, 500000]
 """
 
+from stagegym.errors import HarnessError, SpecError
 from stagegym.harness.methods import METHODS, Method, get_method, register_method, run_name
 from stagegym.harness.report import Summary, SummaryRow, summarize, write_report
-from stagegym.harness.runner import HarnessError, RunOutcome, run_sweep
-from stagegym.harness.spec import PAPER_BUDGETS, SpecError, SweepSpec, paper_budget
+from stagegym.harness.runner import RunOutcome, run_sweep
+from stagegym.harness.spec import PAPER_BUDGETS, SweepSpec, paper_budget
 from stagegym.harness.stats import bootstrap_ci, success_ci, wilson_ci
 
 __all__ = [

@@ -29,7 +29,8 @@ def _extra(text: str) -> tuple[str, str]:
 def spec_from_args(args: argparse.Namespace):
     """The :class:`~stagegym.harness.spec.SweepSpec` of ``harness run``'s flags (over
     ``--spec`` when given)."""
-    from stagegym.harness.spec import SpecError, SweepSpec
+    from stagegym.errors import SpecError
+    from stagegym.harness.spec import SweepSpec
 
     extra = dict(args.extra or [])
     flags: dict[str, Any] = {
@@ -132,9 +133,8 @@ def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Name
     """Errors that name a bad spec, a missing folder or Ray print one line, exit code 2."""
 
     def run(args: argparse.Namespace) -> int:
-        from stagegym.evaluation import ResultsError
-        from stagegym.harness.runner import HarnessError, SweepInterrupted
-        from stagegym.harness.spec import SpecError
+        from stagegym.errors import HarnessError, ResultsError, SpecError
+        from stagegym.harness.runner import SweepInterrupted
 
         try:
             return func(args)

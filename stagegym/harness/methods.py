@@ -26,9 +26,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from stagegym.errors import UnknownMethodError  # re-exported for existing imports
+from stagegym.errors import UnknownMethodError
 
-__all__ = ["METHODS", "Method", "UnknownMethodError", "get_method", "register_method", "run_name"]
+__all__ = [
+    "METHODS",
+    "Method",
+    "get_method",
+    "register_method",
+    "run_name",
+]
 
 
 @dataclass(frozen=True)

@@ -46,12 +46,13 @@ from typing import Any
 import numpy as np
 
 from stagegym.atomic import atomic_path, write_text
-from stagegym.evaluation import RESULTS_FILE, ResultsError, interaction_limits, read_results
+from stagegym.errors import ResultsError, UnknownTaskError
+from stagegym.evaluation import RESULTS_FILE, interaction_limits, read_results
 from stagegym.extras import require
 from stagegym.harness.methods import METHODS
 from stagegym.harness.runner import RUN_FILE, SWEEP_FILE
 from stagegym.harness.stats import success_ci
-from stagegym.specs import TASKS, UnknownTaskError, get_spec
+from stagegym.specs import TASKS, get_spec
 
 __all__ = [
     "Summary",
@@ -162,7 +163,8 @@ def collect_results(
 
 def _planned(sweep_dir: Path) -> dict[tuple[str, str], int]:
     """(method, task name) -> planned seed count, from ``sweep.json`` when it is readable."""
-    from stagegym.harness.spec import SpecError, parse_seeds, resolve_tasks
+    from stagegym.errors import SpecError
+    from stagegym.harness.spec import parse_seeds, resolve_tasks
 
     try:
         sweep = json.loads((sweep_dir / SWEEP_FILE).read_text())

@@ -38,15 +38,14 @@ from pathlib import Path
 from typing import Any
 
 from stagegym.atomic import write_json
-from stagegym.errors import HarnessError  # re-exported for existing imports
-from stagegym.evaluation import RESULTS_FILE, ResultsError, read_results
+from stagegym.errors import HarnessError, ResultsError
+from stagegym.evaluation import RESULTS_FILE, read_results
 from stagegym.harness.spec import PlannedRun, SweepSpec
 
 __all__ = [
     "LOG_FILE",
     "RUN_FILE",
     "SWEEP_FILE",
-    "HarnessError",
     "RunOutcome",
     "SweepInterrupted",
     "existing_state",

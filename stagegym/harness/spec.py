@@ -48,16 +48,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stagegym.errors import SpecError  # re-exported for existing imports
+from stagegym.errors import SpecError, UnknownTaskError
 from stagegym.extras import require
 from stagegym.harness.methods import get_method, run_name
-from stagegym.specs import BACKENDS, TASKS, TaskSpec, UnknownTaskError, get_spec
+from stagegym.specs import BACKENDS, TASKS, TaskSpec, get_spec
 
 __all__ = [
     "EVALS_PER_RUN",
     "PAPER_BUDGETS",
     "PlannedRun",
-    "SpecError",
     "SweepSpec",
     "base_method",
     "paper_budget",

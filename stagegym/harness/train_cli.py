@@ -27,7 +27,8 @@ import subprocess
 import sys
 from collections.abc import Sequence
 
-from stagegym.harness.methods import METHODS, Method, UnknownMethodError, get_method
+from stagegym.errors import UnknownMethodError
+from stagegym.harness.methods import METHODS, Method, get_method
 
 __all__ = ["add_parser", "run_method", "trainer_argv", "trainer_command"]
 

@@ -33,9 +33,6 @@ learner per env unless, in ``DummyVecEnv``, you pass a shared ``learner=``).
 **Determinism.** With ``seed=`` set, the network initialisation and the batch sampling are
 seeded (and the global RNGs untouched), so the same env seeds and actions give the same
 rewards, bit for bit on CPU. CUDA kernels may not be deterministic.
-
-``StageRewardLearner``, ``resolve_device`` and ``describe_device`` are re-exported here from
-their homes (:mod:`stagegym.reward.learner`, :mod:`stagegym.devices`) for older imports.
 """
 
 from __future__ import annotations
@@ -50,16 +47,12 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
-from stagegym.devices import describe_device, resolve_device
 from stagegym.reward.config import RewardConfig
 from stagegym.reward.learner import Encoder, StageRewardLearner
 
 __all__ = [
     "DiscriminatorRewardVectorWrapper",
     "DiscriminatorRewardWrapper",
-    "StageRewardLearner",
-    "describe_device",
-    "resolve_device",
 ]
 
 

@@ -15,7 +15,7 @@ pytest.importorskip("stable_baselines3")
 
 from stagegym.baselines.config import BaselineConfig
 from stagegym.baselines.train import train
-from stagegym.checkpoints import CheckpointError
+from stagegym.errors import CheckpointError
 
 STEP = "time/total_timesteps"
 

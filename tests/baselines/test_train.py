@@ -25,8 +25,8 @@ from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import BaselineConfig
 from stagegym.baselines.train import build_parser, main, train
 from stagegym.dataclass_cli import field_docs
+from stagegym.errors import UnknownTaskError
 from stagegym.evaluation import read_results
-from stagegym.specs import UnknownTaskError
 
 TOY = "ToyPickPlace"
 

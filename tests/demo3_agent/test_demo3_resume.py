@@ -25,8 +25,8 @@ from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from demo3_agent.train import build_parser, main, train
 from demo3_agent.trainer import Trainer
-from stagegym.checkpoints import CheckpointError
 from stagegym.dataclass_cli import parse_config
+from stagegym.errors import CheckpointError
 
 # random seeding to step 150 then a quarter update per step: the cheapest run with updates
 FAST = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()] + [

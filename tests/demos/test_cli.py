@@ -11,8 +11,8 @@ import imageio.v2 as imageio
 import pytest
 
 from stagegym.cli import main
-from stagegym.core import StageGymDeprecationWarning
 from stagegym.demos import load
+from stagegym.errors import StageGymDeprecationWarning
 
 from .helpers import TOY
 

@@ -328,7 +328,7 @@ def test_bool_or_complex_actions_are_refused(tmp_path):
 
 
 def test_a_second_writer_of_the_same_file_is_refused_naming_the_first(tmp_path):
-    from stagegym.runlock import RunLockedError
+    from stagegym.errors import RunLockedError
 
     path = tmp_path / "demos.hdf5"
     first = RecordDemos(gym.make(TOY, obs_mode="state", cameras=()), path)

@@ -11,16 +11,11 @@ from pathlib import Path
 import pytest
 
 from stagegym.cli import main
+from stagegym.errors import SpecError
 from stagegym.evaluation import write_results
 from stagegym.harness.methods import METHODS, Method, get_method, register_method
 from stagegym.harness.runner import run_sweep
-from stagegym.harness.spec import (
-    SpecError,
-    SweepSpec,
-    base_method,
-    paper_budget,
-    resolve_tasks,
-)
+from stagegym.harness.spec import SweepSpec, base_method, paper_budget, resolve_tasks
 from stagegym.specs import TASKS, get_spec
 
 YAML = """
@@ -198,7 +193,7 @@ def test_import_stays_light() -> None:
 
 
 def test_missing_ray_names_the_extra(tmp_path, monkeypatch) -> None:
-    from stagegym.harness.runner import HarnessError
+    from stagegym.errors import HarnessError
 
     monkeypatch.setitem(sys.modules, "ray", None)  # what an install without Ray sees
     spec = SweepSpec(methods=["sac"], tasks=["ToyPickPlace"], seeds=[1], steps=100,

@@ -20,11 +20,8 @@ from stagegym.demos import Episode, load
 from stagegym.envs.toy import toy_expert_action
 from stagegym.envs.toy_stack import toy_stack_expert_action
 from stagegym.reward import RewardConfig
-from stagegym.wrappers import (
-    DiscriminatorRewardVectorWrapper,
-    DiscriminatorRewardWrapper,
-    StageRewardLearner,
-)
+from stagegym.reward.learner import StageRewardLearner
+from stagegym.wrappers import DiscriminatorRewardVectorWrapper, DiscriminatorRewardWrapper
 
 TOY = "StageGym/ToyPickPlace-v0"
 STATE = {"obs_mode": "state", "cameras": ()}
