@@ -14,11 +14,8 @@ Observation modes (``obs_mode``, named as in ManiSkill):
 - ``"rgb+state"``: the images, ``proprio`` and ``state``.
 
 Tasks whose goal is not visible add ``goal`` in every mode. ``"state"`` observes no camera,
-so ``cameras=`` is for the two image modes; ``cameras=()`` with an image mode is refused.
-Before ``"rgb+state"`` existed, ``obs_mode="state"`` meant it whenever cameras were
-rendered: ``obs_mode="state"`` with explicit non-empty ``cameras=`` still means
-``"rgb+state"`` for one release, with a :class:`StageGymDeprecationWarning`, and demo files
-recorded that way are read as ``"rgb+state"`` (:func:`upgrade_obs_mode`).
+so ``cameras=`` is for the two image modes: ``cameras=()`` with an image mode and
+non-empty ``cameras=`` with ``"state"`` are refused.
 """
 
 from __future__ import annotations
@@ -27,9 +24,7 @@ import difflib
 import importlib
 import importlib.util
 import inspect
-import os
 import sys
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -37,10 +32,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from stagegym.errors import (
-    SimulatorNotInstalledError,
-    StageGymDeprecationWarning,
-)
+from stagegym.errors import SimulatorNotInstalledError
 from stagegym.specs import BACKENDS, TaskSpec
 
 __all__ = [
@@ -54,7 +46,6 @@ __all__ = [
     "require_simulator",
     "resolve_obs_mode",
     "stage_reward",
-    "upgrade_obs_mode",
     "with_task_cameras",
 ]
 
@@ -83,8 +74,7 @@ def resolve_obs_mode(
 ) -> tuple[str, tuple[str, ...]]:
     """The observation mode and the cameras an env made with ``obs_mode`` and ``cameras``
     observes (``cameras=None``: ``default_cameras`` in the image modes; see the module
-    docstring). The old spelling ``obs_mode="state"`` with non-empty ``cameras`` resolves to
-    ``"rgb+state"`` with a :class:`StageGymDeprecationWarning`.
+    docstring).
 
     Example:
         >>> resolve_obs_mode("StageGym/ToyPickPlace-v0", "state", None, ("top", "hand"))
@@ -97,16 +87,12 @@ def resolve_obs_mode(
     if isinstance(cameras, str):
         cameras = (cameras,)
     if obs_mode == "state":
-        if not cameras:
-            return "state", ()
-        warnings.warn(
-            f"{task_id}: obs_mode='state' with cameras={list(cameras)} is deprecated and read "
-            "as obs_mode='rgb+state' for one more release (obs_mode='state' now means proprio "
-            "+ state without cameras, as in ManiSkill); use obs_mode='rgb+state'",
-            StageGymDeprecationWarning,
-            stacklevel=_caller_stacklevel(),
-        )
-        obs_mode = "rgb+state"
+        if cameras:
+            raise ValueError(
+                f"{task_id}: obs_mode='state' observes no camera, got cameras={list(cameras)}; "
+                "use obs_mode='rgb+state' for the images beside proprio + state"
+            )
+        return "state", ()
     cameras = tuple(default_cameras if cameras is None else cameras)
     if not cameras:
         raise ValueError(
@@ -114,24 +100,6 @@ def resolve_obs_mode(
             "use obs_mode='state' for proprio + privileged state without cameras"
         )
     return obs_mode, cameras
-
-
-def upgrade_obs_mode(kwargs: Mapping[str, Any], *, has_images: bool) -> dict[str, Any]:
-    """``gym.make`` kwargs recorded before ``"rgb+state"`` existed, in today's spelling: an
-    ``obs_mode="state"`` whose observations hold images (``has_images``) becomes
-    ``"rgb+state"``; anything else is returned as it is (a copy). Demo files are read through
-    this, so a file recorded with the old spelling replays without a deprecation warning.
-
-    Example:
-        >>> upgrade_obs_mode({"obs_mode": "state", "image_size": 32}, has_images=True)
-        {'obs_mode': 'rgb+state', 'image_size': 32}
-        >>> upgrade_obs_mode({"obs_mode": "state", "cameras": []}, has_images=False)
-        {'obs_mode': 'state', 'cameras': []}
-    """
-    upgraded = dict(kwargs)
-    if upgraded.get("obs_mode") == "state" and has_images:
-        upgraded["obs_mode"] = "rgb+state"
-    return upgraded
 
 
 def with_task_cameras(kwargs: Mapping[str, Any]) -> dict[str, Any]:
@@ -147,20 +115,6 @@ def with_task_cameras(kwargs: Mapping[str, Any]) -> dict[str, Any]:
     if observed.get("obs_mode") == "state":
         observed["obs_mode"] = "rgb+state"
     return observed
-
-
-def _caller_stacklevel() -> int:
-    """The ``stacklevel`` that attributes a warning issued by this function's caller to the
-    first frame outside StageGym and Gymnasium: the user's line (``gym.make``, a wrapper)."""
-    roots = tuple(
-        os.path.dirname(module.__file__) + os.sep
-        for module in (sys.modules[__name__.partition(".")[0]], gym)
-        if module.__file__
-    )
-    frame, level = sys._getframe(2), 2
-    while frame is not None and frame.f_code.co_filename.startswith(roots):
-        frame, level = frame.f_back, level + 1
-    return level
 
 
 def renderer_fork_message(task_id: str, renderer: str, parent_pid: int) -> str:

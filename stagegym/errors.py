@@ -22,7 +22,6 @@ Example:
 from __future__ import annotations
 
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +42,6 @@ __all__ = [
     "RunWarning",
     "SimulatorNotInstalledError",
     "SpecError",
-    "StageGymDeprecationWarning",
     "StageGymError",
     "StageGymWarning",
     "UnknownMethodError",
@@ -58,15 +56,6 @@ class StageGymError(Exception):
 
 class StageGymWarning(UserWarning):
     """Base class of every warning StageGym issues."""
-
-
-class StageGymDeprecationWarning(StageGymWarning, DeprecationWarning):
-    """A spelling that still works for one release; the message names its replacement."""
-
-
-# Python hides DeprecationWarning unless it is attributed to __main__; StageGym attributes its
-# deprecations to the caller's own line, so show them there (once per line: "default").
-warnings.filterwarnings("default", category=StageGymDeprecationWarning)
 
 
 class _UnknownNameError(StageGymError, KeyError, LookupError):

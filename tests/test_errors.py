@@ -27,7 +27,6 @@ BUILTIN_BASES = {
     "RunWarning": UserWarning,
     "SimulatorNotInstalledError": ImportError,
     "SpecError": ValueError,
-    "StageGymDeprecationWarning": DeprecationWarning,
     "UnknownMethodError": KeyError,
     "UnknownTaskError": KeyError,
     "VulkanUnavailableError": RuntimeError,

@@ -1,13 +1,9 @@
 """Observation modes as ManiSkill names them: ``"rgb"``, ``"state"`` (no cameras, nothing
-rendered) and ``"rgb+state"``; the old ``obs_mode="state"`` with cameras (deprecated), and
-demo files recorded with it. All on the built-in task."""
+rendered) and ``"rgb+state"``, and demo files recorded in them. All on the built-in task."""
 
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
-import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -16,11 +12,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import stagegym  # noqa: F401 - registers the ids
-from stagegym.core import OBS_MODES, upgrade_obs_mode
+from stagegym.core import OBS_MODES
 from stagegym.demos import DemoDataset, RecordDemos
-from stagegym.demos.replay import render_file, replay_kwargs
+from stagegym.demos.replay import replay_kwargs
 from stagegym.envs.toy import ToyPickPlace, toy_expert_action
-from stagegym.errors import StageGymDeprecationWarning
 from stagegym.reward.cli import plot_env_kwargs
 
 TOY = "StageGym/ToyPickPlace-v0"
@@ -64,41 +59,11 @@ def test_check_env_in_every_mode(mode) -> None:
     check_env(gym.make(TOY, obs_mode=mode).unwrapped)
 
 
-def test_state_with_cameras_is_deprecated_and_means_rgb_plus_state(render_calls) -> None:
-    with pytest.warns(StageGymDeprecationWarning, match=r"use obs_mode='rgb\+state'") as caught:
-        env = gym.make(TOY, obs_mode="state", cameras=("hand",))
-    assert len(caught) == 1
-    assert caught[0].filename == __file__  # attributed to the caller, not to gym.make
-    assert isinstance(caught[0].message, DeprecationWarning)
-    assert env.unwrapped.obs_mode == "rgb+state"
-    obs, _ = env.reset(seed=0)
-    assert set(obs) == {"rgb_hand", "proprio", "state"} and len(render_calls) == 1
-
-
-def test_the_new_spellings_do_not_warn() -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StageGymDeprecationWarning)
-        for kwargs in (
-            {"obs_mode": "state"},
-            {"obs_mode": "state", "cameras": ()},
-            {"obs_mode": "rgb+state", "cameras": ["top"]},
-            {"obs_mode": "rgb"},
-        ):
-            gym.make(TOY, **kwargs).reset(seed=0)
-
-
-def test_the_deprecation_is_shown_under_default_warning_filters() -> None:
-    # Python hides DeprecationWarning outside __main__ unless a filter shows it
-    code = (
-        "import gymnasium as gym, stagegym\n"
-        "def user_code():\n"
-        "    gym.make('StageGym/ToyPickPlace-v0', obs_mode='state', cameras=['top'])\n"
-        "user_code()\n"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
-    )
-    assert "StageGymDeprecationWarning" in done.stderr and "rgb+state" in done.stderr
+def test_state_with_cameras_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"obs_mode='state' observes no camera.*'rgb\+state'"):
+        gym.make(TOY, obs_mode="state", cameras=("hand",))
+    for kwargs in ({"obs_mode": "state"}, {"obs_mode": "state", "cameras": ()}):
+        gym.make(TOY, **kwargs).reset(seed=0)
 
 
 @pytest.mark.parametrize("mode", ["rgb", "rgb+state"])
@@ -135,27 +100,9 @@ def _record(path: Path, env: gym.Env, env_kwargs: dict | None = None) -> Path:
     return path
 
 
-def test_a_file_recorded_with_the_old_spelling_reads_as_rgb_plus_state(tmp_path) -> None:
-    # what StageGym wrote for gym.make(TOY, obs_mode="state"): images + state, kwargs "state"
-    old = _record(tmp_path / "old.hdf5", gym.make(TOY, obs_mode="rgb+state"), {"obs_mode": "state"})
-    ds = DemoDataset(old)
-    assert ds.env_kwargs == {"obs_mode": "rgb+state"}
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StageGymDeprecationWarning)
-        env = ds.make_env()
-        ds.validate(env)
-        out = render_file(old, tmp_path / "small.hdf5", {"image_size": 32}, progress=False)
-    rendered = DemoDataset(out)
-    assert rendered.env_kwargs == {"obs_mode": "rgb+state", "image_size": 32}
-    assert set(rendered[0].observations) == KEYS["rgb+state"]
-    assert rendered[0].observations["rgb_top"].shape[1:] == (32, 32, 3)
-    np.testing.assert_array_equal(rendered[0].actions, ds[0].actions)
-
-
 def test_a_state_file_stays_state(tmp_path) -> None:
     path = _record(tmp_path / "state.hdf5", gym.make(TOY, obs_mode="state"))
     assert DemoDataset(path).env_kwargs == {"obs_mode": "state"}
-    assert upgrade_obs_mode({"obs_mode": "state"}, has_images=False) == {"obs_mode": "state"}
 
 
 @pytest.mark.parametrize(
@@ -184,24 +131,12 @@ def test_a_state_file_stays_state(tmp_path) -> None:
             {"cameras": ["top"]},
             {"obs_mode": "rgb", "cameras": ["top"]},
         ),
-        (
-            {"obs_mode": "state", "cameras": []},
-            {"cameras": ["top"], "obs_mode": "state"},
-            {"obs_mode": "rgb+state", "cameras": ["top"]},
-        ),
-        (
-            {"obs_mode": "state", "cameras": ["top"]},
-            {"image_size": 32},
-            {"obs_mode": "rgb+state", "cameras": ["top"], "image_size": 32},
-        ),
     ],
 )
 def test_replay_kwargs_in_each_mode(recorded, overrides, expected) -> None:
     kwargs = replay_kwargs(recorded, overrides)
     assert kwargs == expected
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StageGymDeprecationWarning)
-        gym.make(TOY, **kwargs)
+    gym.make(TOY, **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -224,9 +159,7 @@ def test_a_state_only_expert_still_films_the_cameras(tmp_path, monkeypatch) -> N
 
     monkeypatch.setattr(ToyExpert, "env_kwargs", {"obs_mode": "state", "cameras": ()})
     out = tmp_path / "toy.mp4"
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StageGymDeprecationWarning)
-        (summary,) = rollout("ToyPickPlace", out=out, progress=False)
+    (summary,) = rollout("ToyPickPlace", out=out, progress=False)
     assert summary["success"]
     reader = imageio.get_reader(out)
     assert sum(1 for _ in reader) == 101  # one frame per observation, cameras drawn
@@ -239,9 +172,7 @@ def test_demos_generated_with_images_from_a_state_only_expert(tmp_path, monkeypa
 
     monkeypatch.setattr(ToyExpert, "env_kwargs", {"obs_mode": "state", "cameras": ()})
     out = tmp_path / "toy.hdf5"
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StageGymDeprecationWarning)
-        generate("ToyPickPlace", 1, out=out, images=True, progress=False)
+    generate("ToyPickPlace", 1, out=out, images=True, progress=False)
     ds = DemoDataset(out)
     assert ds.env_kwargs == {"obs_mode": "rgb+state"}
     assert set(ds[0].observations) == KEYS["rgb+state"]

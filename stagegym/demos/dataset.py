@@ -6,10 +6,7 @@ One vocabulary throughout, the file's (robomimic's and Minari's plural names): a
 :class:`Episode` has ``observations``, ``actions``, ``rewards``; a batch of slices
 (:meth:`DemoDataset.sample`, :meth:`DemoDataset.slices`, a DataLoader over
 :meth:`DemoDataset.torch_dataset`) has one entry per observation key, ``actions``,
-``rewards``, ``stage_labels``, ``episodes`` and ``starts``. Batches are
-:class:`SliceBatch` dicts, in which the singular keys of earlier releases (``action``,
-``reward``, ``stage_label``, ``episode``, ``start``) still read, with a ``DeprecationWarning``,
-for one release.
+``rewards``, ``stage_labels``, ``episodes`` and ``starts``.
 
 Low-dimensional arrays (actions, rewards, proprio, states) are read into memory when first
 needed; images stay in the file and are read per slice, so a dataset of many camera frames
@@ -20,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import warnings
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -29,7 +25,7 @@ from typing import TYPE_CHECKING, Any, overload
 import numpy as np
 from gymnasium import spaces
 
-from stagegym.core import is_image_key, upgrade_obs_mode
+from stagegym.core import is_image_key
 from stagegym.demos.episode import Episode, stage_labels
 from stagegym.demos.format import (
     MAX_EPISODE_STEPS,
@@ -49,18 +45,9 @@ from stagegym.sampling import sample_slices
 if TYPE_CHECKING:
     from stagegym.demos.torch_dataset import SliceDataset
 
-__all__ = ["RENAMED_BATCH_KEYS", "DemoDataset", "SliceBatch"]
+__all__ = ["DemoDataset"]
 
 _EPISODE_DATASETS = ("actions", "rewards", "terminations", "truncations")
-
-RENAMED_BATCH_KEYS = {
-    "action": "actions",
-    "reward": "rewards",
-    "stage_label": "stage_labels",
-    "episode": "episodes",
-    "start": "starts",
-}
-"""The batch keys of earlier releases and their names now (readable until the next release)."""
 
 
 def __getattr__(name: str) -> Any:
@@ -71,42 +58,6 @@ def __getattr__(name: str) -> Any:
 
         return load
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-class SliceBatch(dict[str, Any]):
-    """A batch of slices: a plain ``dict`` in which an old singular key (``batch["action"]``,
-    see ``RENAMED_BATCH_KEYS``) reads its new plural entry with a ``DeprecationWarning``, so
-    code written for earlier releases keeps working, loudly, for one release. Only reads by
-    ``[]`` and ``get`` are redirected; ``in``, iteration and ``keys()`` see the new names.
-
-    Example:
-        >>> import warnings
-        >>> batch = SliceBatch(actions=[1.0])
-        >>> with warnings.catch_warnings(record=True) as caught:
-        ...     warnings.simplefilter("always")
-        ...     old = batch["action"]
-        >>> old, caught[0].category.__name__, "action" in batch
-        ([1.0], 'DeprecationWarning', False)
-    """
-
-    def __getitem__(self, key: str) -> Any:
-        return super().__getitem__(self._current(key))
-
-    def get(self, key: str, default: Any = None) -> Any:
-        """``self[key]`` (old names included) if present, else ``default``."""
-        return super().get(self._current(key), default)
-
-    def _current(self, key: str) -> str:
-        new = RENAMED_BATCH_KEYS.get(key)
-        if new is None or dict.__contains__(self, key) or not dict.__contains__(self, new):
-            return key
-        warnings.warn(
-            f"batch[{key!r}] is deprecated, use batch[{new!r}] (the demo file's name); the "
-            "old key will be removed in the next release",
-            DeprecationWarning,
-            stacklevel=3,
-        )
-        return new
 
 
 class DemoDataset:
@@ -192,7 +143,6 @@ class DemoDataset:
         if not isinstance(self.observation_space, spaces.Dict):
             raise bad("observation_space", "expected a Dict space")
         self.compact = bool(attrs.get("compact", False))
-        self.env_kwargs = upgrade_obs_mode(self.env_kwargs, has_images=bool(self.image_keys))
 
     # ------------------------------------------------------------------ file access
     def _open(self) -> Any:
@@ -564,10 +514,10 @@ class DemoDataset:
         as_torch: bool = False,
         device: Any = None,
         channels_first: bool = False,
-    ) -> SliceBatch:
+    ) -> dict[str, Any]:
         """Draw ``batch_size`` slices of ``horizon`` steps, uniformly over all valid slices.
 
-        Returns a :class:`SliceBatch` with one entry per observation key
+        Returns a dict with one entry per observation key
         (``(B, horizon + 1, ...)``: the observations before and after each step), ``actions``
         ``(B, horizon, A)`` float32, ``rewards`` ``(B, horizon)`` float32, ``stage_labels``
         ``(B, horizon)`` float32 (the maximum stage labels ``s_t = max_{t' >= t} r_{t'}``), and
@@ -605,7 +555,7 @@ class DemoDataset:
         as_torch: bool = False,
         device: Any = None,
         channels_first: bool = False,
-    ) -> SliceBatch:
+    ) -> dict[str, Any]:
         """The batch of the slices of ``horizon`` steps that start at step ``starts[i]`` of
         episode ``episodes[i]``, in the layout and with the options of :meth:`sample` (which
         is this method on randomly drawn slices); for samplers of one's own.
@@ -662,7 +612,7 @@ class DemoDataset:
         if as_torch:
             torch = require("torch", "torch", "DemoDataset.sample(as_torch=True)")
             out = {k: torch.from_numpy(v).to(device) for k, v in out.items()}
-        return SliceBatch(out)
+        return out
 
     def torch_dataset(
         self, horizon: int, *, keys: Sequence[str] | None = None, channels_first: bool = False

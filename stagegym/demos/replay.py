@@ -199,8 +199,7 @@ def replay_kwargs(recorded: Mapping[str, Any], overrides: Mapping[str, Any]) -> 
     the cameras ``overrides`` name, and ``obs_mode="rgb"`` unless ``overrides`` name another
     mode. ``obs_mode="state"`` in ``overrides`` drops the recorded cameras (that mode has
     none), and ``cameras=[]`` in ``overrides`` turns a recorded ``"rgb+state"`` into
-    ``"state"``. The result is in today's vocabulary: ``"state"`` with cameras (the old
-    spelling) is written ``"rgb+state"``.
+    ``"state"``.
 
     Example:
         >>> replay_kwargs({"obs_mode": "state", "cameras": []}, {"image_size": 96})
@@ -225,8 +224,6 @@ def replay_kwargs(recorded: Mapping[str, Any], overrides: Mapping[str, Any]) -> 
         kwargs["cameras"] = list(kwargs["cameras"])
         if not kwargs["cameras"] and kwargs.get("obs_mode") == "rgb+state":
             kwargs["obs_mode"] = "state"
-        if kwargs["cameras"] and kwargs.get("obs_mode") == "state":
-            kwargs["obs_mode"] = "rgb+state"  # the deprecated spelling of that mode
     return kwargs
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import warnings
 
 import gymnasium as gym
 import h5py
@@ -12,7 +11,6 @@ import pytest
 
 from stagegym.cli import main
 from stagegym.demos import load
-from stagegym.errors import StageGymDeprecationWarning
 
 from .helpers import TOY
 
@@ -42,13 +40,10 @@ def test_render(toy_compact, tmp_path, capsys):
     )
     assert code == 0
     assert load(out)[0].observations["rgb_top"].shape == (101, 40, 40, 3)
-    # the new file is written in today's vocabulary (not obs_mode="state" with cameras)
     with h5py.File(out, "r") as fh:
         recorded = json.loads(fh.attrs["env_kwargs"])
     assert recorded == {"obs_mode": "rgb", "cameras": ["top"], "image_size": 40}
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StageGymDeprecationWarning)
-        gym.make(TOY, **recorded).close()
+    gym.make(TOY, **recorded).close()
     assert main(["demos", "render", str(toy_compact), "--image-size", "40", "--quiet"]) == 0
     assert (toy_compact.parent / "compact-40px.hdf5").exists()
 

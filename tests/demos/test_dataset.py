@@ -215,29 +215,6 @@ def test_batches_use_the_file_vocabulary(toy_file):
     assert episode.actions.shape == (100, 3) and episode.rewards.shape == (100,)
 
 
-@pytest.mark.parametrize(
-    ("old", "new"),
-    [
-        ("action", "actions"),
-        ("reward", "rewards"),
-        ("stage_label", "stage_labels"),
-        ("episode", "episodes"),
-        ("start", "starts"),
-    ],
-)
-@pytest.mark.parametrize("as_torch", [False, True])
-def test_old_batch_keys_warn_and_read_the_new_ones(toy_file, old, new, as_torch):
-    batch = load(toy_file, seed=0).sample(4, horizon=3, keys=[], as_torch=as_torch)
-    with pytest.warns(DeprecationWarning, match=rf"batch\['{old}'\] is deprecated, use batch"):
-        value = batch[old]
-    assert value is batch[new]
-    with pytest.warns(DeprecationWarning):
-        assert batch.get(old) is batch[new]
-    assert old not in batch and batch.get("no such key", 7) == 7
-    with pytest.raises(KeyError):
-        batch["no such key"]
-
-
 def test_slices_reads_the_slices_asked_for(toy_file):
     ds = load(toy_file)
     batch = ds.slices([2, 0], [10, 96], horizon=4)
