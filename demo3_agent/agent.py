@@ -534,4 +534,4 @@ class Demo3Agent:
         self.pi_optim.load_state_dict(state["pi_optim"])
         self.bc_optim.load_state_dict(state["bc_optim"])
         self.scale.value = state["scale"].to(self.device)
-        self.disc_updates = int(state.get("disc_updates", 0))
+        self.disc_updates = int(state["disc_updates"])

@@ -37,8 +37,7 @@ __all__ = [
 ]
 
 #: the extras of the code (pyproject.toml's optional-dependencies lists their packages), and
-#: what each is for; ``sb3`` is the old name of ``baselines``, ``all`` every extra but ``dev``,
-#: ``cluster`` and ``robomimic``
+#: what each is for; ``all`` every extra but ``dev``, ``cluster`` and ``robomimic``
 EXTRAS: dict[str, str] = {
     "torch": "torch alone: DemoDataset.torch_dataset() and sample(as_torch=True)",
     "reward": "the learned stage reward (stagegym.reward, stagegym.wrappers, `stagegym "

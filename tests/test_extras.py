@@ -86,7 +86,6 @@ def test_every_named_extra_exists_and_brings_the_module():
             assert extra in EXTRAS, f"{path.name}: unknown extra {extra!r}"
             assert DISTRIBUTIONS[root] in _extra_packages(extras, extra), (path.name, extra)
     assert seen >= 20
-    assert _extra_packages(extras, "sb3") == _extra_packages(extras, "baselines")
     everything = _extra_packages(extras, "all")
     assert all(_extra_packages(extras, e) <= everything for e in EXTRAS)
 

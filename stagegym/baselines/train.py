@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -461,8 +460,6 @@ class EvalCheckpointCallback(BaseCallback):
             if self.reward_wrapper is not None:
                 self.reward_wrapper.save(tmp / "reward.pt", buffers=True)
             write_json(tmp / "state.json", self.state)
-        for legacy in (".old", ".tmp"):  # what earlier versions of this trainer left
-            shutil.rmtree(self.run_dir / (CHECKPOINT_DIR + legacy), ignore_errors=True)
 
 
 def build_results(
@@ -556,8 +553,7 @@ def train(cfg: BaselineConfig, resume: bool = False, progress: bool = True) -> d
 
 def _train(cfg: BaselineConfig, run_dir: Path, *, resume: bool, progress: bool) -> dict[str, Any]:
     latest = run_dir / CHECKPOINT_DIR
-    # checkpoint.old: where the trainer before checkpoint.prev kept one during its swap
-    folders = [latest, run_dir / (CHECKPOINT_DIR + ".prev"), run_dir / (CHECKPOINT_DIR + ".old")]
+    folders = [latest, run_dir / (CHECKPOINT_DIR + ".prev")]
     has_checkpoint = any(f.exists() for f in folders)
     refuse_earlier_run(run_dir, [*folders, run_dir / RESULTS_FILE], resume)
     if resume:
