@@ -1,6 +1,6 @@
 """Reading demo files: :class:`DemoDataset` of :class:`Episode` objects, validation against
 an env and seeded sampling of fixed-length slices for training. :func:`load` (in
-:mod:`stagegym.demos.loading`, still importable from here) opens one from a path or a task id.
+:mod:`stagegym.demos.loading`) opens one from a path or a task id.
 
 One vocabulary throughout, the file's (robomimic's and Minari's plural names): an
 :class:`Episode` has ``observations``, ``actions``, ``rewards``; a batch of slices
@@ -48,16 +48,6 @@ if TYPE_CHECKING:
 __all__ = ["DemoDataset"]
 
 _EPISODE_DATASETS = ("actions", "rewards", "terminations", "truncations")
-
-
-def __getattr__(name: str) -> Any:
-    # load() renders compact files through stagegym.demos.replay, which reads them with
-    # DemoDataset: it lives in stagegym.demos.loading, imported on first use to avoid a cycle
-    if name == "load":
-        from stagegym.demos.loading import load
-
-        return load
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class DemoDataset:

@@ -289,7 +289,7 @@ def verify_shipped(
     rewards (all episodes, or the first ``episodes``): open loop, or where that drifts on
     this machine, with the recorded simulator states restored (``open_loop`` counts the
     former)."""
-    from stagegym.demos.dataset import load
+    from stagegym.demos.loading import load
 
     spec = get_spec(task)
     start = time.perf_counter()

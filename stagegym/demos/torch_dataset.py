@@ -16,7 +16,8 @@ This module imports torch; ``import stagegym.demos`` does not import it.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -28,10 +29,26 @@ except ImportError as exc:  # not in the core install
     raise missing_extra("torch", "torch", "DemoDataset.torch_dataset()", exc) from exc
 from torch.utils.data import Dataset
 
-if TYPE_CHECKING:
-    from stagegym.demos.dataset import DemoDataset
+__all__ = ["SliceDataset", "SliceSource"]
 
-__all__ = ["SliceDataset"]
+
+class SliceSource(Protocol):
+    """What :class:`SliceDataset` reads slices from: a :class:`~stagegym.demos.DemoDataset`."""
+
+    path: Path
+
+    @property
+    def lengths(self) -> np.ndarray: ...
+
+    def slices(
+        self,
+        episodes: Sequence[int],
+        starts: Sequence[int],
+        horizon: int,
+        *,
+        keys: Sequence[str] | None = None,
+        channels_first: bool = False,
+    ) -> dict[str, Any]: ...
 
 
 class SliceDataset(Dataset[dict[str, torch.Tensor]]):
@@ -58,7 +75,7 @@ class SliceDataset(Dataset[dict[str, torch.Tensor]]):
 
     def __init__(
         self,
-        demos: DemoDataset,
+        demos: SliceSource,
         horizon: int,
         *,
         keys: Sequence[str] | None = None,

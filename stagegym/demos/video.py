@@ -52,7 +52,7 @@ def write_video(
     """Write ``episodes`` (default: the first three) of a demo file or a task's shipped demos
     to ``out`` (mp4). Files without images are rendered first (and cached)."""
     from stagegym.atomic import check_output_file
-    from stagegym.demos.dataset import load
+    from stagegym.demos.loading import load
 
     check_output_file(out)  # before rendering and encoding, not after
     check_fps(fps, str(out))

@@ -20,6 +20,7 @@ from gymnasium import spaces
 from stagegym import atomic
 from stagegym.atomic import ensure_free_space
 from stagegym.core import is_image_key
+from stagegym.demos.dataset import DemoDataset
 from stagegym.demos.episode import Episode
 from stagegym.demos.format import (
     FORMAT_NAME,
@@ -394,8 +395,6 @@ def _identity(path: Path) -> list[int] | None:
 
 def _recover(tmp: Path, path: Path, what: str) -> str:
     import h5py
-
-    from stagegym.demos.dataset import DemoDataset
 
     if tmp.stat().st_size == 0:
         raise DemoFormatError("it is empty")
