@@ -309,63 +309,125 @@ class Demo3Agent:
         term, ``pi_bc_coef``). ``disc_batch``: class-balanced discriminator examples
         (:func:`demo3_agent.buffer.sample_stage_states`); without it the discriminators
         train on the reached states of ``batch``."""
-        cfg, m = self.cfg, self.model
+        cfg = self.cfg
         data = self._batch(batch)
         horizon = data["action"].shape[0]
-        rho = self.rho[:horizon]
         obs = {k: data[k] for k in self.obs_keys}
+        next_obs = {k: v[1:] for k, v in obs.items()}
         action, stage = data["action"].float(), data["reward"].float()
-        on_batch_disc = cfg.learned_reward and not disc_batch
-        latent_disc = cfg.learned_reward and cfg.disc_input == "latent"
         disc_obs = {}
         if cfg.learned_reward and disc_batch:
             disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
                         for k in self.obs_keys}  # fmt: skip
-        next_obs = {k: v[1:] for k, v in obs.items()}
-        disc_z = None
-        with self._autocast():
-            if on_batch_disc and latent_disc:
-                # the discriminators' loss trains the encoder on the reached states too
-                z_all = m.encode(obs)
-                z0, next_z = z_all[0], z_all[1:].detach()
-                disc_z = z_all[1:].float() if cfg.disc_encoder_grad else next_z.float()
-            else:
-                z0 = m.encode({k: v[0] for k, v in obs.items()})
-                with torch.no_grad():
-                    if latent_disc and disc_obs and not cfg.disc_encoder_grad:
-                        # one encoder pass for both no-grad batches: half the calls
-                        next_z, disc_z = self._encode_both(next_obs, disc_obs)
-                        disc_z = disc_z.float()
-                    else:
-                        next_z = m.encode(next_obs)
+
+        # latents and targets
+        z0, next_z, disc_z = self._encode(obs, next_obs, disc_obs)
         metrics: dict[str, float] = {}
         if cfg.learned_reward:
-            disc_loss, target_reward = self._learned_reward(
+            disc_loss, reward = self._learned_reward(
                 data, disc_batch, disc_obs, disc_z, next_z, next_obs
             )
             metrics["train/disc_loss"] = float(disc_loss.detach())
-            metrics["train/learned_reward"] = float((target_reward - stage).abs().mean())
+            metrics["train/learned_reward"] = float((reward - stage).abs().mean())
         else:
-            disc_loss = torch.zeros((), device=self.device)
-            target_reward = stage
-        with torch.no_grad(), self._autocast():
+            disc_loss, reward = torch.zeros((), device=self.device), stage
+        td_target = self._td_target(next_z, reward)
+
+        # the model's rollout and its losses
+        zs, consistency = self._latent_rollout(z0, action, next_z)
+        reward_loss, value_loss = self._prediction_losses(zs, action, reward, td_target)
+        total = (
+            cfg.consistency_coef * consistency
+            + cfg.reward_coef * reward_loss
+            + cfg.value_coef * value_loss
+        ) / horizon + disc_loss
+        if num_demo and cfg.pi_bc_coef > 0 and cfg.pi_bc_encoder:
+            encoder_bc = self._encoder_bc_loss(z0[:num_demo], action[0, :num_demo])
+            total = total + cfg.pi_bc_coef * encoder_bc
+            metrics["train/encoder_bc_loss"] = float(encoder_bc.detach())
+        grad_norm = self._model_step(total)
+
+        # the policy prior and the target Q
+        demo_action = action[:, :num_demo] if num_demo and cfg.pi_bc_coef > 0 else None
+        metrics.update(self._update_pi(torch.stack(zs).detach(), demo_action))
+        self.model.soft_update_target()
+        metrics.update({
+            "train/consistency_loss": float(consistency.detach() / horizon),
+            "train/reward_loss": float(reward_loss.detach() / horizon),
+            "train/value_loss": float(value_loss.detach() / horizon),
+            "train/total_loss": float(total.detach()),
+            "train/grad_norm": float(grad_norm),
+        })  # fmt: skip
+        return metrics
+
+    def _encode(
+        self,
+        obs: Mapping[str, torch.Tensor],
+        next_obs: Mapping[str, torch.Tensor],
+        disc_obs: Mapping[str, torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """``z0``, the latents of the slices' first observations (trained); ``next_z``, of
+        the reached ones (the targets, detached); ``disc_z``, the latents the discriminators
+        read where they read latents and are not encoded in :meth:`_learned_reward`."""
+        cfg, m = self.cfg, self.model
+        latent_disc = cfg.learned_reward and cfg.disc_input == "latent"
+        with self._autocast():
+            if latent_disc and not disc_obs:
+                # the discriminators' loss trains the encoder on the reached states too
+                z_all = m.encode(obs)
+                next_z = z_all[1:].detach()
+                disc_z = z_all[1:].float() if cfg.disc_encoder_grad else next_z.float()
+                return z_all[0], next_z, disc_z
+            z0 = m.encode({k: v[0] for k, v in obs.items()})
+            with torch.no_grad():
+                if latent_disc and disc_obs and not cfg.disc_encoder_grad:
+                    # one encoder pass for both no-grad batches: half the calls
+                    next_z, disc_z = self._encode_both(next_obs, disc_obs)
+                    return z0, next_z, disc_z.float()
+                return z0, m.encode(next_obs), None
+
+    @torch.no_grad()
+    def _td_target(self, next_z: torch.Tensor, reward: torch.Tensor) -> torch.Tensor:
+        """``r + gamma min Q_target(z', pi(z'))`` of the reached latents, ``(H, B, 1)``."""
+        m = self.model
+        with self._autocast():
             next_action, _ = m.policy(next_z)
-            td_target = (
-                target_reward.unsqueeze(-1)
+            return (
+                reward.unsqueeze(-1)
                 + self.discount * m.Q_value(next_z, next_action, target=True, reduce="min").float()
             )
+
+    def _latent_rollout(
+        self, z0: torch.Tensor, action: torch.Tensor, next_z: torch.Tensor
+    ) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """The model's ``H + 1`` latents from ``z0`` under the batch's actions, and their
+        consistency loss against the encoded ``next_z`` (weighted by ``rho``)."""
+        rho = self.rho[: action.shape[0]]
         with self._autocast():
-            zs = [z0]
+            zs, z = [z0], z0
             consistency = torch.zeros((), device=self.device)
-            z = z0
-            for t in range(horizon):
-                z = m.next(z, action[t])
+            for t in range(action.shape[0]):
+                z = self.model.next(z, action[t])
                 consistency = consistency + rho[t] * F.mse_loss(z.float(), next_z[t].float())
                 zs.append(z)
+        return zs, consistency
+
+    def _prediction_losses(
+        self,
+        zs: list[torch.Tensor],
+        action: torch.Tensor,
+        reward: torch.Tensor,
+        td_target: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The reward and value losses (two-hot cross-entropy, weighted by ``rho``) of the
+        rollout's latents against ``reward`` and ``td_target``."""
+        cfg, m = self.cfg, self.model
+        rho = self.rho[: action.shape[0]]
+        with self._autocast():
             z_seq = torch.stack(zs[:-1])
             reward_logits = m.reward_logits(z_seq, action).float()
             q_logits = m.Q(z_seq, action).float()
-        reward_loss = (soft_ce(reward_logits, target_reward.unsqueeze(-1), cfg.vmin, cfg.vmax)
+        reward_loss = (soft_ce(reward_logits, reward.unsqueeze(-1), cfg.vmin, cfg.vmax)
                        .squeeze(-1).mean(-1) * rho).sum()  # fmt: skip
         value_loss = (
             soft_ce(
@@ -375,39 +437,29 @@ class Demo3Agent:
             .mean((0, -1))
             * rho
         ).sum()
-        total = (
-            cfg.consistency_coef * consistency
-            + cfg.reward_coef * reward_loss
-            + cfg.value_coef * value_loss
-        ) / horizon + disc_loss
-        if num_demo and cfg.pi_bc_coef > 0 and cfg.pi_bc_encoder:
-            # keep what makes the latent good for acting: the world-model losses alone
-            # rewrite the BC-trained encoder within a few hundred updates (the prior's pi
-            # gradients from this term would be discarded, so they are not computed at all)
-            m.pi.requires_grad_(False)
-            with self._autocast():
-                demo_mean = m.policy(z0[:num_demo], deterministic=True)[0].float()
-            m.pi.requires_grad_(True)
-            encoder_bc = F.mse_loss(demo_mean, action[0, :num_demo])
-            total = total + cfg.pi_bc_coef * encoder_bc
-            metrics["train/encoder_bc_loss"] = float(encoder_bc.detach())
+        return reward_loss, value_loss
+
+    def _encoder_bc_loss(self, z_demo: torch.Tensor, demo_action: torch.Tensor) -> torch.Tensor:
+        """Squared error of the prior's mean action on the demo rows' latents, a loss of the
+        encoder only: the world-model losses alone rewrite the BC-trained encoder within a
+        few hundred updates (the prior's gradients would be discarded: not computed)."""
+        m = self.model
+        m.pi.requires_grad_(False)
+        with self._autocast():
+            demo_mean = m.policy(z_demo, deterministic=True)[0].float()
+        m.pi.requires_grad_(True)
+        return F.mse_loss(demo_mean, demo_action)
+
+    def _model_step(self, loss: torch.Tensor) -> torch.Tensor:
+        """Backpropagate ``loss``, clip and step the world model's optimiser; returns the
+        gradient norm before clipping."""
         self.optim.zero_grad(set_to_none=True)
-        total.backward()
+        loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(
-            [p for g in self.optim.param_groups for p in g["params"]], cfg.grad_clip_norm
+            [p for g in self.optim.param_groups for p in g["params"]], self.cfg.grad_clip_norm
         )
         self.optim.step()
-        demo_action = action[:, :num_demo] if num_demo and cfg.pi_bc_coef > 0 else None
-        metrics.update(self._update_pi(torch.stack(zs).detach(), demo_action))
-        m.soft_update_target()
-        metrics.update({
-            "train/consistency_loss": float(consistency.detach() / horizon),
-            "train/reward_loss": float(reward_loss.detach() / horizon),
-            "train/value_loss": float(value_loss.detach() / horizon),
-            "train/total_loss": float(total.detach()),
-            "train/grad_norm": float(grad_norm),
-        })  # fmt: skip
-        return metrics
+        return grad_norm
 
     def _learned_reward(
         self,
