@@ -2,7 +2,8 @@
 first E replay episodes (RUN/episodes/*.npz), U updates of the batches the agent takes, and
 score them on the held-out rollouts of `stagegym reward quality`. Variants bound what the
 discriminators can memorise (label smoothing, a logit penalty, feature noise, weight decay,
-uniform batches, smaller balanced batches); two initialisations each.
+uniform batches, smaller balanced batches, noise on the positives only, E
++ n uniformly random episodes); two initialisations each.
 
     PYTHONPATH=. python refit_run_discriminators.py RUN E U plain,uniform,noise0.3,...
 
@@ -30,7 +31,9 @@ keys = list(shapes)
 orig_loss_of = StageDiscriminators.loss_of
 VARIANTS = {"plain": {}, "smooth0.1": {"smooth": 0.1}, "pen0.01": {"pen": 0.01},
             "noise0.3": {"noise": 0.3}, "noise1.0": {"noise": 1.0}, "wd0.01": {"wd": 0.01},
-            "uniform": {"uniform": True}, "per16": {"per": 16}}
+            "uniform": {"uniform": True}, "per16": {"per": 16},
+            "posnoise0.3": {"posnoise": 0.3}, "posnoise1.0": {"posnoise": 1.0},
+            "random10": {"random": 10}, "random30": {"random": 30}}
 for name in names:
     v = VARIANTS[name]
     def loss_of(self, every, stage, label, _v=v):
@@ -54,6 +57,18 @@ for name in names:
             z = np.load(run / "episodes" / f"episode_{i:06d}.npz")
             ep = {"obs": {k: z[f"obs/{k}"] for k in keys}, "action": z["action"], "reward": z["reward"]}
             replay.add(ep); agent.observe(ep["obs"])
+        if v.get("random"):
+            arng = np.random.default_rng(100 + seed)
+            for i in range(v["random"]):
+                o, _ = env.reset(seed=20_000 + i)
+                obs_rows, acts, rews = [o], [], []
+                done = False
+                while not done:
+                    a = arng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
+                    o, r, term, trunc, info = env.step(a)
+                    obs_rows.append(o); acts.append(a); rews.append(info["stage"]); done = term or trunc
+                ep = {"obs": {k: np.stack([x[k] for x in obs_rows]) for k in keys}, "action": np.stack(acts), "reward": np.asarray(rews, np.float32)}
+                replay.add(ep); agent.observe(ep["obs"])
         opt = torch.optim.Adam(m.disc_parameters(), lr=cfg.disc_lr, weight_decay=v.get("wd", 0.0))
         rng = np.random.default_rng(seed)
         per = v.get("per", cfg.disc_examples_per_class)
@@ -66,7 +81,12 @@ for name in names:
                 db = sample_stage_states([demo_buf, replay], per, N, rng)
                 obs = {k: torch.as_tensor(db[k]) for k in keys}
                 st = torch.as_tensor(db["stage"]).long(); tg = torch.as_tensor(db["target"])
-            if "noise" in v:
+            if "posnoise" in v:
+                feats = m.disc_encoder({k: obs[k] for k in m.disc_encoder.keys})
+                pos = (tg > 0).float().unsqueeze(-1)
+                feats = feats + v["posnoise"] * pos * torch.randn_like(feats)
+                loss = m.discriminators.loss(feats, st, tg)
+            elif "noise" in v:
                 feats = m.disc_encoder({k: obs[k] for k in m.disc_encoder.keys})
                 feats = feats + v["noise"] * torch.randn_like(feats)
                 loss = m.discriminators.loss(feats, st, tg)
