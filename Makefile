@@ -3,8 +3,9 @@
 PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
-# `make run`: the built-in task with freshly generated demos and a CPU-sized DEMO3 run (state
-# observations, a small world model and planner: about 10 minutes on 2 idle cores). TASK=,
+# `make run`: the built-in task with freshly generated demos and a CPU-sized DEMO3 run (the
+# `cpu` preset: state observations, a small world model and planner; about 10 minutes on 2
+# idle cores). TASK=,
 # DEMOS=, RUN_STEPS= and RUN_ARGS= change it (RUN_ARGS="" gives the agent's paper-sized defaults);
 # RUN_THREADS=1 on a machine busy with other work (2 torch threads slow badly on a shared core).
 TASK ?= ToyPickPlace
@@ -12,9 +13,7 @@ DEMOS ?= 10
 RUN_STEPS ?= 6000
 RUN_DIR ?= runs/quickstart
 RUN_THREADS ?= 2
-RUN_ARGS ?= --obs state --model-size 1M --latent-dim 128 --mlp-dim 128 --enc-dim 256 \
-	--num-samples 128 --iterations 3 --num-elites 16 --num-pi-trajs 8 --batch-size 128 \
-	--bc-steps 4000 --bc-eval-every 1000 --eval-every 1000 --eval-episodes 10 --threads $(RUN_THREADS)
+RUN_ARGS ?= --preset cpu --eval-every 1000 --eval-episodes 10 --threads $(RUN_THREADS)
 JOBS ?= 2
 
 .PHONY: setup system-deps test test-fast lint format bench run demos clean
