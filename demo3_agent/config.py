@@ -65,7 +65,7 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #: - ``cpu``: the agent of ``make run`` and ``benchmarks/sweeps/toy.yaml`` (state
 #:   observations, the 1M model at latent 128, 128-wide MLPs, a 256-wide encoder, 128
 #:   samples x 3 iterations, 16 elites, 8 prior trajectories, batch 128, 4,000 BC steps):
-#:   about 10 h per 100k interactions on one CPU core (``benchmarks/results/toy-issue12``),
+#:   about 10 h per 100k interactions on one CPU core (``benchmarks/results/toy-pickplace-state``),
 #:   ``make run``'s 6,000 interactions in about 25 min on 2 cores.
 #: - ``paper``: pixels, the 5M model, 512 samples x 6 iterations, 64 elites, 24 prior
 #:   trajectories, batch 256, 20,000 BC steps: the paper's 100k-1M interactions are GPU jobs.
@@ -133,7 +133,7 @@ PRIOR_STD: dict[str, float] = {
 }
 #: std of the noise on the BC policy's actions in phase 2 by simulator (``Demo3Config.bc_noise``
 #: when ``SCHEDULES[...]["bc_noise"] == "task"``): 0.3, which the schedule was built with on
-#: ToyPickPlace (``toy-issue12/DEVELOPMENT.md``, R4) and has run with on Meta-World, whose
+#: ToyPickPlace (``docs/demo3-schedule.md``, R4) and has run with on Meta-World, whose
 #: demo actions spread 0.2-0.55 per dimension; ManiSkill's motion-planned arm actions spread
 #: 0.01-0.07, and there 0.3 wipes out the BC policy (PickPlace, session 13: it grasps in 0 of
 #: 10 episodes at 0.3, 4 at 0.1, 7 without noise; 16 of 30 at 0.05, 17 at 0.03), so it takes
@@ -147,7 +147,7 @@ BC_NOISE: dict[str, float] = {
 }
 #: phase 1's loss by simulator (``Demo3Config.bc_loss`` when ``SCHEDULES[...]["bc_loss"] ==
 #: "task"``): NLL, measured on ToyPickPlace's 10 demos (0.25 success where MSE overfit to
-#: 0.05-0.10, ``toy-issue12/DEVELOPMENT.md``), and MSE on ManiSkill, measured on PickPlace's
+#: 0.05-0.10, ``docs/demo3-schedule.md``), and MSE on ManiSkill, measured on PickPlace's
 #: 100 demos (the BC policy grasps in 7 of 10 episodes against NLL's 3: a saturated +-1
 #: gripper dominates the tanh likelihood, and the arm's actions are a few hundredths). The
 #: other simulators, unmeasured, keep NLL.
@@ -326,8 +326,8 @@ class Demo3Config:
     per planning step; 0: over all ``num_q``. The score's terminal Q costs one head per
     member (all 5: 2.2 ms, 3 % of an env step of the CPU sweep's agent on one core); 2 costs
     what TD-MPC2's mean of two does; it learned about as well on ToyPickPlace (3 seeds, level
-    over the run; ``benchmarks/results/toy-issue12/pessimism/``) and MetaWorldPickPlace (3
-    seeds), worse on ManiSkill PickPlace (1 seed; ``benchmarks/results/pickplace-issue12/``)."""
+    over the run; ``benchmarks/results/toy-pickplace-state/pessimism/``) and MetaWorldPickPlace (3
+    seeds), worse on ManiSkill PickPlace (1 seed; ``benchmarks/results/pickplace-state-20k/``)."""
     mppi_prior_std: float | None = None
     """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
     spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
@@ -437,7 +437,7 @@ class Demo3Config:
     5e-5). Chosen by measurement on ToyPickPlace (state, 10 demos, 3 seeds, 10k
     interactions): T = 5000 gives 0.97 [0.90, 1.00] success at 10k against 0.73 [0.60, 0.90]
     with alpha0 = 5e-5, which still lets BC take half the actions at 10k
-    (``benchmarks/results/toy-issue12``)."""
+    (``benchmarks/results/toy-pickplace-state``)."""
     pi_bc_coef: float | None = None
     """Weight of a behaviour-cloning term (squared error of the prior's mean action) on the
     demo part of every policy-prior update. Without it the prior forgets BC within a few

@@ -10,7 +10,7 @@ runs have no checkpoints: a rerun of the sweep does not resume them (it makes ne
 archive a run only when no live run of that method and seed exists)::
 
     python benchmarks/results/restore_runs.py benchmarks/sweeps/toy.yaml \
-        benchmarks/results/toy-issue12/curves runs/sweeps/toy [--skip RUN ...]
+        benchmarks/results/toy-pickplace-state/curves runs/sweeps/toy [--skip RUN ...]
 """
 
 from __future__ import annotations
