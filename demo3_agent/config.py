@@ -332,7 +332,8 @@ class Demo3Config:
     """Initial MPPI std around the prior's trajectory (with ``mppi_prior_init``); the elites'
     spread sets it from the second iteration on (within ``min_std``, ``max_std``). ``None``:
     the task's simulator's (``PRIOR_STD``): 0.05 on the simulators, 0.5 on the built-in task,
-    both by measurement (``benchmarks/results/*-issue12``): on MetaWorldPickPlace (seed 1,
+    both by measurement (``benchmarks/results/toy-pickplace-state``,
+    ``pickplace-state-20k``): on MetaWorldPickPlace (seed 1,
     20k interactions) the planner at 0.05 stays level with its BC policy (0.2-0.4 against
     0.3 at every evaluation) where at 0.5 (the default until session 10, the ``@wide`` sweep
     variants) it scores 0.0-0.1 for 12k interactions; on ToyPickPlace (3 seeds) 0.5 reaches

@@ -47,7 +47,7 @@ COMPACT_KWARGS: dict[str, Any] = {"obs_mode": "state", "cameras": ()}
 _DEFAULT_SHIP_COUNT = 10
 #: steps a shipped episode's stage may come early or late when replayed with its states
 #: restored (:func:`verify_shipped`): drift under the restore threshold moves a humanoid
-#: scene's stage by one step on another CPU (HumanoidTransportBox, session 11's machine)
+#: scene's stage by one step on another CPU (HumanoidTransportBox, on an AMD EPYC machine)
 VERIFY_STAGE_TOLERANCE = 1
 
 

@@ -103,7 +103,7 @@ def rename_runs(
         os.replace(tmp, run.path)
         record = json.loads((run.path / RUN_FILE).read_text())
         history = record.get("renamed", [])
-        if "relabelled" in record:  # the session-8 script's single entry
+        if "relabelled" in record:  # an earlier relabelling script's single entry
             history = [record["relabelled"], *history]
         write_json(
             run.path / RUN_FILE,

@@ -4,7 +4,7 @@ For each of the 16 paper tasks: ``load(id)`` finds the file through the manifest
 checked), holds at least the paper's count of episodes, all successful, the file validates
 against the task's env, and the first episodes' actions replayed from their seeds reproduce
 their stage rewards: open loop, or, where a contact-rich scene drifts on a CPU other than the
-recording one's (HumanoidTransportBox's second episode on session 11's AMD EPYC machine), with
+recording one's (HumanoidTransportBox's second episode on an AMD EPYC machine), with
 the recorded simulator states restored where it drifts (``ship`` itself demands open loop
 where it writes the file). Replaying every episode of every file takes about ten
 CPU-minutes (PegInsertion's 100 alone ~4), so CI replays two per task; ``stagegym demos
