@@ -108,9 +108,11 @@ def load_demos(
     """The first ``cfg.num_demos`` episodes (``None``: the paper's count, else all) of
     ``cfg.demos`` (``None``: the task's shipped demos) as :class:`stagegym.demos.Episode`
     objects, rendered at ``image_size`` and ``cameras`` (``None``: the task's), or state
-    vectors only with ``obs="state"``. A file with no episodes is a ``ValueError`` naming it
-    (the given file, not the render cache's copy)."""
+    vectors only with ``obs="state"``. A file with no episodes is a
+    :class:`~stagegym.errors.DemoFormatError` (a ``ValueError``) naming it (the given file,
+    not the render cache's copy)."""
     from stagegym.demos import load
+    from stagegym.errors import DemoFormatError
 
     spec = stagegym.get_spec(cfg.task)
     source = cfg.demos or spec.id
@@ -122,7 +124,7 @@ def load_demos(
     if not len(ds):
         # the user's file, not the render cache's copy of it (ds.path)
         where = cfg.demos if cfg.demos else f"the shipped demos of {spec.id}"
-        raise ValueError(
+        raise DemoFormatError(
             f"{where}: holds no episodes, no demonstrations to train on (pass --demos with a "
             "file that has some)"
         )

@@ -378,12 +378,14 @@ def cached_render(
         )
         out.unlink(missing_ok=True)
     if not out.exists():
+        episodes = 0
         if progress:
             if dataset is None:
                 with DemoDataset(source) as src:
                     episodes = len(src)
             else:
                 episodes = len(dataset)
+        if episodes:  # an empty file renders at once: nothing to announce
             what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
             print(
                 f"stagegym: rendering {episodes} episodes of {source.name} ({what}) once, "
@@ -391,7 +393,7 @@ def cached_render(
                 file=sys.stderr,
                 flush=True,
             )
-        render_file(source if dataset is None else dataset, out, overrides, progress=progress)
+        render_file(source if dataset is None else dataset, out, overrides, progress=bool(episodes))
     return out
 
 
