@@ -77,12 +77,15 @@ def _length_summary(total: int, lengths: Any) -> str:
 
 
 def _default_render_out(path: Path, args: argparse.Namespace) -> Path:
+    """In the current folder, not beside ``path`` (a shipped file lies in site-packages)."""
     parts = [path.stem]
     if args.image_size:
         parts.append(f"{args.image_size}px")
     if args.cameras:
         parts.append("+".join(args.cameras))
-    return path.with_name("-".join(parts) + ".hdf5")
+    if args.obs_mode:
+        parts.append(args.obs_mode.replace("+", "-"))
+    return Path.cwd() / ("-".join(parts) + ".hdf5")
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -316,7 +319,11 @@ def add_parser(subparsers: Any) -> None:
         default=None,
         help="'state': proprio + state, no cameras; 'rgb+state': cameras too",
     )
-    p.add_argument("--out", default=None, help="default: FILE-<size>px[-cams].hdf5 beside FILE")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="default: FILE's name + -<size>px[-cams][-obs mode].hdf5 in the current folder",
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_guard(_cmd_render))
 

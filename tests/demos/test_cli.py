@@ -24,7 +24,7 @@ def test_inspect(toy_file, capsys):
     assert "(64, 64, 3) uint8" in out
 
 
-def test_render(toy_compact, tmp_path, capsys):
+def test_render(toy_compact, tmp_path, capsys, monkeypatch):
     out = tmp_path / "r.hdf5"
     code = main(
         [
@@ -49,8 +49,18 @@ def test_render(toy_compact, tmp_path, capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("error", StageGymDeprecationWarning)
         gym.make(TOY, **recorded).close()
-    assert main(["demos", "render", str(toy_compact), "--image-size", "40", "--quiet"]) == 0
-    assert (toy_compact.parent / "compact-40px.hdf5").exists()
+    # by default in the current folder, never beside the source (a shipped file's folder is
+    # site-packages)
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    args = ["demos", "render", str(toy_compact), "--image-size", "40", "--quiet"]
+    assert main(args) == 0 and main([*args, "--obs-mode", "rgb+state"]) == 0
+    assert sorted(p.name for p in here.iterdir()) == [
+        "compact-40px-rgb-state.hdf5",
+        "compact-40px.hdf5",
+    ]
+    assert not (toy_compact.parent / "compact-40px.hdf5").exists()
 
 
 def test_video(toy_compact, tmp_path):
