@@ -376,7 +376,7 @@ class Trainer:
             return {}
         keep: dict[str, int | None] = {"bc": None} if self.state["phase1_done"] else {}
         step = self.state["step"]
-        return {**keep, "train": step, "eval": step, "misc": step}
+        return {**keep, "train": step, "eval": step, "misc": step, "reward": step}
 
     # ---------------------------------------------------------------- the run
     def run(self) -> dict[str, Any]:

@@ -83,6 +83,17 @@ def test_resume_after_a_kill_between_evaluation_and_checkpoint(tmp_path: Path) -
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 3
 
 
+def test_a_resumed_run_keeps_its_learned_reward_log(tmp_path: Path) -> None:
+    """reward.csv (the learned reward's quality at each evaluation) lost every row before
+    the checkpoint when a run was resumed."""
+    demo3 = ["--mode=demo3", "--bc-steps=20", "--bc-eval-every=20", "--disc-gate=0",
+             "--reward-quality-episodes=1"]  # fmt: skip
+    run = _run(tmp_path, *demo3, "--steps=200")
+    assert _steps(run / "reward.csv") == [100, 200]
+    _run(tmp_path, *demo3, "--steps=300", "--resume")
+    assert _steps(run / "reward.csv") == [100, 200, 300]
+
+
 def test_corrupt_checkpoints_and_episode_files(tmp_path: Path, capsys) -> None:
     run = _run(tmp_path, "--steps=200", "--checkpoint-every=100")
     latest = run / "checkpoint.pt"
