@@ -12,6 +12,7 @@ import argparse
 import shlex
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 __all__ = ["add_parser", "spec_from_args"]
@@ -108,6 +109,16 @@ def _cmd_rename(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_restore(args: argparse.Namespace) -> int:
+    from stagegym.harness.restore import restore_runs
+    from stagegym.harness.spec import SweepSpec
+
+    spec = SweepSpec.from_file(args.spec, sweep_dir=args.sweep_dir)
+    done = restore_runs(spec, args.curves, skip=args.skip, echo=print)
+    print(f"restored {len(done)} run(s) into {Path(spec.sweep_dir) / 'archive'}")
+    return 0
+
+
 def _cmd_methods(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -189,6 +200,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--spec", required=True, help="the changed sweep spec (plans the new names)")
     p.add_argument("--sweep-dir", default=None, help="the sweep folder (default: the spec's)")
     p.set_defaults(func=_guard(_cmd_rename))
+
+    p = sub.add_parser(
+        "restore", help="archive a results page's committed curves into a sweep, for its report"
+    )
+    p.add_argument("curves", help="the page's curves/ folder (<run>.json or <run>/results.json)")
+    p.add_argument("--spec", required=True, help="the sweep spec that planned the runs")
+    p.add_argument("--sweep-dir", default=None, help="the sweep folder (default: the spec's)")
+    p.add_argument("--skip", nargs="*", default=[], metavar="RUN", help="run names to leave out")
+    p.set_defaults(func=_guard(_cmd_restore))
 
     p = sub.add_parser("methods", help="list the methods and the command each runs")
     p.add_argument("--width", type=int, default=None, help="console width")
