@@ -347,3 +347,27 @@ def test_disc_window_keeps_only_the_states_just_before_a_transition_positive() -
     with pytest.raises(ValueError, match="disc_window"):
         Demo3Config(task="ToyPickPlace", disc_window=-1)
     assert Demo3Config(task="ToyPickPlace").disc_window == 0  # the paper's labels unless asked
+
+
+def test_every_config_field_has_a_short_docstring() -> None:
+    """Each field of ``Demo3Config`` (the ``--help`` of its flag) is defined in 1-3 lines."""
+    import ast
+    import dataclasses
+    import inspect
+    import itertools
+
+    import demo3_agent.config as config
+
+    body = next(
+        node.body
+        for node in ast.parse(inspect.getsource(config)).body
+        if isinstance(node, ast.ClassDef) and node.name == "Demo3Config"
+    )
+    docs = {
+        field.target.id: doc.end_lineno - doc.lineno + 1
+        for field, doc in itertools.pairwise(body)
+        if isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
+        and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)
+    }  # fmt: skip
+    assert set(docs) == {f.name for f in dataclasses.fields(Demo3Config)}
+    assert {name: lines for name, lines in docs.items() if lines > 3} == {}
