@@ -9,9 +9,14 @@ uniform batches, smaller balanced batches, noise on the positives only, E
 
 Prints per variant and seed: stage 0 | stage 1 as pooled rho, within rho, AUC, and the share
 of held-out states whose logit is beyond +-5 (tanh saturated)."""
-import json, sys, time
+
+import sys
+import time
 from pathlib import Path
-import numpy as np, torch
+
+import numpy as np
+import torch
+
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.evaluate import read_run_config
@@ -29,34 +34,56 @@ shapes, adim, N = agent_obs_shapes(env, cfg), env.action_space.shape[0], env.unw
 heldout = q.heldout_rollouts(cfg.task, episodes=10, progress=False)
 keys = list(shapes)
 orig_loss_of = StageDiscriminators.loss_of
-VARIANTS = {"plain": {}, "smooth0.1": {"smooth": 0.1}, "pen0.01": {"pen": 0.01},
-            "noise0.3": {"noise": 0.3}, "noise1.0": {"noise": 1.0}, "wd0.01": {"wd": 0.01},
-            "uniform": {"uniform": True}, "per16": {"per": 16},
-            "posnoise0.3": {"posnoise": 0.3}, "posnoise1.0": {"posnoise": 1.0},
-            "random10": {"random": 10}, "random30": {"random": 30}}
+VARIANTS = {
+    "plain": {},
+    "smooth0.1": {"smooth": 0.1},
+    "pen0.01": {"pen": 0.01},
+    "noise0.3": {"noise": 0.3},
+    "noise1.0": {"noise": 1.0},
+    "wd0.01": {"wd": 0.01},
+    "uniform": {"uniform": True},
+    "per16": {"per": 16},
+    "posnoise0.3": {"posnoise": 0.3},
+    "posnoise1.0": {"posnoise": 1.0},
+    "random10": {"random": 10},
+    "random30": {"random": 30},
+}
 for name in names:
     v = VARIANTS[name]
+
     def loss_of(self, every, stage, label, _v=v):
         if "smooth" in _v:
             label = label.float() * (1 - 2 * _v["smooth"]) + _v["smooth"]
         out = orig_loss_of(self, every, stage, label)
         return out + _v["pen"] * every.pow(2).mean() if "pen" in _v else out
+
     StageDiscriminators.loss_of = loss_of
     for seed in (0, 1):
         t = time.time()
         torch.manual_seed(seed)
         agent = Demo3Agent(cfg, shapes, adim, N)
         m = agent.model
-        labels = {"disc_window": cfg.disc_window, "disc_target": cfg.disc_target, "disc_discount": cfg.disc_progress_discount}
+        labels = {
+            "disc_window": cfg.disc_window,
+            "disc_target": cfg.disc_target,
+            "disc_discount": cfg.disc_progress_discount,
+        }
         demo_buf = EpisodeBuffer(10**9, seed=seed, keys=keys, **labels)
         replay = EpisodeBuffer(10**9, seed=seed + 1, keys=keys, **labels)
         demos = load_demos(cfg, keys, None)
-        demo_buf.extend(demos); replay.extend(demos)
-        for d in demos: agent.observe(d["obs"])
+        demo_buf.extend(demos)
+        replay.extend(demos)
+        for d in demos:
+            agent.observe(d["obs"])
         for i in range(E):
             z = np.load(run / "episodes" / f"episode_{i:06d}.npz")
-            ep = {"obs": {k: z[f"obs/{k}"] for k in keys}, "action": z["action"], "reward": z["reward"]}
-            replay.add(ep); agent.observe(ep["obs"])
+            ep = {
+                "obs": {k: z[f"obs/{k}"] for k in keys},
+                "action": z["action"],
+                "reward": z["reward"],
+            }
+            replay.add(ep)
+            agent.observe(ep["obs"])
         if v.get("random"):
             arng = np.random.default_rng(100 + seed)
             for i in range(v["random"]):
@@ -66,9 +93,17 @@ for name in names:
                 while not done:
                     a = arng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
                     o, r, term, trunc, info = env.step(a)
-                    obs_rows.append(o); acts.append(a); rews.append(info["stage"]); done = term or trunc
-                ep = {"obs": {k: np.stack([x[k] for x in obs_rows]) for k in keys}, "action": np.stack(acts), "reward": np.asarray(rews, np.float32)}
-                replay.add(ep); agent.observe(ep["obs"])
+                    obs_rows.append(o)
+                    acts.append(a)
+                    rews.append(info["stage"])
+                    done = term or trunc
+                ep = {
+                    "obs": {k: np.stack([x[k] for x in obs_rows]) for k in keys},
+                    "action": np.stack(acts),
+                    "reward": np.asarray(rews, np.float32),
+                }
+                replay.add(ep)
+                agent.observe(ep["obs"])
         opt = torch.optim.Adam(m.disc_parameters(), lr=cfg.disc_lr, weight_decay=v.get("wd", 0.0))
         rng = np.random.default_rng(seed)
         per = v.get("per", cfg.disc_examples_per_class)
@@ -76,11 +111,13 @@ for name in names:
             if v.get("uniform"):
                 b = replay.sample(cfg.batch_size, 1)
                 obs = {k: torch.as_tensor(b[k][:, 1]) for k in keys}
-                st = torch.as_tensor(b["reward"][:, 0]).long(); tg = torch.as_tensor(b["stage_target"][:, 0])
+                st = torch.as_tensor(b["reward"][:, 0]).long()
+                tg = torch.as_tensor(b["stage_target"][:, 0])
             else:
                 db = sample_stage_states([demo_buf, replay], per, N, rng)
                 obs = {k: torch.as_tensor(db[k]) for k in keys}
-                st = torch.as_tensor(db["stage"]).long(); tg = torch.as_tensor(db["target"])
+                st = torch.as_tensor(db["stage"]).long()
+                tg = torch.as_tensor(db["target"])
             if "posnoise" in v:
                 feats = m.disc_encoder({k: obs[k] for k in m.disc_encoder.keys})
                 pos = (tg > 0).float().unsqueeze(-1)
@@ -92,11 +129,20 @@ for name in names:
                 loss = m.discriminators.loss(feats, st, tg)
             else:
                 loss = m.disc_loss(st, tg, None, obs)
-            opt.zero_grad(); loss.backward(); opt.step()
-        logits = [agent._stage_logits({k: e.obs[k] for k in keys}, e.stage)[1].numpy() for e in heldout]
-        scores = [np.tanh(l) for l in logits]
-        allv = np.concatenate([l[e.stage < N] for l, e in zip(logits, heldout)])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        logits = [
+            agent._stage_logits({k: e.obs[k] for k in keys}, e.stage)[1].numpy() for e in heldout
+        ]
+        scores = [np.tanh(lg) for lg in logits]
+        allv = np.concatenate([lg[e.stage < N] for lg, e in zip(logits, heldout, strict=True)])
         res = q.reward_quality(scores, heldout, N)
         row = [(s["pooled_rho"], s["within_rho"], s["auc"]) for s in res["stages"]]
-        print(f"E={E} U={U} {name:10s} {seed}", " | ".join(f"{a:+.2f} {b:+.2f} {c:.2f}" for a, b, c in row),
-              f"|logit|>5: {np.mean(np.abs(allv) > 5):.2f}", f"{time.time()-t:.0f}s", flush=True)
+        print(
+            f"E={E} U={U} {name:10s} {seed}",
+            " | ".join(f"{a:+.2f} {b:+.2f} {c:.2f}" for a, b, c in row),
+            f"|logit|>5: {np.mean(np.abs(allv) > 5):.2f}",
+            f"{time.time() - t:.0f}s",
+            flush=True,
+        )
