@@ -1,4 +1,4 @@
-"""Shared fixtures: toy-task demo files recorded once per test session."""
+"""Shared fixtures: toy-task demo files recorded once per test run."""
 
 from __future__ import annotations
 
