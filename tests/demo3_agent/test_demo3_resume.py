@@ -249,7 +249,8 @@ def test_ctrl_c_is_one_line_with_the_command_that_resumes(tmp_path: Path, monkey
 
 def test_sigint_stops_the_trainer_without_a_traceback(tmp_path: Path) -> None:
     run = tmp_path / "toy"
-    argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=300"]
+    # a budget it cannot finish before the signal, however fast the machine
+    argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=1000000"]
     trainer = subprocess.Popen([sys.executable, "-m", "demo3_agent.train", *argv],
                                stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 120
