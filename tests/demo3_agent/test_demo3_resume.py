@@ -251,8 +251,14 @@ def test_sigint_stops_the_trainer_without_a_traceback(tmp_path: Path) -> None:
     run = tmp_path / "toy"
     # a budget it cannot finish before the signal, however fast the machine
     argv = [*FAST, f"--run-dir={tmp_path}", "--run-name=toy", "--steps=1000000"]
-    trainer = subprocess.Popen([sys.executable, "-m", "demo3_agent.train", *argv],
-                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    # a shell without job control starts background jobs with SIGINT ignored, and Python
+    # keeps an ignored SIGINT ignored: give the trainer the default, as a terminal would
+    trainer = subprocess.Popen(
+        [sys.executable, "-m", "demo3_agent.train", *argv],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 120
     while not (run / "episodes").is_dir() and trainer.poll() is None:
         assert time.monotonic() < deadline, "the trainer never started"
