@@ -356,42 +356,40 @@ def cached_render(
     copy or a sync of the cache folder that ran out of room, a disk error): one that HDF5
     cannot open is rendered again, with a ``RuntimeWarning`` naming it, instead of being
     returned (and refused by every later load) for good."""
-    dataset = source if isinstance(source, DemoDataset) else None
-    source = dataset.path if dataset is not None else Path(source)
-    settings = render_settings(source if dataset is None else dataset, overrides)
-    key = json.dumps(
-        {"sha256": sha256_of(source), "settings": settings, "v": FORMAT_VERSION},
-        sort_keys=True,
-        default=list,
-    )
-    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
-    out = cache_dir() / "demos" / f"{source.stem}-{digest}.hdf5"
-    problem = _unreadable(out) if out.exists() else None
-    if problem is not None:
-        warnings.warn(
-            f"{out}: the cached rendering of {source} is truncated or unreadable ({problem}); "
-            "rendering it again",
-            RuntimeWarning,
-            stacklevel=2,
+    owned = not isinstance(source, DemoDataset)
+    src = DemoDataset(source) if owned else source  # one open for the key and the render
+    try:
+        path, settings = src.path, render_settings(src, overrides)
+        key = json.dumps(
+            {"sha256": sha256_of(path), "settings": settings, "v": FORMAT_VERSION},
+            sort_keys=True,
+            default=list,
         )
-        out.unlink(missing_ok=True)
-    if not out.exists():
-        episodes = 0
-        if progress:
-            if dataset is None:
-                with DemoDataset(source) as src:
-                    episodes = len(src)
-            else:
-                episodes = len(dataset)
-        if episodes:  # an empty file renders at once: nothing to announce
-            what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
-            print(
-                f"stagegym: rendering {episodes} episodes of {source.name} ({what}) once, "
-                f"into the cache {out} (later loads read it; $STAGEGYM_CACHE moves it)",
-                file=sys.stderr,
-                flush=True,
+        digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+        out = cache_dir() / "demos" / f"{path.stem}-{digest}.hdf5"
+        problem = _unreadable(out) if out.exists() else None
+        if problem is not None:
+            warnings.warn(
+                f"{out}: the cached rendering of {path} is truncated or unreadable ({problem}); "
+                "rendering it again",
+                RuntimeWarning,
+                stacklevel=2,
             )
-        render_file(source if dataset is None else dataset, out, overrides, progress=bool(episodes))
+            out.unlink(missing_ok=True)
+        if not out.exists():
+            announce = progress and len(src) > 0  # an empty file renders at once
+            if announce:
+                what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
+                print(
+                    f"stagegym: rendering {len(src)} episodes of {path.name} ({what}) once, "
+                    f"into the cache {out} (later loads read it; $STAGEGYM_CACHE moves it)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            render_file(src, out, overrides, progress=announce)
+    finally:
+        if owned:
+            src.close()
     return out
 
 
