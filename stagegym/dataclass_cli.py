@@ -150,8 +150,8 @@ def training_errors(parser: argparse.ArgumentParser) -> Iterator[TrainingFailure
     earlier run there without ``--resume``, a ``--resume`` of a different run, no readable
     checkpoint, a full disk) and the demo files it cannot use (missing, malformed, empty:
     :class:`~stagegym.errors.DemoError`) as ``<prog>: error: <message>`` and exit status 1
-    instead of a traceback, and the trainers' own warnings (:class:`~stagegym.runlock.RunWarning`: a
-    stale lock, a fallback checkpoint) as ``<prog>: warning: <message>``. The body's
+    instead of a traceback, and the trainers' own warnings (:class:`~stagegym.errors.RunWarning`:
+    a stale lock, a fallback checkpoint) as ``<prog>: warning: <message>``. The body's
     exception is swallowed: check the yielded failure."""
     from stagegym.atomic import disk_full_message
     from stagegym.errors import (

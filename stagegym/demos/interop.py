@@ -231,12 +231,13 @@ def export_robomimic(
 
 
 def _robomimic_demo_bytes(episode: Any) -> int:
-    """An upper bound on what :func:`_write_robomimic_demo` adds (uncompressed sizes)."""
-    arrays = [episode.actions, episode.rewards, episode.terminations]
-    if episode.states is not None:
-        arrays.append(episode.states)
+    """An upper bound on what :func:`_write_robomimic_demo` adds (uncompressed sizes): the
+    demo file's arrays, the observations again as ``next_obs``, and ``dones``."""
+    from stagegym.demos.writer import episode_nbytes
+
     observations = sum(np.asarray(v).nbytes for v in episode.observations.values())
-    return 2 * observations + sum(np.asarray(a).nbytes for a in arrays) + 8 * len(episode.rewards)
+    terminations = np.asarray(episode.terminations).nbytes
+    return episode_nbytes(episode) + observations + terminations + 8 * len(episode.rewards)
 
 
 def _write_robomimic_demo(group: Any, episode: Any) -> None:

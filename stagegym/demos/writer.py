@@ -264,12 +264,7 @@ class DemoWriter:
                 raise ValueError(f"{where}: observations lack keys {missing}")
         elif episode.states is None:
             raise ValueError(f"{where}: a compact file (no observations) needs states to replay")
-        # uncompressed sizes: an upper bound on what this episode adds to the file
-        arrays = [episode.actions, episode.rewards, *(episode.observations or {}).values()]
-        if episode.states is not None:
-            arrays.append(episode.states)
-        needed = sum(np.asarray(a).nbytes for a in arrays)
-        ensure_free_space(self.path, needed, f"episode data/{name}")
+        ensure_free_space(self.path, episode_nbytes(episode), f"episode data/{name}")
         staging = _INCOMPLETE_PREFIX + name
         if staging in self._data:  # left by a failure whose clean-up failed too
             del self._data[staging]
@@ -496,6 +491,15 @@ def _lookup3(data: bytes, initval: int = 0) -> int:
         c = (c - rot(b, k)) & mask
         a, b, c = b, c, a
     return b  # after seven rotations, lookup3's c is in b
+
+
+def episode_nbytes(episode: Episode) -> int:
+    """The uncompressed size of ``episode``'s arrays (actions, rewards, observations,
+    states): an upper bound on what it adds to a demo file."""
+    arrays = [episode.actions, episode.rewards, *(episode.observations or {}).values()]
+    if episode.states is not None:
+        arrays.append(episode.states)
+    return sum(np.asarray(a).nbytes for a in arrays)
 
 
 def _write(group: Any, name: str, data: np.ndarray, *, image: bool = False) -> None:
