@@ -110,8 +110,7 @@ def readable_docstring(doc: str, width: int = 80) -> list[tuple[str, str]]:
 
 def _cmd_info(args: argparse.Namespace) -> int:
     spec = get_spec(args.id)
-    module_name, class_name = spec.entry_point.split(":")
-    cls = getattr(importlib.import_module(module_name), class_name)
+    cls = spec.task_class()
     out = Console(width=args.width)
     out.print(f"[bold]{spec.id}[/bold]  ({spec.simulator} {spec.backend_id})")
     out.print(f"stages (N={spec.num_stages}): {', '.join(spec.stage_names)}")

@@ -97,6 +97,18 @@ class TaskSpec:
     def simulator(self) -> str:
         return BACKENDS[self.backend][2]
 
+    def task_class(self) -> type:
+        """The env class of :attr:`entry_point` (its module imports no simulator).
+
+        Example:
+            >>> get_spec("ToyPickPlace").task_class().__name__
+            'ToyPickPlace'
+        """
+        import importlib
+
+        module_name, class_name = self.entry_point.split(":")
+        return getattr(importlib.import_module(module_name), class_name)
+
     def is_installed(self) -> bool:
         """True when the simulator package can be imported (checked without importing it)."""
         import importlib.util

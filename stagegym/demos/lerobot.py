@@ -59,7 +59,6 @@ Example:
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import shutil
@@ -120,8 +119,7 @@ def task_description(env_id: str) -> str:
     from stagegym.specs import get_spec
 
     spec = get_spec(env_id)
-    module_name, class_name = spec.entry_point.split(":")
-    doc = getattr(importlib.import_module(module_name), class_name).__doc__ or ""
+    doc = spec.task_class().__doc__ or ""
     first = doc.strip().split("\n\n", 1)[0]
     return " ".join(first.split()) or spec.name
 
