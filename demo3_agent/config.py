@@ -86,7 +86,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
                  "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
                  "disc_input": "obs", "disc_target": "progress", "disc_dim": 64,
-                 "disc_layers": 2, "disc_activation": "relu",
+                 "disc_layers": 2, "disc_activation": "relu", "disc_neighbour_radius": 0.4,
                  "bc_loss": "task", "mppi_prior_init": True, "mppi_prior_std": "task",
                  "bc_noise": "task",
                  "mppi_eval_mean": True, "mppi_bc_anchor": True, "mppi_pessimism": True},
@@ -94,7 +94,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
               "pi_bc_coef": 0.0,
               "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
               "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
-              "disc_layers": 1, "disc_activation": "sigmoid",
+              "disc_layers": 1, "disc_activation": "sigmoid", "disc_neighbour_radius": 0.0,
               "bc_loss": "nll", "mppi_prior_init": False, "mppi_prior_std": "task",
               "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
@@ -102,7 +102,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
                "pi_bc_coef": 0.0,
                "disc_gate": 0, "disc_balanced": True, "disc_encoder_grad": False,
                "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
-               "disc_layers": 1, "disc_activation": "sigmoid",
+               "disc_layers": 1, "disc_activation": "sigmoid", "disc_neighbour_radius": 0.0,
                "bc_loss": "mse", "mppi_prior_init": False, "mppi_prior_std": "task",
                "bc_noise": 0.0, "mppi_eval_mean": False,
                "mppi_bc_anchor": False, "mppi_pessimism": False},
@@ -147,8 +147,8 @@ RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoin
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
-             "bc_loss", "bc_noise", "mppi_prior_init", "mppi_prior_std", "mppi_eval_mean",
-             "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
+             "disc_neighbour_radius", "bc_loss", "bc_noise", "mppi_prior_init", "mppi_prior_std",
+             "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
 #: TD-MPC2's discount rule (its ``config.yaml``: discount_denom, discount_min, discount_max)
 DISCOUNT_DENOM, DISCOUNT_MIN, DISCOUNT_MAX = 5, 0.95, 0.995
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
@@ -348,6 +348,10 @@ class Demo3Config:
     ``max_stage`` (the paper's); ``None``: from ``schedule``."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
+    disc_neighbour_radius: float | None = None
+    """Radius (per square root of the feature size) within which a passing state lends its
+    target to failing ones of its stage (``stagegym.reward.discriminators.neighbour_targets``;
+    0: off); ``None``: from ``schedule``."""
     reward_quality_episodes: int = 10
     """Held-out expert rollouts per random-action rate on which every evaluation scores the
     learned reward (:mod:`stagegym.reward.quality`; 0: none)."""
@@ -494,6 +498,10 @@ class Demo3Config:
         if self.reward_quality_episodes < 0:
             raise ValueError(
                 f"reward_quality_episodes must be >= 0, got {self.reward_quality_episodes}"
+            )
+        if self.disc_neighbour_radius < 0:
+            raise ValueError(
+                f"disc_neighbour_radius must be >= 0, got {self.disc_neighbour_radius}"
             )
         if self.disc_per_class < 0:
             raise ValueError(f"disc_per_class must be >= 0, got {self.disc_per_class}")

@@ -36,6 +36,7 @@ from demo3_agent.math import gaussian_logprob, log_std, squash, two_hot_inv
 from stagegym.core import is_image_key
 from stagegym.reward import StageDiscriminators, StageEncoder
 from stagegym.reward.config import ACTIVATIONS
+from stagegym.reward.discriminators import neighbour_targets
 
 __all__ = ["WorldModel"]
 
@@ -119,8 +120,11 @@ class WorldModel(nn.Module):
         obs: Mapping[str, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """The discriminators' loss (:meth:`stagegym.reward.StageDiscriminators.loss`) on
-        ``obs`` with ``disc_input="obs"``, else on ``z``."""
-        return self.discriminators.loss(self._disc_features(stage, z, obs), stage, target)
+        ``obs`` with ``disc_input="obs"``, else on ``z``, against ``target`` with its zero
+        targets lent by passing neighbours (``disc_neighbour_radius``)."""
+        features = self._disc_features(stage, z, obs)
+        target = self._lent_targets(features, stage, target)
+        return self.discriminators.loss(features, stage, target)
 
     def disc_loss_and_logits(
         self,
@@ -131,9 +135,23 @@ class WorldModel(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`disc_loss` and the detached :meth:`disc_logits` of the same batch from one
         encoder and discriminator pass (for the reward targets of the states they train on)."""
-        every = self.discriminators.all_logits(self._disc_features(stage, z, obs))
+        features = self._disc_features(stage, z, obs)
+        every = self.discriminators.all_logits(features)
+        target = self._lent_targets(features, stage, target)
         loss = self.discriminators.loss_of(every, stage, target)
         return loss, self.discriminators.pick(every.detach(), stage)
+
+    def _lent_targets(
+        self, features: torch.Tensor, stage: torch.Tensor, target: torch.Tensor
+    ) -> torch.Tensor:
+        """``target`` (soft targets, or maximum-stage labels made 0/1) after
+        :func:`stagegym.reward.discriminators.neighbour_targets`; as it is when the radius is 0."""
+        radius = self.cfg.disc_neighbour_radius
+        if not radius:
+            return target
+        if not (target.is_floating_point() or target.dtype == torch.bool):
+            target = target > stage  # maximum-stage labels
+        return neighbour_targets(features, stage, target, radius)
 
     def _disc_features(
         self, stage: torch.Tensor, z: torch.Tensor | None, obs: Mapping[str, torch.Tensor] | None

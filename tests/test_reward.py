@@ -11,6 +11,7 @@ from hypothesis.extra import numpy as hnp
 
 from stagegym.reward import (
     MAX_BETA,
+    RewardConfig,
     StageDiscriminators,
     check_beta,
     dense_reward,
@@ -209,3 +210,36 @@ def test_discriminators_learn_a_separable_problem() -> None:
         opt.step()
     accuracy = ((disc.logits(z, stage) > 0).long() == label).float().mean()
     assert accuracy > 0.95
+
+
+def test_neighbour_targets_lend_only_within_a_stage_and_keep_positives() -> None:
+    from stagegym.reward.discriminators import neighbour_targets
+
+    z = torch.tensor([[0.0, 0.0], [0.0, 0.2], [3.0, 3.0], [0.0, 0.1], [0.0, 0.0]])
+    stage = torch.tensor([0, 0, 0, 0, 1])
+    target = torch.tensor([0.5, 0.0, 0.0, 0.9, 0.0])
+    lent = neighbour_targets(z, stage, target, radius=0.5)
+    assert lent[0] == 0.5 and lent[3] == pytest.approx(0.9)  # positives are kept
+    # the near state takes the best of target * kernel: 0.9 * exp(-0.01 / 1.0) beats 0.5
+    assert float(lent[1]) == pytest.approx(0.9 * np.exp(-0.01 / (2 * 0.25 * 2)), rel=1e-5)
+    assert float(lent[2]) < 1e-3  # far from every passing state
+    assert lent[4] == 0.0  # no passing state of stage 1
+    assert torch.equal(neighbour_targets(z, stage, target, radius=0.0), target)
+    # any batch shape: (H, B) in, (H, B) out, the same figures as flattened
+    shaped = neighbour_targets(z[:4].reshape(2, 2, 2), stage[:4].reshape(2, 2),
+                               target[:4].reshape(2, 2), radius=0.5)  # fmt: skip
+    assert torch.allclose(shaped.flatten(), lent[:4])
+
+
+def test_neighbour_targets_pass_no_gradient_to_the_features() -> None:
+    from stagegym.reward.discriminators import neighbour_targets
+
+    z = torch.randn(6, 3, requires_grad=True)
+    lent = neighbour_targets(z, torch.zeros(6, dtype=torch.long), torch.rand(6).round(), 0.4)
+    assert not lent.requires_grad
+
+
+def test_the_learner_lends_targets_by_default_and_the_radius_is_checked() -> None:
+    assert RewardConfig().neighbour_radius == 0.4
+    with pytest.raises(ValueError, match="neighbour_radius must be >= 0"):
+        RewardConfig(neighbour_radius=-1.0)

@@ -69,6 +69,10 @@ class RewardConfig:
     or the paper's ``max_stage``."""
     progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
+    neighbour_radius: float = 0.4
+    """Kernel radius (times the square root of the feature size) within which a passing state
+    lends its target to the zero-target states of its stage in a batch
+    (:func:`~stagegym.reward.discriminators.neighbour_targets`; 0: off, the paper's)."""
     capacity: int = 100_000
     """Online buffer size in samples (memory pages are only used as it fills)."""
     train_encoder: bool | None = None
@@ -97,6 +101,8 @@ class RewardConfig:
             raise ValueError(f"target must be one of {TARGETS}, got {self.target!r}")
         if not 0.0 < self.progress_discount <= 1.0:
             raise ValueError(f"progress_discount must be in (0, 1], got {self.progress_discount}")
+        if not self.neighbour_radius >= 0.0:
+            raise ValueError(f"neighbour_radius must be >= 0, got {self.neighbour_radius}")
         for name in ("hidden_dim", "num_layers"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")

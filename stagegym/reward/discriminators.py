@@ -39,7 +39,7 @@ from torch.nn import functional as F
 
 from stagegym.reward.stages import MAX_BETA, check_beta
 
-__all__ = ["StageDiscriminators", "dense_reward"]
+__all__ = ["StageDiscriminators", "dense_reward", "neighbour_targets"]
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 
@@ -85,6 +85,43 @@ def dense_reward(stage: ArrayT, logits: ArrayT, num_stages: int, beta: float = M
     base = stage_arr.astype(np.float64)
     out = np.where(stage_arr >= num_stages, float(num_stages), base + beta * np.tanh(logit_arr))
     return out
+
+
+def neighbour_targets(
+    z: torch.Tensor, stage: torch.Tensor, target: torch.Tensor, radius: float
+) -> torch.Tensor:
+    """Soft targets in which each zero target takes the best kernel-weighted target of the
+    passing states of its stage in the same batch.
+
+    A state of a segment that never passes has target 0 wherever it was, so the near-misses
+    of a learner that does not succeed yet (its segments end close to the next stage) teach
+    "close to the next stage is bad". Here such a state ``i`` gets
+    ``max_j target_j * exp(-|z_i - z_j|^2 / (2 s^2))`` over the states ``j`` of its stage
+    with a positive target, ``s = radius * sqrt(feature_dim)`` (the features are
+    standardised or layer-normalised, so ``sqrt(feature_dim)`` is their scale); positive
+    targets are kept. ``z`` is ``(..., feature_dim)`` and is read without gradient,
+    ``stage`` and ``target`` (soft targets in ``[0, 1]``) are ``(...)``; the result is a
+    float tensor shaped like ``target``. ``radius <= 0`` returns ``target`` unchanged.
+
+    Example:
+        >>> z = torch.tensor([[0.0], [0.1], [5.0], [0.0]])
+        >>> stage, target = torch.tensor([0, 0, 0, 1]), torch.tensor([1.0, 0.0, 0.0, 0.0])
+        >>> neighbour_targets(z, stage, target, radius=0.5).round(decimals=2)
+        tensor([1.0000, 0.9800, 0.0000, 0.0000])
+    """
+    target = target.float()
+    if radius <= 0 or target.numel() == 0:
+        return target
+    with torch.no_grad():
+        flat_target, flat_stage = target.reshape(-1), stage.reshape(-1)
+        flat = z.detach().reshape(len(flat_target), -1).float()
+        scale = float(radius) ** 2 * flat.shape[-1]
+        same = flat_stage.reshape(-1, 1) == flat_stage.reshape(1, -1)
+        kernel = torch.exp(-torch.cdist(flat, flat).pow(2) / (2.0 * scale))
+        passing = (flat_target > 0).reshape(1, -1)
+        offered = torch.where(same & passing, kernel * flat_target, torch.zeros_like(kernel))
+        best = offered.max(dim=1).values
+        return torch.where(flat_target > 0, flat_target, best).reshape(target.shape)
 
 
 class StageDiscriminators(nn.Module):

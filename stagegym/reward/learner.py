@@ -44,7 +44,7 @@ from stagegym.reward.data import (
     load_demos,
     sample_balanced,
 )
-from stagegym.reward.discriminators import StageDiscriminators, dense_reward
+from stagegym.reward.discriminators import StageDiscriminators, dense_reward, neighbour_targets
 from stagegym.reward.encoders import StageEncoder
 from stagegym.reward.stages import stage_targets
 
@@ -362,7 +362,8 @@ class StageRewardLearner:
             stage_t = torch.as_tensor(stage.astype(np.int64), device=self.device)
             target_t = torch.as_tensor(target.astype(np.float32), device=self.device)
             z = self._encode(self._to_torch(obs), train=True)
-            loss = self.discriminators.loss(z, stage_t, target_t)
+            lent = neighbour_targets(z, stage_t, target_t, self.config.neighbour_radius)
+            loss = self.discriminators.loss(z, stage_t, lent)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()

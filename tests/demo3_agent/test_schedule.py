@@ -371,3 +371,31 @@ def test_every_config_field_has_a_short_docstring() -> None:
     }  # fmt: skip
     assert set(docs) == {f.name for f in dataclasses.fields(Demo3Config)}
     assert {name: lines for name, lines in docs.items() if lines > 3} == {}
+
+
+def test_the_default_schedule_lends_passing_targets_to_near_misses() -> None:
+    """With a radius, a zero-target state beside a passing one of its stage trains towards
+    (nearly) that one's target; the paper's schedules keep the plain targets."""
+    assert Demo3Config(task="ToyPickPlace").disc_neighbour_radius == 0.4
+    for schedule in ("paper", "public"):
+        assert Demo3Config(task="ToyPickPlace", schedule=schedule).disc_neighbour_radius == 0.0
+    with pytest.raises(ValueError, match="disc_neighbour_radius must be >= 0"):
+        Demo3Config(**{**TINY, "disc_neighbour_radius": -0.1})
+    obs = {"state": torch.zeros(4, 10)}
+    obs["state"][2:] += 5.0  # two passing / failing pairs: one pair close, one far apart
+    obs["state"][1, 0] = 0.01
+    stage, target = torch.zeros(4, dtype=torch.long), torch.tensor([1.0, 0.0, 1.0, 0.0])
+    losses = {}
+    for radius in (0.0, 0.4):
+        torch.manual_seed(0)
+        agent = Demo3Agent(Demo3Config(**{**TINY, "disc_neighbour_radius": radius}),
+                           {"state": (10,)}, 3, num_stages=2)  # fmt: skip
+        m = agent.model
+        features = m._disc_features(stage, None, obs)
+        losses[radius] = float(m.disc_loss(stage, target, None, obs))
+        lent = m._lent_targets(features, stage, target)
+        if radius:
+            assert lent[1] > 0.99 and lent[3] > 0.99  # identical states but one coordinate
+        else:
+            assert torch.equal(lent, target)
+    assert losses[0.0] != losses[0.4]
