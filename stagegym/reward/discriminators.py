@@ -115,12 +115,12 @@ def neighbour_targets(
     with torch.no_grad():
         flat_target, flat_stage = target.reshape(-1), stage.reshape(-1)
         flat = z.detach().reshape(len(flat_target), -1).float()
-        scale = float(radius) ** 2 * flat.shape[-1]
+        scale = 2.0 * float(radius) ** 2 * flat.shape[-1]
+        # the max of target * kernel as the max of their logs: adds over the pairs, not exps
+        lends = torch.where(flat_target > 0, flat_target.log(), float("-inf"))
+        score = lends.reshape(1, -1) - torch.cdist(flat, flat).pow(2) / scale
         same = flat_stage.reshape(-1, 1) == flat_stage.reshape(1, -1)
-        kernel = torch.exp(-torch.cdist(flat, flat).pow(2) / (2.0 * scale))
-        passing = (flat_target > 0).reshape(1, -1)
-        offered = torch.where(same & passing, kernel * flat_target, torch.zeros_like(kernel))
-        best = offered.max(dim=1).values
+        best = torch.where(same, score, float("-inf")).max(dim=1).values.exp()
         return torch.where(flat_target > 0, flat_target, best).reshape(target.shape)
 
 
