@@ -144,6 +144,9 @@ SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
                               "save_video", "device", "bf16", "threads", "run_dir", "run_name",
                               "extra", "preset"})  # fmt: skip
+#: what a run's ``config.json`` written before a field existed ran with, where that is not
+#: the field's default: reading, evaluating and resuming such a run keep its behaviour
+ABSENT_FIELD_VALUES: dict[str, Any] = {"disc_neighbour_radius": 0.0}
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
