@@ -264,14 +264,6 @@ def _stem(source: str) -> str:
     return Path(source).stem if Path(source).exists() else get_spec(source).name
 
 
-def _positive(text: str) -> int:
-    """An argparse type: a whole number above 0."""
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
-    return value
-
-
 def _fraction(text: str) -> float:
     """An argparse type: a number in ``[0, 1)``."""
     value = float(text)
@@ -433,7 +425,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--cameras", nargs="+", default=None, help="default: the recorded ones")
     p.add_argument("--image-size", type=int, default=None, help="default: the recorded one")
     p.add_argument(
-        "--fps", type=_positive, default=DEFAULT_FPS, help="frames per second (one per step)"
+        "--fps", type=_fps, default=DEFAULT_FPS, help="frames per second (one per step)"
     )
     p.add_argument(
         "--codebase-version",
