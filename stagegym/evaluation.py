@@ -7,7 +7,7 @@ DEMO3 (``demo3_agent``), the SB3 baselines (``stagegym.baselines``) and the benc
 
     {"version": 1, "task": "StageGym/<Name>-v0", "method": "demo3", "seed": 1,
      "steps": 5000, "budget": 5000, "complete": true, "hours_per_100k": 3.1,
-     "device": "cpu (1 threads)",
+     "device": "cpu (1 thread)",
      "curve": [{"step": 2500, "success_rate": 0.2, "max_stage": 1.4, "return": 55.0,
                 "successes": [0, 1, 0, 0, 0]}, ...],
      "final": <the last curve point or null>, ...}   # learners may add their own keys

@@ -320,8 +320,8 @@ def run_summary(results: Mapping[str, Any], detail: str = "") -> str:
     Example:
         >>> run_summary({"task": "StageGym/ToyPickPlace-v0", "method": "sac", "seed": 1,
         ...              "steps": 400, "final": {"success_rate": 0.5, "max_stage": 1.5},
-        ...              "hours_per_100k": 0.7, "device": "cpu (1 threads)"})
-        'StageGym/ToyPickPlace-v0 sac seed 1: 400 steps, final success rate 0.50, max stage 1.50; 0.7 h per 100k steps on cpu (1 threads)'
+        ...              "hours_per_100k": 0.7, "device": "cpu (1 thread)"})
+        'StageGym/ToyPickPlace-v0 sac seed 1: 400 steps, final success rate 0.50, max stage 1.50; 0.7 h per 100k steps on cpu (1 thread)'
     """  # noqa: E501
     final = results["final"] or {}
     hours = results.get("hours_per_100k")

@@ -69,7 +69,7 @@ def test_sac_writes_results_and_checkpoint(sac_run):
     assert [p["step"] for p in stored["curve"]] == [200, 400]
     assert stored["complete"] and stored["steps"] == stored["budget"] == 400
     assert len(stored["final"]["successes"]) == 2
-    assert stored["device"] == "cpu (1 threads)" and stored["hours_per_100k"] > 0
+    assert stored["device"] == "cpu (1 thread)" and stored["hours_per_100k"] > 0
     assert stored["config"]["algo"] == "sac"
     assert stored == results
     for name in ("model.zip", "replay_buffer.pkl", "state.json"):
