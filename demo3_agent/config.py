@@ -86,7 +86,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
                  "pi_bc_coef": 1.0,
                  "disc_gate": 500, "disc_balanced": True, "disc_encoder_grad": False,
                  "disc_input": "obs", "disc_target": "progress", "disc_dim": 64,
-                 "disc_layers": 2, "disc_activation": "relu", "disc_neighbour_radius": 0.4,
+                 "disc_layers": 2, "disc_activation": "relu",
                  "bc_loss": "task", "mppi_prior_init": True, "mppi_prior_std": "task",
                  "bc_noise": "task",
                  "mppi_eval_mean": True, "mppi_bc_anchor": True, "mppi_pessimism": True},
@@ -94,7 +94,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
               "pi_bc_coef": 0.0,
               "disc_gate": 0, "disc_balanced": False, "disc_encoder_grad": True,
               "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
-              "disc_layers": 1, "disc_activation": "sigmoid", "disc_neighbour_radius": 0.0,
+              "disc_layers": 1, "disc_activation": "sigmoid",
               "bc_loss": "nll", "mppi_prior_init": False, "mppi_prior_std": "task",
               "bc_noise": 0.0, "mppi_eval_mean": False,
               "mppi_bc_anchor": False, "mppi_pessimism": False},
@@ -102,7 +102,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
                "pi_bc_coef": 0.0,
                "disc_gate": 0, "disc_balanced": True, "disc_encoder_grad": False,
                "disc_input": "latent", "disc_target": "max_stage", "disc_dim": 32,
-               "disc_layers": 1, "disc_activation": "sigmoid", "disc_neighbour_radius": 0.0,
+               "disc_layers": 1, "disc_activation": "sigmoid",
                "bc_loss": "mse", "mppi_prior_init": False, "mppi_prior_std": "task",
                "bc_noise": 0.0, "mppi_eval_mean": False,
                "mppi_bc_anchor": False, "mppi_pessimism": False},
@@ -144,14 +144,11 @@ SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
                               "save_video", "device", "bf16", "threads", "run_dir", "run_name",
                               "extra", "preset"})  # fmt: skip
-#: what a run's ``config.json`` written before a field existed ran with, where that is not
-#: the field's default: reading, evaluating and resuming such a run keep its behaviour
-ABSENT_FIELD_VALUES: dict[str, Any] = {"disc_neighbour_radius": 0.0}
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
-             "disc_neighbour_radius", "bc_loss", "bc_noise", "mppi_prior_init", "mppi_prior_std",
-             "mppi_eval_mean", "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
+             "bc_loss", "bc_noise", "mppi_prior_init", "mppi_prior_std", "mppi_eval_mean",
+             "mppi_bc_anchor", "mppi_pessimism")  # fmt: skip
 #: TD-MPC2's discount rule (its ``config.yaml``: discount_denom, discount_min, discount_max)
 DISCOUNT_DENOM, DISCOUNT_MIN, DISCOUNT_MAX = 5, 0.95, 0.995
 #: TD-MPC2's random seeding: max(1000, 5 episodes of 100 steps)
@@ -351,10 +348,10 @@ class Demo3Config:
     ``max_stage`` (the paper's); ``None``: from ``schedule``."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
-    disc_neighbour_radius: float | None = None
+    disc_neighbour_radius: float = 0.0
     """Radius (per square root of the feature size) within which a passing state lends its
     target to failing ones of its stage (``stagegym.reward.discriminators.neighbour_targets``;
-    0: off); ``None``: from ``schedule``."""
+    0: off)."""
     reward_quality_episodes: int = 10
     """Held-out expert rollouts per random-action rate on which every evaluation scores the
     learned reward (:mod:`stagegym.reward.quality`; 0: none)."""

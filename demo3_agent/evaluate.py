@@ -32,7 +32,7 @@ import torch
 
 import stagegym
 from demo3_agent.agent import Demo3Agent
-from demo3_agent.config import ABSENT_FIELD_VALUES, Demo3Config
+from demo3_agent.config import Demo3Config
 from demo3_agent.trainer import agent_obs_shapes, evaluate, load_checkpoint
 from stagegym import training
 from stagegym.checkpoints import previous_path, read_json, reading
@@ -60,7 +60,7 @@ def read_run_config(path: str | Path) -> Demo3Config:
     ``config.json``); a problem is a :class:`~stagegym.checkpoints.CheckpointError`."""
     config_file = _locate(path)[0] / "config.json"
     with reading(config_file, "run config (config.json, written by demo3_agent.train)"):
-        return Demo3Config.from_dict({**ABSENT_FIELD_VALUES, **read_json(config_file)})
+        return Demo3Config.from_dict(read_json(config_file))
 
 
 def load_run(

@@ -42,7 +42,7 @@ from tqdm.auto import tqdm
 import stagegym
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
-from demo3_agent.config import ABSENT_FIELD_VALUES, Demo3Config
+from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from stagegym import training
 from stagegym.atomic import ensure_free_space, write_errors, write_json
@@ -277,8 +277,7 @@ class Trainer:
         checkpoints = [self.checkpoint_file, self.run_dir / "checkpoint.prev.pt"]
         training.refuse_earlier_run(self.run_dir, [*checkpoints, self.episodes_dir], resume)
         if resume:
-            training.check_same_run(cfg, self.run_dir, Demo3Config.identity_fields(),
-                                    absent=ABSENT_FIELD_VALUES)  # fmt: skip
+            training.check_same_run(cfg, self.run_dir, Demo3Config.identity_fields())
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         _seed_everything(cfg.seed)

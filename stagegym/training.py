@@ -232,22 +232,15 @@ def nothing_to_resume(run_dir: Path) -> None:
     )
 
 
-def check_same_run(
-    cfg: TrainingConfig,
-    run_dir: Path,
-    identity: Sequence[str],
-    absent: Mapping[str, Any] | None = None,
-) -> None:
+def check_same_run(cfg: TrainingConfig, run_dir: Path, identity: Sequence[str]) -> None:
     """On ``--resume``: a :class:`~stagegym.errors.DifferentRunError` naming each ``identity``
     field in which ``cfg`` differs from the run's ``config.json`` (a field newer than that
-    file counts as its value in ``absent``, else as its default). No ``config.json`` (the run
-    never started) passes."""
+    file counts as its default). No ``config.json`` (the run never started) passes."""
     path = run_dir / "config.json"
     if not path.exists():
         return
     earlier = read_json(path)
     defaults = {f.name: f.default for f in dataclasses.fields(cfg)}  # type: ignore[arg-type]
-    defaults.update(absent or {})
     now = cfg.to_dict()
     diff = {
         k: (earlier.get(k, defaults[k]), v)

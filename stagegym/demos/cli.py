@@ -424,9 +424,7 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument("--cameras", nargs="+", default=None, help="default: the recorded ones")
     p.add_argument("--image-size", type=int, default=None, help="default: the recorded one")
-    p.add_argument(
-        "--fps", type=_fps, default=DEFAULT_FPS, help="frames per second (one per step)"
-    )
+    p.add_argument("--fps", type=_fps, default=DEFAULT_FPS, help="frames per second (one per step)")
     p.add_argument(
         "--codebase-version",
         choices=LEROBOT_VERSIONS,

@@ -13,7 +13,6 @@ from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend 
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config, horizon_discount
-from demo3_agent.evaluate import read_run_config
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
 from demo3_agent.train import main, train
 
@@ -168,14 +167,6 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     results = json.loads((run / "results.json").read_text())
     assert results["steps"] == 200 and len(results["curve"]) == 2
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 2
-    # a run written before a field existed keeps what it ran with (ABSENT_FIELD_VALUES)
-    saved = json.loads((run / "config.json").read_text())
-    del saved["disc_neighbour_radius"]
-    (run / "config.json").write_text(json.dumps(saved))
-    assert read_run_config(run).disc_neighbour_radius == 0.0
-    assert main([*common, "--steps=300", "--resume"]) == 1
-    assert "disc_neighbour_radius was 0.0, now 0.4" in capsys.readouterr().err
-    assert main([*common, "--steps=300", "--resume", "--disc-neighbour-radius=0"]) == 0
 
 
 def test_modes_set_the_ablation_switches() -> None:

@@ -373,12 +373,10 @@ def test_every_config_field_has_a_short_docstring() -> None:
     assert {name: lines for name, lines in docs.items() if lines > 3} == {}
 
 
-def test_the_default_schedule_lends_passing_targets_to_near_misses() -> None:
+def test_neighbour_targets_lend_passing_targets_to_near_misses() -> None:
     """With a radius, a zero-target state beside a passing one of its stage trains towards
-    (nearly) that one's target; the paper's schedules keep the plain targets."""
-    assert Demo3Config(task="ToyPickPlace").disc_neighbour_radius == 0.4
-    for schedule in ("paper", "public"):
-        assert Demo3Config(task="ToyPickPlace", schedule=schedule).disc_neighbour_radius == 0.0
+    (nearly) that one's target; by default the targets are the plain ones."""
+    assert Demo3Config(task="ToyPickPlace").disc_neighbour_radius == 0.0
     with pytest.raises(ValueError, match="disc_neighbour_radius must be >= 0"):
         Demo3Config(**{**TINY, "disc_neighbour_radius": -0.1})
     obs = {"state": torch.zeros(4, 10)}
