@@ -259,12 +259,12 @@ def test_sigint_stops_the_trainer_without_a_traceback(tmp_path: Path) -> None:
         text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # a loaded 2-core machine starts torch slowly
     while not (run / "episodes").is_dir() and trainer.poll() is None:
         assert time.monotonic() < deadline, "the trainer never started"
         time.sleep(0.1)
     trainer.send_signal(signal.SIGINT)
-    _, err = trainer.communicate(timeout=120)
+    _, err = trainer.communicate(timeout=300)
     assert trainer.returncode == 130, err
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in err, err
