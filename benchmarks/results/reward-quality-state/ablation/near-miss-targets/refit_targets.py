@@ -45,7 +45,7 @@ keys = list(shapes)
 def parse(name):
     for prefix in ("negw", "knnb", "knn", "td", "censor"):
         if name.startswith(prefix):
-            return prefix, float(name[len(prefix):])
+            return prefix, float(name[len(prefix) :])
     return name, None
 
 
@@ -53,8 +53,9 @@ def episodes_of(E):
     out = []
     for i in range(E):
         z = np.load(run / "episodes" / f"episode_{i:06d}.npz")
-        out.append({"obs": {k: z[f"obs/{k}"] for k in keys}, "action": z["action"],
-                    "reward": z["reward"]})
+        out.append(
+            {"obs": {k: z[f"obs/{k}"] for k in keys}, "action": z["action"], "reward": z["reward"]}
+        )
     return out
 
 
@@ -66,8 +67,11 @@ for name in names:
         torch.manual_seed(seed)
         agent = Demo3Agent(cfg, shapes, adim, N)
         m = agent.model
-        labels = {"disc_window": cfg.disc_window, "disc_target": cfg.disc_target,
-                  "disc_discount": cfg.disc_progress_discount}
+        labels = {
+            "disc_window": cfg.disc_window,
+            "disc_target": cfg.disc_target,
+            "disc_discount": cfg.disc_progress_discount,
+        }
         demo_buf = EpisodeBuffer(10**9, seed=seed, keys=keys, **labels)
         replay = EpisodeBuffer(10**9, seed=seed + 1, keys=keys, **labels)
         demos = load_demos(cfg, keys, None)
@@ -87,10 +91,10 @@ for name in names:
                     T = len(ep["reward"])
                     failing = ep["stage_label"] <= ep["reward"]
                     left = T - np.arange(T)
-                    bound = (arg ** left).astype(np.float32)
+                    bound = (arg**left).astype(np.float32)
                     ep["stage_target"] = np.where(failing, bound, ep["stage_target"])
 
-        def feats_of(obs):
+        def feats_of(obs, m=m):
             rows = torch.zeros(len(obs[keys[0]]), dtype=torch.long)
             return m._disc_features(rows, None, {k: torch.as_tensor(obs[k]) for k in keys})
 
@@ -149,18 +153,22 @@ for name in names:
                 weight = torch.where(failing & ~above, torch.zeros_like(tg), weight)
             elif kind == "td":
                 raise SystemExit("td: needs next states; not in this probe")
-            loss = (F.binary_cross_entropy_with_logits(logit, tg, reduction="none") * weight)
+            loss = F.binary_cross_entropy_with_logits(logit, tg, reduction="none") * weight
             loss = loss.sum() / weight.sum()
             opt.zero_grad()
             loss.backward()
             opt.step()
-        logits = [agent._stage_logits({k: e.obs[k] for k in keys}, e.stage)[1].numpy()
-                  for e in heldout]
+        logits = [
+            agent._stage_logits({k: e.obs[k] for k in keys}, e.stage)[1].numpy() for e in heldout
+        ]
         scores = [np.tanh(lg) for lg in logits]
         allv = np.concatenate([lg[e.stage < N] for lg, e in zip(logits, heldout, strict=True)])
         res = q.reward_quality(scores, heldout, N)
         row = [(s["pooled_rho"], s["within_rho"], s["auc"]) for s in res["stages"]]
-        print(f"E={E} U={U} {name:10s} {seed}",
-              " | ".join(f"{a:+.2f} {b:+.2f} {c:.2f}" for a, b, c in row),
-              f"|logit|>5: {np.mean(np.abs(allv) > 5):.2f}", f"{time.time() - t:.0f}s",
-              flush=True)
+        print(
+            f"E={E} U={U} {name:10s} {seed}",
+            " | ".join(f"{a:+.2f} {b:+.2f} {c:.2f}" for a, b, c in row),
+            f"|logit|>5: {np.mean(np.abs(allv) > 5):.2f}",
+            f"{time.time() - t:.0f}s",
+            flush=True,
+        )
