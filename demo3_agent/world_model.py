@@ -144,14 +144,9 @@ class WorldModel(nn.Module):
     def _lent_targets(
         self, features: torch.Tensor, stage: torch.Tensor, target: torch.Tensor
     ) -> torch.Tensor:
-        """``target`` (soft targets, or maximum-stage labels made 0/1) after
-        :func:`stagegym.reward.discriminators.neighbour_targets`; as it is when the radius is 0."""
-        radius = self.cfg.disc_neighbour_radius
-        if not radius:
-            return target
-        if not (target.is_floating_point() or target.dtype == torch.bool):
-            target = target > stage  # maximum-stage labels
-        return neighbour_targets(features, stage, target, radius)
+        """:func:`stagegym.reward.discriminators.neighbour_targets` at
+        ``disc_neighbour_radius``."""
+        return neighbour_targets(features, stage, target, self.cfg.disc_neighbour_radius)
 
     def _disc_features(
         self, stage: torch.Tensor, z: torch.Tensor | None, obs: Mapping[str, torch.Tensor] | None

@@ -225,6 +225,10 @@ def test_neighbour_targets_lend_only_within_a_stage_and_keep_positives() -> None
     assert float(lent[2]) < 1e-3  # far from every passing state
     assert lent[4] == 0.0  # no passing state of stage 1
     assert torch.equal(neighbour_targets(z, stage, target, radius=0.0), target)
+    # maximum stage labels are read as the loss reads them (label > stage)
+    labels = torch.tensor([1, 0, 0, 1, 1])
+    as_labels = neighbour_targets(z, stage, labels, radius=0.5)
+    assert torch.equal(as_labels, neighbour_targets(z, stage, labels > stage, radius=0.5))
     # any batch shape: (H, B) in, (H, B) out, the same figures as flattened
     shaped = neighbour_targets(z[:4].reshape(2, 2, 2), stage[:4].reshape(2, 2),
                                target[:4].reshape(2, 2), radius=0.5)  # fmt: skip

@@ -87,6 +87,14 @@ def dense_reward(stage: ArrayT, logits: ArrayT, num_stages: int, beta: float = M
     return out
 
 
+def _as_target(label: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+    """A boolean or floating ``label`` is the target itself; an integer one is a maximum
+    stage label ``s_t``, whose target is ``s_t > stage``."""
+    if label.dtype == torch.bool or label.is_floating_point():
+        return label
+    return label > stage
+
+
 def neighbour_targets(
     z: torch.Tensor, stage: torch.Tensor, target: torch.Tensor, radius: float
 ) -> torch.Tensor:
@@ -100,8 +108,10 @@ def neighbour_targets(
     with a positive target, ``s = radius * sqrt(feature_dim)`` (the features are
     standardised or layer-normalised, so ``sqrt(feature_dim)`` is their scale); positive
     targets are kept. ``z`` is ``(..., feature_dim)`` and is read without gradient,
-    ``stage`` and ``target`` (soft targets in ``[0, 1]``) are ``(...)``; the result is a
-    float tensor shaped like ``target``. ``radius <= 0`` returns ``target`` unchanged.
+    ``stage`` and ``target`` are ``(...)``, ``target`` taken as :meth:`StageDiscriminators.loss`
+    takes its ``label`` (soft, boolean, or integer maximum stage labels). With a radius the
+    result is a float tensor shaped like ``target``; ``radius <= 0`` returns ``target``
+    unchanged.
 
     Example:
         >>> z = torch.tensor([[0.0], [0.1], [5.0], [0.0]])
@@ -109,9 +119,9 @@ def neighbour_targets(
         >>> neighbour_targets(z, stage, target, radius=0.5).round(decimals=2)
         tensor([1.0000, 0.9800, 0.0000, 0.0000])
     """
-    target = target.float()
     if radius <= 0 or target.numel() == 0:
         return target
+    target = _as_target(target, stage).float()
     with torch.no_grad():
         flat_target, flat_stage = target.reshape(-1), stage.reshape(-1)
         flat = z.detach().reshape(len(flat_target), -1).float()
@@ -267,10 +277,7 @@ class StageDiscriminators(nn.Module):
                 "z, stage and label must share their batch shape; got "
                 f"{tuple(every.shape[:-1])}, {tuple(stage.shape)}, {tuple(label.shape)}"
             )
-        if label.dtype == torch.bool or label.is_floating_point():
-            target = label
-        else:
-            target = label > stage
+        target = _as_target(label, stage)
         every = every.reshape(-1, self.num_stages)
         # one-hot over 0..N with the success column dropped: a sample at stage N trains nothing
         member = F.one_hot(stage.reshape(-1).clamp(0, self.num_stages), self.num_stages + 1)
