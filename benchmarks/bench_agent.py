@@ -16,6 +16,10 @@ the config's shapes (no simulator: model compute only), and times per env step:
   episodes of 100 steps (500: the middle of a 100k-step run).
 - **plan**: ``agent.act(obs)`` mid-episode (warm-started from the previous plan).
 
+The process keeps the memory it frees for reuse, as the trainer does on CPU
+(:func:`stagegym.devices.keep_freed_memory`; ``--system-malloc`` leaves glibc's default, under
+which large image batches are mapped afresh every update).
+
 The modes' timed steps are interleaved round-robin (the order rotates every repeat), so that
 load on the machine hits all of them alike. After 2 untimed warm-up steps per mode, each
 figure is the median of ``--repeats``.
@@ -42,7 +46,7 @@ the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps.
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_agent.py \\
         [--configs state-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\
-        [--threads 2] [--repeats 10] [--bf16] [--cpu] [--replay-episodes 500] \\
+        [--threads 2] [--repeats 10] [--bf16] [--cpu] [--system-malloc] [--replay-episodes 500] \\
         [--reference shared/anchors/tdmpc2 [--kit-home DIR] [--reference-setup]]
 """
 
@@ -71,6 +75,7 @@ from demo3_agent.config import Demo3Config
 from demo3_agent.trainer import sample_batch
 from stagegym.core import is_image_key
 from stagegym.dataclass_cli import parse_field_value
+from stagegym.devices import keep_freed_memory
 
 EPISODE_LEN, NUM_STAGES, NUM_DEMOS, WARMUP = 100, 2, 25, 2
 TARGET_RATIO = 0.6  # ours (tdmpc2 mode) / public TD-MPC2 per env step (PLATFORM.md)
@@ -476,6 +481,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast (ours only)")
     parser.add_argument("--cpu", action="store_true", help="time in CPU seconds, not wall")
     parser.add_argument(
+        "--system-malloc",
+        action="store_true",
+        help="leave the C heap as glibc sets it (a trainer with keep_freed_memory=false)",
+    )
+    parser.add_argument(
         "--replay-episodes",
         type=int,
         default=500,
@@ -544,6 +554,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    kept = not args.system_malloc and keep_freed_memory()  # as the trainer does on CPU
     omp = " ".join(
         f"{k}={os.environ[k]}" for k in ("OMP_NUM_THREADS", "OMP_WAIT_POLICY") if k in os.environ
     )
@@ -552,7 +563,8 @@ def main(argv: list[str] | None = None) -> int:
         f"torch {torch.__version__}, {args.threads} torch thread(s) {omp}, "
         f"{'bf16 autocast' if args.bf16 else 'float32'} (ours), {'CPU' if args.cpu else 'wall'} "
         f"time, medians of {args.repeats} interleaved repeats, replay {args.replay_episodes} "
-        f"episodes, load {os.getloadavg()[0]:.2f}"
+        f"episodes, {'freed memory kept' if kept else 'system malloc'}, load "
+        f"{os.getloadavg()[0]:.2f}"
     )
     if python is not None:
         print(f"public TD-MPC2 re-run from {args.reference} between our two halves of repeats")

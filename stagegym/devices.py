@@ -8,6 +8,10 @@ Example:
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import sys
+
 from stagegym.extras import missing_extra
 
 try:
@@ -15,7 +19,7 @@ try:
 except ImportError as exc:  # not in the core install
     raise missing_extra("torch", "reward", __name__, exc) from exc
 
-__all__ = ["describe_device", "resolve_device"]
+__all__ = ["describe_device", "keep_freed_memory", "resolve_device"]
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -41,3 +45,35 @@ def describe_device(device: torch.device) -> str:
         return f"cuda ({torch.cuda.get_device_name(device)})"
     threads = torch.get_num_threads()
     return f"cpu ({threads} thread{'' if threads == 1 else 's'})"
+
+
+#: glibc's ``mallopt`` parameters (``malloc.h``)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def keep_freed_memory(limit: int = 1 << 30) -> bool:
+    """Let this process's C heap keep freed blocks of up to ``limit`` bytes for reuse.
+
+    glibc serves every allocation above its mmap threshold (at most 32 MiB) with a fresh
+    ``mmap`` and unmaps it when freed, so a CPU update whose image batches and conv
+    activations are that large page-faults (and zeroes) all of that memory again on every
+    step: on the pixel-5M benchmark the world model's encoder takes about twice as long as it
+    does on reused memory. This raises the mmap and trim thresholds to ``limit`` (the process
+    then holds on to up to that much freed memory). It changes no result, only where memory
+    comes from; it applies to the whole process and is a no-op (returning ``False``) where
+    the C library is not glibc.
+
+    Example:
+        >>> keep_freed_memory() in (True, False)
+        True
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt, _ = libc.mallopt, libc.gnu_get_libc_version
+    except (OSError, AttributeError):  # musl and others: no mallopt, nothing to tune
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    value = min(int(limit), 2**31 - 1)
+    return bool(mallopt(_M_MMAP_THRESHOLD, value)) and bool(mallopt(_M_TRIM_THRESHOLD, value))

@@ -14,6 +14,7 @@ from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config, horizon_discount
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
+from demo3_agent import trainer as trainer_module
 from demo3_agent.train import main, train
 
 
@@ -167,6 +168,15 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     results = json.loads((run / "results.json").read_text())
     assert results["steps"] == 200 and len(results["curve"]) == 2
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 2
+
+
+def test_the_trainer_keeps_freed_memory_on_cpu_unless_told_not_to(tmp_path, monkeypatch) -> None:
+    calls = []
+    monkeypatch.setattr(trainer_module, "keep_freed_memory", lambda: calls.append(1) or True)
+    for keep in (True, False):
+        cfg = Demo3Config(**TINY, obs="state", keep_freed_memory=keep)
+        trainer_module.Trainer(cfg, tmp_path / str(keep), progress=False)
+    assert calls == [1]
 
 
 def test_modes_set_the_ablation_switches() -> None:
