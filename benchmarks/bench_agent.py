@@ -42,7 +42,8 @@ Columns: ``update ms`` (sampling included), ``sample ms`` (the sampling part of 
 ``plan ms``, ``step ms`` = update + plan, ``vs tdmpc2`` = the mode's step over the ``tdmpc2``
 mode's step of the same repeat, minus 1 (median over repeats; the DEMO3 paper reports 7 % for
 DEMO3, target here < 5 %), ``ours/public`` = step over the public TD-MPC2's step (target for
-the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps.
+the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps. A compiled
+row (``demo3:compile=true``) compiles in its first warm-up step, which is reported, not timed.
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_agent.py \\
         [--configs state-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\
@@ -375,6 +376,13 @@ def time_config(name: str, args: argparse.Namespace, python: Path | None) -> lis
     if args.bf16 and not benches[0].agent.autocast:
         print(f"{name}: bf16 autocast is off here (needs AMX or CUDA): float32", file=sys.stderr)
     run_round_robin(benches, WARMUP, 0, {})
+    for bench in benches:
+        if bench.agent.compile_seconds is not None:
+            print(
+                f"{name} {bench.mode}: its first planning step, compilation included, took "
+                f"{bench.agent.compile_seconds:.1f} s",
+                file=sys.stderr,
+            )
     samples: dict[str, list[tuple[float, float, float]]] = {}
     first_half = (args.repeats + 1) // 2
     run_round_robin(benches, first_half, WARMUP, samples)

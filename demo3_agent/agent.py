@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -111,6 +112,10 @@ class Demo3Agent:
         self._prev_mean: torch.Tensor | None = None
         # temporal weights rho^t for the H model steps and the H + 1 latents of the policy loss
         self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon + 1)], device=self.device)
+        #: seconds the first compiled planning step took (``compile``), compilation included
+        self.compile_seconds: float | None = None
+        score = self._estimate_value
+        self._score = self._compiled_once(score) if cfg.compile else score
 
     @staticmethod
     def describe_device(cfg: Demo3Config) -> str:
@@ -175,6 +180,20 @@ class Demo3Agent:
         self.model.train()
         return out.float().clamp(-1, 1).cpu().numpy()
 
+    def _compiled_once(self, fn: Any) -> Any:
+        """``fn`` through ``torch.compile``; its first call (the compilation) is timed into
+        :attr:`compile_seconds`. Random ops run eager's kernels: the same draws as eager."""
+        compiled = torch.compile(fn, dynamic=False, options={"fallback_random": True})
+
+        def first_call(*args: torch.Tensor) -> torch.Tensor:
+            start = time.perf_counter()
+            out = compiled(*args)
+            self.compile_seconds = time.perf_counter() - start
+            self._score = compiled
+            return out
+
+        return first_call
+
     def _estimate_value(self, z: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         value = torch.zeros(z.shape[0], 1, device=z.device)
         discount = 1.0
@@ -234,7 +253,7 @@ class Demo3Agent:
         for _ in range(cfg.iterations):
             noise = torch.randn(horizon, cfg.num_samples - n_pi, adim, device=self.device)
             actions[:, n_pi:] = (mean.unsqueeze(1) + std.unsqueeze(1) * noise).clamp(-1, 1)
-            value = self._estimate_value(z, actions).nan_to_num(0.0)
+            value = self._score(z, actions).nan_to_num(0.0)
             elite_idx = torch.topk(value.squeeze(1), cfg.num_elites, dim=0).indices
             elite_value, elite_actions = value[elite_idx], actions[:, elite_idx]
             score = torch.exp(cfg.temperature * (elite_value - elite_value.max(0).values))

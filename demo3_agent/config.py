@@ -142,8 +142,9 @@ SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
 #: values are compared field by field); every other field is the run's identity, which a
 #: resume must repeat (``stagegym.training.check_same_run``)
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
-                              "save_video", "device", "bf16", "threads", "keep_freed_memory",
-                              "run_dir", "run_name", "extra", "preset"})  # fmt: skip
+                              "save_video", "device", "bf16", "threads", "compile",
+                              "keep_freed_memory", "run_dir", "run_name", "extra",
+                              "preset"})  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
@@ -414,6 +415,9 @@ class Demo3Config:
     """bfloat16 autocast (with channels_last for pixels) on CPUs with AMX or on CUDA."""
     threads: int = 0
     """torch CPU threads (0: leave torch's default)."""
+    compile: bool = False
+    """``torch.compile`` the planner's scoring of its sampled trajectories (compiled at the
+    first planning step; on CPU it needs a C++ compiler)."""
     keep_freed_memory: bool = True
     """On CPU, let the process reuse the memory it frees
     (:func:`stagegym.devices.keep_freed_memory`)."""

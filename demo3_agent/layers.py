@@ -204,7 +204,7 @@ class _EnsembleLinear(nn.Module):
 class Ensemble(nn.Module):
     """A vectorised ensemble of MLPs ``in -> hidden -> out`` (normed Mish hidden layers).
 
-    ``forward(x, members=None)`` returns ``(E, ..., out)``; ``members`` (a list of indices)
+    ``forward(x, members=None)`` returns ``(E, ..., out)``; ``members`` (indices)
     evaluates only those members, which is what planning and the policy loss need.
     """
 
@@ -220,7 +220,9 @@ class Ensemble(nn.Module):
         self.norms = nn.ModuleList(nn.LayerNorm(d) for d in hidden)
         self.dropout = SparseDropout(dropout) if dropout else None
 
-    def forward(self, x: torch.Tensor, members: Sequence[int] | None = None) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, members: Sequence[int] | torch.Tensor | None = None
+    ) -> torch.Tensor:
         lead = x.shape[:-1]
         h = x.reshape(1, -1, x.shape[-1])
         count = self.members if members is None else len(members)

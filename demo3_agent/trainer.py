@@ -640,6 +640,7 @@ class Trainer:
             "mode": cfg.mode,
             "bc_best": state["bc_best"],
             "bc_eval": state.get("bc_eval"),
+            "compile_seconds": self.agent.compile_seconds,
         }
 
     def finish(self) -> dict[str, Any]:

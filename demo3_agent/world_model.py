@@ -190,7 +190,7 @@ class WorldModel(nn.Module):
         self,
         z: torch.Tensor,
         a: torch.Tensor,
-        members: Sequence[int] | None = None,
+        members: Sequence[int] | torch.Tensor | None = None,
         target: bool = False,
     ) -> torch.Tensor:
         """Q logits ``(E, ..., num_bins)`` of the chosen members (all by default)."""
@@ -208,7 +208,7 @@ class WorldModel(nn.Module):
     ) -> torch.Tensor:
         """Scalar Q ``(..., 1)`` from ``count`` random ensemble members (``avg`` or ``min``;
         two, as TD-MPC2 does; 0: every member): only the chosen heads are evaluated."""
-        members = torch.randperm(self.cfg.num_q)[:count].tolist() if count else None
+        members = _draw_members(self.cfg.num_q, count) if count else None
         values = two_hot_inv(self.Q(z, a, members, target=target), self.cfg.vmin, self.cfg.vmax)
         return values.min(0).values if reduce == "min" else values.mean(0)
 
@@ -250,6 +250,13 @@ class WorldModel(nn.Module):
         tau = self.cfg.tau
         for p, tp in zip(self.Qs.parameters(), self.target_Qs.parameters(), strict=True):
             tp.lerp_(p, tau)
+
+
+@torch.compiler.disable
+def _draw_members(num_q: int, count: int) -> torch.Tensor:
+    """``count`` distinct ensemble members at random, drawn eagerly also in a compiled
+    caller (which would otherwise specialise on each draw, or mis-compile the slice)."""
+    return torch.randperm(num_q)[:count]
 
 
 def _obs_space(obs_shapes: Mapping[str, Sequence[int]]) -> spaces.Dict:

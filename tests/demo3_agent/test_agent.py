@@ -230,3 +230,18 @@ def test_one_discriminator_pass_gives_the_loss_and_reward_logits_of_two(
     torch.testing.assert_close(logits, m.disc_logits(stage, z, obs))
     assert logits.shape == stage.shape and not logits.requires_grad
     loss.backward()  # the loss keeps its graph
+
+
+@pytest.mark.parametrize("mode", ["tdmpc2", "demo3"])  # mean of 2 random members; min of all
+def test_the_compiled_planner_acts_as_the_eager_one(mode: str) -> None:
+    """``compile``: the same actions to float rounding, the compilation timed once."""
+    actions, agents = [], []
+    for compiled in (False, True):
+        torch.manual_seed(0)
+        cfg = Demo3Config(**TINY, obs="state", mode=mode, compile=compiled)
+        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        obs = {"state": np.linspace(-1, 1, 10, dtype=np.float32)}
+        actions.append([agent.act(obs, t0=t == 0) for t in range(3)])
+        agents.append(agent)
+    np.testing.assert_allclose(actions[1], actions[0], atol=1e-5)
+    assert agents[0].compile_seconds is None and agents[1].compile_seconds > 0
