@@ -42,8 +42,9 @@ Columns: ``update ms`` (sampling included), ``sample ms`` (the sampling part of 
 ``plan ms``, ``step ms`` = update + plan, ``vs tdmpc2`` = the mode's step over the ``tdmpc2``
 mode's step of the same repeat, minus 1 (median over repeats; the DEMO3 paper reports 7 % for
 DEMO3, target here < 5 %), ``ours/public`` = step over the public TD-MPC2's step (target for
-the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps. A compiled
-row (``demo3:compile=true``) compiles in its first warm-up step, which is reported, not timed.
+the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps. Rows plan
+as the trainer's ``cpu`` and ``paper`` presets do, compiled (``demo3:compile=false``: an eager
+row); a row compiles in its first warm-up step, whose time is reported, not timed.
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_agent.py \\
         [--configs state-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\

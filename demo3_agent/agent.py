@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -29,6 +30,7 @@ from demo3_agent.config import Demo3Config
 from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
 from stagegym.devices import describe_device, resolve_device
+from stagegym.errors import RunWarning
 from stagegym.reward import dense_reward
 
 __all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
@@ -182,12 +184,24 @@ class Demo3Agent:
 
     def _compiled_once(self, fn: Any) -> Any:
         """``fn`` through ``torch.compile``; its first call (the compilation) is timed into
-        :attr:`compile_seconds`. Random ops run eager's kernels: the same draws as eager."""
+        :attr:`compile_seconds`; where compiling fails, a :class:`RunWarning` and ``fn``
+        itself. Random ops run eager's kernels: the same draws as eager."""
         compiled = torch.compile(fn, dynamic=False, options={"fallback_random": True})
 
         def first_call(*args: torch.Tensor) -> torch.Tensor:
             start = time.perf_counter()
-            out = compiled(*args)
+            try:
+                out = compiled(*args)
+            except (RuntimeError, OSError) as exc:  # no C++ compiler, a kernel it cannot build
+                reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                warnings.warn(
+                    f"compile: torch.compile of the planner failed ({reason}); planning "
+                    "eagerly (compile=false skips the attempt)",
+                    RunWarning,
+                    stacklevel=2,
+                )
+                self._score = fn
+                return fn(*args)
             self.compile_seconds = time.perf_counter() - start
             self._score = compiled
             return out

@@ -63,17 +63,20 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #:   at latent 128, 128-wide MLPs, 128 samples x 3 iterations, batch 128, 4,000 BC steps).
 #: - ``paper``: the paper's and TD-MPC2's sizes (pixels, the 5M model, 512 samples x 6
 #:   iterations, batch 256, 20,000 BC steps), a GPU job.
+#:
+#: ``cpu`` and ``paper`` compile the planner (its seconds of compilation pay back within a
+#: few thousand steps); ``smoke`` stays eager.
 SIZE_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"obs": "rgb", "model_size": "5M", "num_q": 5, "num_samples": 512, "iterations": 6,
               "num_elites": 64, "num_pi_trajs": 24, "batch_size": 256, "bc_steps": 20_000,
-              "bc_eval_every": 2_000, "eval_episodes": 10},
+              "bc_eval_every": 2_000, "eval_episodes": 10, "compile": True},
     "cpu": {"obs": "state", "model_size": "1M", "latent_dim": 128, "mlp_dim": 128,
             "enc_dim": 256, "num_samples": 128, "iterations": 3, "num_elites": 16,
             "num_pi_trajs": 8, "batch_size": 128, "bc_steps": 4_000, "bc_eval_every": 1_000},
     "smoke": {"obs": "state", "model_size": "1M", "latent_dim": 32, "mlp_dim": 64,
               "enc_dim": 32, "num_q": 2, "num_samples": 16, "iterations": 2, "num_elites": 4,
               "num_pi_trajs": 4, "batch_size": 16, "bc_steps": 50, "bc_eval_every": 50,
-              "seed_steps": 100, "eval_episodes": 1},
+              "seed_steps": 100, "eval_episodes": 1, "compile": False},
 }  # fmt: skip
 
 #: phase-2 schedule presets (``Demo3Config.schedule``): values of the switches left at None;
@@ -415,9 +418,10 @@ class Demo3Config:
     """bfloat16 autocast (with channels_last for pixels) on CPUs with AMX or on CUDA."""
     threads: int = 0
     """torch CPU threads (0: leave torch's default)."""
-    compile: bool = False
-    """``torch.compile`` the planner's scoring of its sampled trajectories (compiled at the
-    first planning step; on CPU it needs a C++ compiler)."""
+    compile: bool | None = None
+    """``torch.compile`` the planner's scoring of its sampled trajectories, at the first
+    planning step (``None``: from ``preset``); where compilation fails (on CPU it needs a C++
+    compiler) the run warns and plans eagerly."""
     keep_freed_memory: bool = True
     """On CPU, let the process reuse the memory it frees
     (:func:`stagegym.devices.keep_freed_memory`)."""

@@ -126,7 +126,8 @@ class DemoReplayError(DemoError, RuntimeError):
 
 
 class RunWarning(StageGymWarning):
-    """Something a resume works around and reports (a stale lock, a corrupt checkpoint)."""
+    """Something a run works around and reports (a stale lock, a corrupt checkpoint, a
+    failed compilation that it runs eagerly instead)."""
 
 
 class RunLockedError(StageGymError, RuntimeError):

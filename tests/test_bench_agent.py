@@ -18,11 +18,12 @@ bench = importlib.util.module_from_spec(_spec)
 sys.modules["bench_agent"] = bench
 _spec.loader.exec_module(bench)
 
-#: a config small enough for a test, with the kit flags of a reproducible one
+#: a config small enough for a test (eager: no compilation), with the kit flags of a
+#: reproducible one
 TINY = bench.BenchConfig(
     {"model_size": "1M", "latent_dim": 32, "mlp_dim": 32, "enc_dim": 32, "num_q": 2,
      "num_samples": 16, "iterations": 1, "num_elites": 4, "num_pi_trajs": 2,
-     "batch_size": 8, "obs": "state"},
+     "batch_size": 8, "obs": "state", "compile": False},
     {"state": (5,)}, 2, ("--size", "1M"),
 )  # fmt: skip
 

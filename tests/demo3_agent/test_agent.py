@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 
 import numpy as np
 import pytest
 import torch
 from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
+from demo3_agent import trainer as trainer_module
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
-from demo3_agent.config import Demo3Config, horizon_discount
+from demo3_agent.config import SIZE_PRESETS, Demo3Config, horizon_discount
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
-from demo3_agent import trainer as trainer_module
 from demo3_agent.train import main, train
+from stagegym.errors import RunWarning
 
 
 def _episode(rng: np.random.Generator, shapes: dict) -> dict:
@@ -238,10 +240,42 @@ def test_the_compiled_planner_acts_as_the_eager_one(mode: str) -> None:
     actions, agents = [], []
     for compiled in (False, True):
         torch.manual_seed(0)
-        cfg = Demo3Config(**TINY, obs="state", mode=mode, compile=compiled)
+        cfg = Demo3Config(**{**TINY, "compile": compiled}, obs="state", mode=mode)
         agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
         obs = {"state": np.linspace(-1, 1, 10, dtype=np.float32)}
         actions.append([agent.act(obs, t0=t == 0) for t in range(3)])
         agents.append(agent)
     np.testing.assert_allclose(actions[1], actions[0], atol=1e-5)
     assert agents[0].compile_seconds is None and agents[1].compile_seconds > 0
+
+
+def test_a_failed_compilation_warns_and_plans_eagerly(monkeypatch) -> None:
+    def broken(fn, **kwargs):
+        def call(*args):
+            raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found\nmore")
+
+        return call
+
+    monkeypatch.setattr(torch, "compile", broken)
+    actions = []
+    for compiled in (False, True):
+        torch.manual_seed(0)
+        cfg = Demo3Config(**{**TINY, "compile": compiled}, obs="state")
+        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        obs = {"state": np.zeros(10, np.float32)}
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            actions.append([agent.act(obs, t0=t == 0) for t in range(2)])
+        if compiled:
+            assert [str(w.message) for w in caught] == [
+                "compile: torch.compile of the planner failed (InvalidCxxCompiler: No working "
+                "C++ compiler found); planning eagerly (compile=false skips the attempt)"
+            ]
+            assert issubclass(caught[0].category, RunWarning) and agent.compile_seconds is None
+    np.testing.assert_array_equal(actions[1], actions[0])
+
+
+def test_the_presets_compile_the_planner_except_smoke() -> None:
+    compiled = {p: Demo3Config(task="ToyPickPlace", preset=p).compile for p in SIZE_PRESETS}
+    assert compiled == {"paper": True, "cpu": True, "smoke": False}
+    assert Demo3Config(task="ToyPickPlace", preset="cpu", compile=False).compile is False
