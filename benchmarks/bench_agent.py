@@ -21,7 +21,8 @@ The process keeps the memory it frees for reuse, as the trainer does on CPU
 which large image batches are mapped afresh every update).
 
 The modes' timed steps are interleaved round-robin (the order rotates every repeat), so that
-load on the machine hits all of them alike. After 2 untimed warm-up steps per mode, each
+load on the machine hits all of them alike; ``--threads 1,2`` times every config at each thread
+count in turn (rows ``state-5M/1t``, ``state-5M/2t``). After 2 untimed warm-up steps per mode, each
 figure is the median of ``--repeats``.
 
 With ``--reference DIR`` (a TD-MPC2 timing kit such as ``shared/anchors/tdmpc2``: see its
@@ -48,7 +49,7 @@ row); a row compiles in its first warm-up step, whose time is reported, not time
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_agent.py \\
         [--configs state-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\
-        [--threads 2] [--repeats 10] [--bf16] [--cpu] [--system-malloc] [--replay-episodes 500] \\
+        [--threads 1,2] [--repeats 10] [--bf16] [--cpu] [--system-malloc] [--replay-episodes 500] \\
         [--reference shared/anchors/tdmpc2 [--kit-home DIR] [--reference-setup]]
 """
 
@@ -454,20 +455,20 @@ def _fmt(x: float | None, spec: str, width: int) -> str:
 
 def format_row(row: Row) -> str:
     if row.update != row.update:  # NaN: a failed or skipped public run
-        return f"{row.config:<10} {row.mode}"
+        return f"{row.config:<11} {row.mode}"
     step = None if row.plan is None else row.update + row.plan
     overhead = None if row.overhead is None else f"{row.overhead:+.1f} %"
     ratio = None if row.public_step is None or step is None else step / row.public_step
     hours = None if step is None else step * 100_000 / 3_600_000
     return (
-        f"{row.config:<10} {row.mode:<24} {row.update:>9.1f} {_fmt(row.sample, '.1f', 9)}"
+        f"{row.config:<11} {row.mode:<24} {row.update:>9.1f} {_fmt(row.sample, '.1f', 9)}"
         f" {_fmt(row.plan, '.1f', 8)} {_fmt(step, '.1f', 8)} {overhead or '-':>9}"
         f" {_fmt(ratio, '.2f', 11)} {_fmt(hours, '.2f', 7)}"
     )
 
 
 HEADER = (
-    f"{'config':<10} {'mode':<24} {'update ms':>9} {'sample ms':>9} {'plan ms':>8}"
+    f"{'config':<11} {'mode':<24} {'update ms':>9} {'sample ms':>9} {'plan ms':>8}"
     f" {'step ms':>8} {'vs tdmpc2':>9} {'ours/public':>11} {'h/100k':>7}"
 )
 
@@ -485,7 +486,11 @@ def main(argv: list[str] | None = None) -> int:
         help="comma-separated agent modes, each MODE[:FIELD=VALUE...] (e.g. "
         "demo3:disc_per_class=16: a row of that mode with those Demo3Config fields)",
     )
-    parser.add_argument("--threads", type=int, default=2, help="torch threads (PLATFORM: 2)")
+    parser.add_argument(
+        "--threads",
+        default="2",
+        help="torch threads, or several in turn (1,2: every config at each; PLATFORM: 2)",
+    )
     parser.add_argument("--repeats", type=int, default=10, help="timed steps per mode")
     parser.add_argument("--bf16", action="store_true", help="bfloat16 autocast (ours only)")
     parser.add_argument("--cpu", action="store_true", help="time in CPU seconds, not wall")
@@ -528,6 +533,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown mode(s) {unknown}: known {list(MODES)}")
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
+    try:
+        thread_counts = [int(t) for t in str(args.threads).split(",")]
+    except ValueError:
+        parser.error(f"--threads: comma-separated integers expected, got {args.threads!r}")
+    if any(t < 1 for t in thread_counts):
+        parser.error(f"--threads must be >= 1, got {args.threads}")
+    args.threads = thread_counts[0]
     if args.reference is not None and args.cpu:
         parser.error("--cpu cannot be used with --reference: the public kit times wall clock")
     global _clock
@@ -561,7 +573,6 @@ def main(argv: list[str] | None = None) -> int:
             )
             return 2
 
-    torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     kept = not args.system_malloc and keep_freed_memory()  # as the trainer does on CPU
     omp = " ".join(
@@ -569,7 +580,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"DEMO3 agent per env step (1 update + 1 MPPI step), modes {','.join(args.modes)}: cpu, "
-        f"torch {torch.__version__}, {args.threads} torch thread(s) {omp}, "
+        f"torch {torch.__version__}, {','.join(map(str, thread_counts))} torch thread(s) {omp}, "
         f"{'bf16 autocast' if args.bf16 else 'float32'} (ours), {'CPU' if args.cpu else 'wall'} "
         f"time, medians of {args.repeats} interleaved repeats, replay {args.replay_episodes} "
         f"episodes, {'freed memory kept' if kept else 'system malloc'}, load "
@@ -582,10 +593,15 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER)
     print("-" * len(HEADER))
     rows = []
-    for name in configs:
-        for row in time_config(name, args, python):
-            print(format_row(row), flush=True)
-            rows.append(row)
+    for threads in thread_counts:
+        args.threads = threads
+        torch.set_num_threads(threads)
+        for name in configs:
+            for row in time_config(name, args, python):
+                if len(thread_counts) > 1:  # one row per config and thread count
+                    row.config = f"{name}/{threads}t"
+                print(format_row(row), flush=True)
+                rows.append(row)
     print(f"load at the end {os.getloadavg()[0]:.2f}")
     for row in rows:
         if row.mode.split(":")[0] == "demo3" and row.overhead is not None:

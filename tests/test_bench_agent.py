@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -65,6 +66,22 @@ def test_every_mode_timed(tiny: None, capsys: pytest.CaptureFixture[str]) -> Non
     assert "DEMO3 over modem" in out  # the learned reward's own share
 
 
+def test_several_thread_counts_time_every_config_at_each(
+    tiny: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--configs", "tiny", "--modes", "tdmpc2,demo3", "--threads", "1,2", "--repeats", "1",
+            "--replay-episodes", "3"]  # fmt: skip
+    assert bench.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "1,2 torch thread(s)" in out
+    rows = [line.split()[:2] for line in out.splitlines() if re.match(r"tiny/\dt ", line)]
+    assert rows == [["tiny/1t", "tdmpc2"], ["tiny/1t", "demo3"], ["tiny/2t", "tdmpc2"],
+                    ["tiny/2t", "demo3"]]  # fmt: skip
+    assert "tiny/2t: DEMO3 over tdmpc2" in out
+    with pytest.raises(SystemExit):
+        bench.main(["--configs", "tiny", "--threads", "1,two"])
+
+
 def test_a_mode_with_config_fields_is_a_row_of_its_own(
     tiny: None, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -99,7 +116,7 @@ def test_reference_runs_the_kit_with_our_settings(
     assert flags["--obs-dim"] == "5" and flags["--action-dim"] == "2"
     assert flags["--repeats"] == "1" and "--json" in passed
     out = capsys.readouterr().out
-    public = next(line for line in out.splitlines() if line.startswith("tiny       public"))
+    public = next(line for line in out.splitlines() if line.split()[:2] == ["tiny", "public"])
     assert public.split()[3:7] == ["10.0", "-", "30.0", "40.0"]
     assert "ours (tdmpc2 mode) / public TD-MPC2" in out
 
