@@ -123,6 +123,9 @@ class BaselineConfig:
     """``auto`` (CUDA if available, else CPU), ``cpu``, ``cuda``, ``cuda:1`` ..."""
     threads: int = 1
     """torch CPU threads (0: torch's default); one is fastest for SB3's small networks."""
+    keep_freed_memory: bool = True
+    """On CPU, let the process reuse the memory it frees
+    (:func:`stagegym.devices.keep_freed_memory`)."""
     run_dir: str = "runs"
     """Parent folder of the run directory."""
     run_name: str = ""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib
 import json
 import re
 import subprocess
@@ -309,3 +310,14 @@ def test_resume_with_no_run_there_says_so_and_starts_one(tmp_path, capsys):
         "to resume (no checkpoint); starting a new one"
     ]
     assert read_results(tmp_path / "run")["complete"]
+
+
+def test_the_trainer_keeps_freed_memory_on_cpu_unless_told_not_to(tmp_path, monkeypatch):
+    train_module = importlib.import_module("stagegym.baselines.train")  # not the function
+    calls = []
+    monkeypatch.setattr(train_module, "keep_freed_memory", lambda: calls.append(1) or True)
+    for keep in (True, False):
+        cfg = _cfg(tmp_path, steps=200, eval_every=200, eval_episodes=1, keep_freed_memory=keep,
+                   run_name=f"keep-{keep}")  # fmt: skip
+        train(cfg, progress=False)
+    assert calls == [1]
