@@ -48,7 +48,7 @@ from stagegym import training
 from stagegym.atomic import ensure_free_space, write_errors, write_json
 from stagegym.checkpoints import load_latest, reading
 from stagegym.core import is_image_key
-from stagegym.devices import keep_freed_memory, resolve_device
+from stagegym.devices import configure_process
 from stagegym.errors import CheckpointError, DifferentRunError
 from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
 from stagegym.reward.cli import plot_env_kwargs
@@ -279,10 +279,7 @@ class Trainer:
         training.refuse_earlier_run(self.run_dir, [*checkpoints, self.episodes_dir], resume)
         if resume:
             training.check_same_run(cfg, self.run_dir, Demo3Config.identity_fields())
-        if cfg.threads:
-            torch.set_num_threads(cfg.threads)
-        if cfg.keep_freed_memory and resolve_device(cfg.device).type == "cpu":
-            keep_freed_memory()
+        configure_process(cfg.device, threads=cfg.threads, keep_memory=cfg.keep_freed_memory)
         _seed_everything(cfg.seed)
 
         # the training env pays the reward the agent learns from; evaluations count success

@@ -19,7 +19,7 @@ try:
 except ImportError as exc:  # not in the core install
     raise missing_extra("torch", "reward", __name__, exc) from exc
 
-__all__ = ["describe_device", "keep_freed_memory", "resolve_device"]
+__all__ = ["configure_process", "describe_device", "keep_freed_memory", "resolve_device"]
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -71,9 +71,28 @@ def keep_freed_memory(limit: int = 1 << 30) -> bool:
         return False
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt, _ = libc.mallopt, libc.gnu_get_libc_version
-    except (OSError, AttributeError):  # musl and others: no mallopt, nothing to tune
+    except OSError:
         return False
+    # musl and others may export a mallopt that ignores these parameters: glibc only
+    if not (hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt")):
+        return False
+    mallopt = libc.mallopt
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     value = min(int(limit), 2**31 - 1)
     return bool(mallopt(_M_MMAP_THRESHOLD, value)) and bool(mallopt(_M_TRIM_THRESHOLD, value))
+
+
+def configure_process(
+    device: str | torch.device, *, threads: int = 0, keep_memory: bool = True
+) -> None:
+    """The process-wide settings a trainer's config asks for: torch's CPU thread count
+    (``threads``; 0 leaves torch's default) and, on a CPU device with ``keep_memory``,
+    :func:`keep_freed_memory`.
+
+    Example:
+        >>> configure_process("cpu", threads=torch.get_num_threads())
+    """
+    if threads:
+        torch.set_num_threads(threads)
+    if keep_memory and resolve_device(device).type == "cpu":
+        keep_freed_memory()

@@ -9,6 +9,7 @@ import sys
 import pytest
 import torch
 
+from stagegym import devices
 from stagegym.devices import describe_device, keep_freed_memory, resolve_device
 
 _SAME_RESULT = """
@@ -41,3 +42,17 @@ def test_keeping_freed_memory_applies_on_glibc_and_changes_no_result() -> None:
 def test_keeping_freed_memory_is_a_no_op_off_linux(monkeypatch) -> None:
     monkeypatch.setattr(sys, "platform", "darwin")
     assert keep_freed_memory() is False
+
+
+def test_configure_process_sets_threads_and_keeps_memory_on_cpu_only(monkeypatch) -> None:
+    calls = []
+    monkeypatch.setattr(devices, "keep_freed_memory", lambda: calls.append(1) or True)
+    before = torch.get_num_threads()
+    try:
+        devices.configure_process("cpu", threads=1)
+        assert torch.get_num_threads() == 1 and calls == [1]
+        devices.configure_process("cpu", keep_memory=False)
+        devices.configure_process("meta")
+        assert calls == [1] and torch.get_num_threads() == 1  # threads=0: left as they are
+    finally:
+        torch.set_num_threads(before)

@@ -86,7 +86,7 @@ from stagegym.checkpoints import load_latest, read_json, reading
 from stagegym.core import is_image_key
 from stagegym.csvlog import CSVLog
 from stagegym.dataclass_cli import training_parser
-from stagegym.devices import describe_device, keep_freed_memory, resolve_device
+from stagegym.devices import configure_process, describe_device, resolve_device
 from stagegym.errors import CheckpointError
 from stagegym.evaluation import (
     RESULTS_FILE,
@@ -564,10 +564,7 @@ def _train(cfg: BaselineConfig, run_dir: Path, *, resume: bool, progress: bool) 
         )
     if resume and not has_checkpoint:
         nothing_to_resume(run_dir)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    if cfg.keep_freed_memory and resolve_device(cfg.device).type == "cpu":
-        keep_freed_memory()
+    configure_process(cfg.device, threads=cfg.threads, keep_memory=cfg.keep_freed_memory)
     built: list[Any] = []
 
     def build() -> tuple[DummyVecEnv, DiscriminatorRewardWrapper | None]:

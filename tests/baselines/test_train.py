@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import importlib
 import json
 import re
 import subprocess
@@ -22,6 +21,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.save_util import load_from_pkl
 
+from stagegym import devices
 from stagegym.baselines.buffers import DemoMixReplayBuffer
 from stagegym.baselines.config import BaselineConfig
 from stagegym.baselines.train import build_parser, main, train
@@ -313,9 +313,8 @@ def test_resume_with_no_run_there_says_so_and_starts_one(tmp_path, capsys):
 
 
 def test_the_trainer_keeps_freed_memory_on_cpu_unless_told_not_to(tmp_path, monkeypatch):
-    train_module = importlib.import_module("stagegym.baselines.train")  # not the function
     calls = []
-    monkeypatch.setattr(train_module, "keep_freed_memory", lambda: calls.append(1) or True)
+    monkeypatch.setattr(devices, "keep_freed_memory", lambda: calls.append(1) or True)
     for keep in (True, False):
         cfg = _cfg(tmp_path, steps=200, eval_every=200, eval_episodes=1, keep_freed_memory=keep,
                    run_name=f"keep-{keep}")  # fmt: skip

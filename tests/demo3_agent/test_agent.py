@@ -17,6 +17,7 @@ from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import SIZE_PRESETS, Demo3Config, horizon_discount
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
 from demo3_agent.train import main, train
+from stagegym import devices
 from stagegym.errors import RunWarning
 
 
@@ -174,7 +175,7 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
 
 def test_the_trainer_keeps_freed_memory_on_cpu_unless_told_not_to(tmp_path, monkeypatch) -> None:
     calls = []
-    monkeypatch.setattr(trainer_module, "keep_freed_memory", lambda: calls.append(1) or True)
+    monkeypatch.setattr(devices, "keep_freed_memory", lambda: calls.append(1) or True)
     for keep in (True, False):
         cfg = Demo3Config(**TINY, obs="state", keep_freed_memory=keep)
         trainer_module.Trainer(cfg, tmp_path / str(keep), progress=False)
