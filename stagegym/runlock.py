@@ -30,6 +30,7 @@ import os
 import socket
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -69,10 +70,15 @@ class RunLock:
         self.pid, self.host = os.getpid(), socket.gethostname()
         self._fd: int | None = None
 
-    def acquire(self) -> RunLock:
+    def acquire(
+        self, *, wait: bool = False, on_wait: Callable[[dict[str, Any]], None] | None = None
+    ) -> RunLock:
         """Take the lock, or raise :class:`RunLockedError`; a stale lock is taken over with
-        a :class:`RunWarning`."""
+        a :class:`RunWarning`. ``wait``: block until the holder releases it instead (for a
+        shared result that one process makes and the others then read), calling
+        ``on_wait`` with the holder's record once, before blocking."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        told = False
         while True:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
@@ -84,8 +90,14 @@ class RunLock:
                         raise
                     # the holder may not have written its pid yet: read once more
                     time.sleep(0.05)
-                    raise RunLockedError(self.run_dir, self._read(fd) or holder, self.path,
-                                         self.hint) from None  # fmt: skip
+                    holder = self._read(fd) or holder
+                    if not wait:
+                        raise RunLockedError(self.run_dir, holder, self.path,
+                                             self.hint) from None  # fmt: skip
+                    if on_wait is not None and not told:
+                        on_wait(holder)
+                        told = True
+                    fcntl.flock(fd, fcntl.LOCK_EX)
                 # a releasing holder unlinks the file: a lock on that inode locks nothing
                 if os.fstat(fd).st_ino != os.stat(self.path).st_ino:
                     os.close(fd)

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -81,3 +82,24 @@ def test_lock_unit_behaviour(tmp_path: Path) -> None:
     (tmp_path / LOCK_FILE).write_text('{"pid": ')
     with RunLock(tmp_path):
         pass
+
+
+def test_a_waiting_acquire_blocks_until_the_holder_releases(tmp_path: Path) -> None:
+    from stagegym.runlock import RunLock
+
+    held = RunLock(tmp_path).acquire()
+    seen, order = [], []
+
+    def waiter() -> None:
+        lock = RunLock(tmp_path).acquire(wait=True, on_wait=seen.append)
+        order.append("waiter")
+        lock.release()
+
+    thread = threading.Thread(target=waiter)
+    thread.start()
+    time.sleep(0.5)
+    assert thread.is_alive() and [h["pid"] for h in seen] == [os.getpid()]
+    order.append("holder")
+    held.release()
+    thread.join(10)
+    assert not thread.is_alive() and order == ["holder", "waiter"]

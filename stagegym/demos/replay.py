@@ -37,6 +37,7 @@ from stagegym.demos.format import FORMAT_VERSION
 from stagegym.demos.manifest import sha256_of
 from stagegym.demos.writer import DemoWriter
 from stagegym.errors import DemoError, DemoFormatError, DemoReplayError
+from stagegym.runlock import RunLock
 
 __all__ = [
     "ReplayResult",
@@ -377,20 +378,43 @@ def cached_render(
             )
             out.unlink(missing_ok=True)
         if not out.exists():
-            announce = progress and len(src) > 0  # an empty file renders at once
-            if announce:
-                what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
-                print(
-                    f"stagegym: rendering {len(src)} episodes of {path.name} ({what}) once, "
-                    f"into the cache {out} (later loads read it; $STAGEGYM_CACHE moves it)",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            render_file(src, out, overrides, progress=announce)
+            # processes that start together (a sweep's runs) render once: the others wait
+            lock = RunLock(out.parent, f".{out.name}.render.lock")
+            lock.acquire(wait=True, on_wait=lambda holder: _say_waiting(holder, out, progress))
+            try:
+                if not out.exists():
+                    _render_into_cache(src, out, overrides, settings, progress)
+            finally:
+                lock.release()
     finally:
         if owned:
             src.close()
     return out
+
+
+def _render_into_cache(
+    src: DemoDataset, out: Path, overrides: Mapping[str, Any], settings: dict, progress: bool
+) -> None:
+    announce = progress and len(src) > 0  # an empty file renders at once
+    if announce:
+        what = ", ".join(f"{k}={v}" for k, v in sorted(settings.items()))
+        print(
+            f"stagegym: rendering {len(src)} episodes of {src.path.name} ({what}) once, "
+            f"into the cache {out} (later loads read it; $STAGEGYM_CACHE moves it)",
+            file=sys.stderr,
+            flush=True,
+        )
+    render_file(src, out, overrides, progress=announce)
+
+
+def _say_waiting(holder: Mapping[str, Any], out: Path, progress: bool) -> None:
+    if progress:
+        print(
+            f"stagegym: waiting for pid {holder.get('pid', '?')}, which is rendering {out} "
+            "into the cache",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _unreadable(path: Path) -> str | None:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -216,3 +219,23 @@ def test_verify_counts_a_stage_one_step_off_only_within_the_tolerance(toy_file, 
     assert (strict.reproduced, strict.replayed, strict.open_loop, strict.shifted) == (2, 3, 2, 0)
     tolerant = verify_replay(path, resync=True, stage_tolerance=1)
     assert (tolerant.reproduced, tolerant.open_loop, tolerant.shifted) == (3, 2, 1)
+
+
+def test_runs_that_start_together_render_the_cache_entry_once(toy_compact, tmp_path):
+    """A sweep's runs start at once on a cold cache: one renders the entry, the other waits
+    for it and reads what it rendered (rather than being refused: "in use by pid ...")."""
+    script = (  # each renders slowly, so that the two overlap
+        "import time; import stagegym.demos.replay as r; slow = r.render_file; "
+        "r.render_file = lambda *a, **k: (time.sleep(5), slow(*a, **k)); "
+        f"print(r.cached_render({str(toy_compact)!r}, {{'image_size': 20}}))"
+    )
+    env = {**os.environ, "STAGEGYM_CACHE": str(tmp_path / "shared-cache")}
+    runs = [subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True) for _ in range(2)]  # fmt: skip
+    outputs = [run.communicate(timeout=300) for run in runs]
+    assert [run.returncode for run in runs] == [0, 0], [err for _, err in outputs]
+    paths = {out.strip() for out, _ in outputs}
+    assert len(paths) == 1 and len(load(paths.pop())) == 2
+    rendered = sum("stagegym: rendering" in err for _, err in outputs)
+    waited = sum("stagegym: waiting for pid" in err for _, err in outputs)
+    assert rendered == 1 and waited <= 1
