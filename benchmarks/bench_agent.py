@@ -43,7 +43,7 @@ Columns: ``update ms`` (sampling included), ``sample ms`` (the sampling part of 
 ``plan ms``, ``step ms`` = update + plan, ``vs tdmpc2`` = the mode's step over the ``tdmpc2``
 mode's step of the same repeat, minus 1 (median over repeats; the DEMO3 paper reports 7 % for
 DEMO3, target here < 5 %), ``ours/public`` = step over the public TD-MPC2's step (target for
-the ``tdmpc2`` mode: <= 0.6), ``h/100k`` = hours of compute per 100k env steps. Rows plan
+every mode: <= 0.5), ``h/100k`` = hours of compute per 100k env steps. Rows plan
 as the trainer's ``cpu`` and ``paper`` presets do, compiled (``demo3:compile=false``: an eager
 row); a row compiles in its first warm-up step, whose time is reported, not timed.
 
@@ -81,7 +81,7 @@ from stagegym.dataclass_cli import parse_field_value
 from stagegym.devices import keep_freed_memory
 
 EPISODE_LEN, NUM_STAGES, NUM_DEMOS, WARMUP = 100, 2, 25, 2
-TARGET_RATIO = 0.6  # ours (tdmpc2 mode) / public TD-MPC2 per env step (PLATFORM.md)
+TARGET_RATIO = 0.5  # ours (any mode) / public TD-MPC2 per env step
 TARGET_OVERHEAD = 5.0  # DEMO3 over tdmpc2 per env step, % (the DEMO3 paper: 7 %)
 MODES = ("tdmpc2", "modem", "demo3")
 
@@ -621,12 +621,12 @@ def main(argv: list[str] | None = None) -> int:
                     "from the medians (the learned reward's own cost: discriminators, their "
                     "balanced batches, the dense targets)"
                 )
-        if row.mode == "tdmpc2" and row.public_step is not None and row.plan is not None:
+        if row.public_step is not None and row.plan is not None:
             ratio = (row.update + row.plan) / row.public_step
             met = "yes" if ratio <= TARGET_RATIO else "NO"
             print(
-                f"{row.config}: ours (tdmpc2 mode) / public TD-MPC2 {ratio:.2f} per env step "
-                f"(target <= {TARGET_RATIO}: {met})"
+                f"{row.config}: ours ({row.mode} mode) / public TD-MPC2 {ratio:.2f} per env "
+                f"step (target <= {TARGET_RATIO}: {met})"
             )
     return 1 if any(r.failed for r in rows) else 0
 

@@ -119,6 +119,7 @@ def test_reference_runs_the_kit_with_our_settings(
     public = next(line for line in out.splitlines() if line.split()[:2] == ["tiny", "public"])
     assert public.split()[3:7] == ["10.0", "-", "30.0", "40.0"]
     assert "ours (tdmpc2 mode) / public TD-MPC2" in out
+    assert "ours (demo3 mode) / public TD-MPC2" in out and "(target <= 0.5: " in out
 
 
 def test_reference_mismatch_is_a_failure(
