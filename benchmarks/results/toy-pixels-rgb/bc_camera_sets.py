@@ -1,7 +1,7 @@
 """Phase-1 BC from pixels with a chosen camera set, then the BC policy on the demos' own
 initial layouts (reset seeds 0-9) and on the evaluation seeds: ``python bc_camera_sets.py
-CAMERAS BC_STEPS`` (e.g. ``hand 2000``; the `cpu` preset, seed 1, 10 demos; a scratch run
-folder under /tmp)."""
+CAMERAS BC_STEPS [DEMOS]`` (e.g. ``hand 2000``; the `cpu` preset, seed 1, the shipped 10
+demos or all of the file DEMOS; a scratch run folder under /tmp)."""
 
 import shutil
 import sys
@@ -13,7 +13,7 @@ from demo3_agent.config import Demo3Config
 from stagegym import training
 
 
-def main(cameras: list[str], bc_steps: int) -> None:
+def main(cameras: list[str], bc_steps: int, demos: str | None = None) -> None:
     make_env = training.make_env
 
     def with_cameras(cfg, **kwargs):  # the trainer's envs, with only these cameras
@@ -25,7 +25,8 @@ def main(cameras: list[str], bc_steps: int) -> None:
     cfg = Demo3Config(task="StageGym/ToyPickPlace-v0", mode="modem", preset="cpu", obs="rgb",
                       seed=1, steps=100, bc_steps=bc_steps, bc_eval_every=1000, threads=1,
                       device="cpu", save_video=False, run_dir=str(run.parent),
-                      run_name=run.name, eval_episodes=10)  # fmt: skip
+                      run_name=run.name, eval_episodes=10, demos=demos,
+                      num_demos=None if demos is None else 10**6)  # fmt: skip
     run_trainer = trainer.Trainer(cfg, run, progress=False)
     print("observation keys", run_trainer.keys)
     run_trainer.pretrain_bc()
@@ -36,4 +37,4 @@ def main(cameras: list[str], bc_steps: int) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1].split(","), int(sys.argv[2]))
+    main(sys.argv[1].split(","), int(sys.argv[2]), *sys.argv[3:4])
