@@ -380,7 +380,8 @@ def cached_render(
         if not out.exists():
             # processes that start together (a sweep's runs) render once: the others wait
             lock = RunLock(out.parent, f".{out.name}.render.lock")
-            lock.acquire(wait=True, on_wait=lambda holder: _say_waiting(holder, out, progress))
+            say = (lambda holder: _say_waiting(holder, out)) if progress else None
+            lock.acquire(wait=True, on_wait=say)
             try:
                 if not out.exists():
                     _render_into_cache(src, out, overrides, settings, progress)
@@ -407,14 +408,13 @@ def _render_into_cache(
     render_file(src, out, overrides, progress=announce)
 
 
-def _say_waiting(holder: Mapping[str, Any], out: Path, progress: bool) -> None:
-    if progress:
-        print(
-            f"stagegym: waiting for pid {holder.get('pid', '?')}, which is rendering {out} "
-            "into the cache",
-            file=sys.stderr,
-            flush=True,
-        )
+def _say_waiting(holder: Mapping[str, Any], out: Path) -> None:
+    print(
+        f"stagegym: waiting for pid {holder.get('pid', '?')}, which is rendering {out} "
+        "into the cache",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _unreadable(path: Path) -> str | None:

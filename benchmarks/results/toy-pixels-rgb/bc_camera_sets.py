@@ -8,6 +8,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from bc_on_demo_layouts import report
+
 from demo3_agent import trainer
 from demo3_agent.config import Demo3Config
 from stagegym import training
@@ -30,9 +32,7 @@ def main(cameras: list[str], bc_steps: int, demos: str | None = None) -> None:
     run_trainer = trainer.Trainer(cfg, run, progress=False)
     print("observation keys", run_trainer.keys)
     run_trainer.pretrain_bc()
-    for name, seed in [("demo seeds 0-9", 0), ("eval seeds", training.eval_seed(cfg))]:
-        result = trainer.evaluate(run_trainer.agent, run_trainer.eval_env, 10, seed, use_bc=True)
-        print(cameras, name, "success", result["success_rate"], "max_stage", result["max_stage"])
+    report(cfg, run_trainer.agent, run_trainer.eval_env, label=",".join(cameras))
     shutil.rmtree(run.parent, ignore_errors=True)
 
 
