@@ -19,6 +19,7 @@ Example:
 
 from __future__ import annotations
 
+import io
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -150,8 +151,13 @@ class EpisodeBuffer:
         leaves a hidden ``.episode_*`` temporary file, see :mod:`stagegym.atomic`)."""
         path = Path(folder) / f"episode_{index:06d}.npz"
         arrays = {f"obs/{k}": v for k, v in episode["obs"].items()}
-        with atomic_open(path, "wb") as f:  # a file object: savez adds no ".npz" to its name
-            np.savez_compressed(f, action=episode["action"], reward=episode["reward"], **arrays)
+        # compressed in memory first: numpy leaves its zip writer open when interrupted
+        # (Ctrl-C), and that writer, collected after the temporary file is gone, would
+        # print an "Exception ignored" traceback
+        packed = io.BytesIO()
+        np.savez_compressed(packed, action=episode["action"], reward=episode["reward"], **arrays)
+        with atomic_open(path, "wb") as f:
+            f.write(packed.getbuffer())
         return path
 
     @staticmethod

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import errno
+import gc
 import io
 import json
 import os
@@ -16,11 +17,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 from demo3_agent import trainer as trainer_module
+from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
 from demo3_agent.train import build_parser, main, train
@@ -270,6 +273,34 @@ def test_sigint_stops_the_trainer_without_a_traceback(tmp_path: Path) -> None:
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("python -m demo3_agent.train: stopped by Ctrl-C; resume the run")
     assert lines[0].endswith(f"{shlex.join(argv)} --resume")
+
+
+def test_an_episode_write_stopped_by_ctrl_c_leaves_no_file_and_prints_nothing(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """Ctrl-C while an episode file is being compressed: no file, and no "Exception
+    ignored" traceback later from numpy's zip writer when it is collected."""
+    unraisable: list = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    real, calls = np.lib.format.write_array, []
+
+    def interrupted(*args, **kwargs):  # Ctrl-C on the second array
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(np.lib.format, "write_array", interrupted)
+    obs, action = {"state": np.zeros((5, 3), np.float32)}, np.zeros((4, 1), np.float32)
+    episode = {"obs": obs, "action": action, "reward": np.zeros(4, np.float32)}
+    try:
+        EpisodeBuffer.save_episode(tmp_path, 0, episode)
+    except KeyboardInterrupt:
+        pass
+    else:
+        pytest.fail("the write was not interrupted")
+    gc.collect()
+    assert unraisable == [] and os.listdir(tmp_path) == []
 
 
 def test_resume_with_no_run_there_says_so_and_starts_one(tmp_path: Path, monkeypatch, capsys):
