@@ -75,6 +75,7 @@ import torch
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
+from demo3_agent.layers import fused_compile_seconds
 from demo3_agent.trainer import sample_batch
 from stagegym.core import is_image_key
 from stagegym.dataclass_cli import parse_field_value
@@ -385,6 +386,12 @@ def time_config(name: str, args: argparse.Namespace, python: Path | None) -> lis
                 f"{bench.agent.compile_seconds:.1f} s",
                 file=sys.stderr,
             )
+    if fused_compile_seconds():
+        print(
+            f"{name}: the fused Mish kernels took {fused_compile_seconds():.1f} s to compile "
+            "(in this process so far)",
+            file=sys.stderr,
+        )
     samples: dict[str, list[tuple[float, float, float]]] = {}
     first_half = (args.repeats + 1) // 2
     run_round_robin(benches, first_half, WARMUP, samples)

@@ -27,6 +27,7 @@ import torch
 from torch.nn import functional as F
 
 from demo3_agent.config import Demo3Config
+from demo3_agent.layers import fuse_activations
 from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
 from stagegym.devices import describe_device, resolve_device
@@ -118,6 +119,8 @@ class Demo3Agent:
         self.compile_seconds: float | None = None
         score = self._estimate_value
         self._score = self._compiled_once(score) if cfg.compile else score
+        if cfg.compile:
+            fuse_activations(self.model)
 
     @staticmethod
     def describe_device(cfg: Demo3Config) -> str:

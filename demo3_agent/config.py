@@ -64,8 +64,8 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #: - ``paper``: the paper's and TD-MPC2's sizes (pixels, the 5M model, 512 samples x 6
 #:   iterations, batch 256, 20,000 BC steps), a GPU job.
 #:
-#: ``cpu`` and ``paper`` compile the planner (its seconds of compilation pay back within a
-#: few thousand steps); ``smoke`` stays eager.
+#: ``cpu`` and ``paper`` compile the planner and the activations (their seconds of
+#: compilation pay back within a few thousand steps); ``smoke`` stays eager.
 SIZE_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"obs": "rgb", "model_size": "5M", "num_q": 5, "num_samples": 512, "iterations": 6,
               "num_elites": 64, "num_pi_trajs": 24, "batch_size": 256, "bc_steps": 20_000,
@@ -419,9 +419,9 @@ class Demo3Config:
     threads: int = 0
     """torch CPU threads (0: leave torch's default)."""
     compile: bool | None = None
-    """``torch.compile`` the planner's scoring of its sampled trajectories, at the first
-    planning step (``None``: from ``preset``); where compilation fails (on CPU it needs a C++
-    compiler) the run warns and plans eagerly."""
+    """``torch.compile`` the planner's trajectory scoring and the model's Mish activations
+    (``None``: from ``preset``); where compilation fails (on CPU it needs a C++ compiler) the
+    run warns and runs that part eagerly."""
     keep_freed_memory: bool = True
     """On CPU, let the process reuse the memory it frees
     (:func:`stagegym.devices.keep_freed_memory`)."""

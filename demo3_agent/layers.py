@@ -14,11 +14,15 @@ Example:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import time
+import warnings
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from stagegym.errors import RunWarning
 
 __all__ = [
     "Ensemble",
@@ -29,6 +33,8 @@ __all__ = [
     "SimNorm",
     "SparseDropout",
     "conv_encoder",
+    "fuse_activations",
+    "fused_compile_seconds",
     "mish",
     "mlp",
 ]
@@ -77,11 +83,125 @@ def mish(x: torch.Tensor) -> torch.Tensor:
     return n.div_(n + 2).mul_(x)
 
 
+def _mish_and_factor(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    exp = x.clamp(max=_MISH_SATURATION).exp()
+    n = (exp + 2) * exp
+    tanh_softplus = n / (n + 2)
+    return x * tanh_softplus, tanh_softplus
+
+
+def _mish_value(x: torch.Tensor) -> torch.Tensor:
+    return _mish_and_factor(x)[0]
+
+
+def _mish_grad(grad: torch.Tensor, x: torch.Tensor, tanh_softplus: torch.Tensor) -> torch.Tensor:
+    return grad * (tanh_softplus + x * (1 - tanh_softplus * tanh_softplus) * torch.sigmoid(x))
+
+
+class _FusedKernels:
+    """:func:`mish`'s forward and backward through ``torch.compile``: one loop over the
+    tensor each, where the eager form makes seven passes and eight. Compiled on first use
+    (for each input rank and dtype; shapes are dynamic), the compilation timed into
+    :attr:`compile_seconds`; where compiling fails, one :class:`RunWarning` and the eager
+    form from then on."""
+
+    def __init__(self) -> None:
+        self.compile_seconds = 0.0
+        self.failed: str | None = None
+        self._seen: set[tuple[str, int, torch.dtype]] = set()
+        self._compiled: dict[str, Callable[..., object]] = {}
+
+    def call(self, name: str, fn: Callable[..., object], *args: torch.Tensor) -> object:
+        if self.failed is not None:
+            return fn(*args)
+        compiled = self._compiled.get(name)
+        if compiled is None:
+            compiled = self._compiled[name] = torch.compile(fn, dynamic=True)
+        key = (name, args[0].dim(), args[0].dtype)
+        if key in self._seen:
+            return compiled(*args)
+        start = time.perf_counter()
+        try:
+            out = compiled(*args)
+        except (RuntimeError, OSError) as exc:  # no C++ compiler, a kernel it cannot build
+            self.failed = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            warnings.warn(
+                f"compile: torch.compile of the Mish activations failed ({self.failed}); "
+                "running them eagerly (compile=false skips the attempt)",
+                RunWarning,
+                stacklevel=4,
+            )
+            return fn(*args)
+        self.compile_seconds += time.perf_counter() - start
+        self._seen.add(key)
+        return out
+
+
+_FUSED = _FusedKernels()
+
+
+def fused_compile_seconds() -> float:
+    """Seconds this process has spent compiling the fused Mish kernels (0 before any)."""
+    return _FUSED.compile_seconds
+
+
+class _FusedMishFunction(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor) -> torch.Tensor:
+        y, tanh_softplus = _FUSED.call("forward", _mish_and_factor, x)  # type: ignore[misc]
+        ctx.save_for_backward(x, tanh_softplus)
+        return y
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> torch.Tensor:
+        x, tanh_softplus = ctx.saved_tensors  # type: ignore[attr-defined]
+        return _FUSED.call("backward", _mish_grad, grad, x, tanh_softplus)  # type: ignore[return-value]
+
+
+#: below this many elements a compiled kernel's call overhead outweighs the passes it saves
+_FUSED_MIN_ELEMENTS = 1 << 15
+
+
+def _fused_mish(x: torch.Tensor) -> torch.Tensor:
+    if torch.compiler.is_compiling():  # inside a compiled caller (the planner): traced with it
+        return _mish_value(x)
+    if x.numel() < _FUSED_MIN_ELEMENTS:
+        return mish(x)
+    if torch.is_grad_enabled() and x.requires_grad:
+        return _FusedMishFunction.apply(x)
+    return _FUSED.call("value", _mish_value, x)  # type: ignore[return-value]
+
+
 class Mish(nn.Module):
-    """:func:`mish` as a module."""
+    """:func:`mish` as a module; ``fused``: through compiled kernels
+    (:func:`fuse_activations`), the same values to float rounding."""
+
+    def __init__(self, fused: bool = False) -> None:
+        super().__init__()
+        self.fused = fused
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return mish(x)
+        return _fused_mish(x) if self.fused else mish(x)
+
+    def extra_repr(self) -> str:
+        return "fused=True" if self.fused else ""
+
+
+def fuse_activations(module: nn.Module, fused: bool = True) -> int:
+    """Switch every :class:`Mish` in ``module`` to the compiled kernels (or back); returns
+    how many it switched.
+
+    Example:
+        >>> net = mlp(4, [8, 8], 2)
+        >>> fuse_activations(net), net[0].act
+        (2, Mish(fused=True))
+    """
+    count = 0
+    for child in module.modules():
+        if isinstance(child, Mish):
+            child.fused = fused
+            count += 1
+    return count
 
 
 class SparseDropout(nn.Module):
@@ -218,6 +338,7 @@ class Ensemble(nn.Module):
             _EnsembleLinear(members, dims[i], dims[i + 1]) for i in range(len(dims) - 1)
         )
         self.norms = nn.ModuleList(nn.LayerNorm(d) for d in hidden)
+        self.act = Mish()
         self.dropout = SparseDropout(dropout) if dropout else None
 
     def forward(
@@ -235,7 +356,7 @@ class Ensemble(nn.Module):
             if i < len(self.norms):
                 if i == 0 and self.dropout is not None:
                     h = self.dropout(h)
-                h = mish(self.norms[i](h))
+                h = self.act(self.norms[i](h))
         return h.reshape(count, *lead, -1)
 
 

@@ -43,6 +43,7 @@ import stagegym
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
+from demo3_agent.layers import fused_compile_seconds
 from demo3_agent.logger import Logger
 from stagegym import training
 from stagegym.atomic import ensure_free_space, write_errors, write_json
@@ -638,6 +639,7 @@ class Trainer:
             "bc_best": state["bc_best"],
             "bc_eval": state.get("bc_eval"),
             "compile_seconds": self.agent.compile_seconds,
+            "activation_compile_seconds": fused_compile_seconds() if cfg.compile else None,
         }
 
     def finish(self) -> dict[str, Any]:

@@ -11,6 +11,7 @@ import pytest
 import torch
 from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
+from demo3_agent import layers
 from demo3_agent import trainer as trainer_module
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
@@ -250,6 +251,25 @@ def test_the_compiled_planner_acts_as_the_eager_one(mode: str) -> None:
     assert agents[0].compile_seconds is None and agents[1].compile_seconds > 0
 
 
+def test_the_compiled_activations_update_as_the_eager_ones(monkeypatch) -> None:
+    """``compile``'s fused Mish kernels in the update: the same losses and weights to float
+    rounding after a few updates."""
+    monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # the tiny model's tensors too
+    metrics, weights = [], []
+    for compiled in (False, True):
+        torch.manual_seed(0)
+        cfg = Demo3Config(**{**TINY, "compile": compiled}, obs="state")
+        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        buf = EpisodeBuffer(1000, seed=0)
+        buf.extend(_episode(np.random.default_rng(0), {"state": (10,)}) for _ in range(3))
+        metrics.append([agent.update(buf.sample(16, 3)) for _ in range(3)])
+        weights.append(torch.cat([p.detach().flatten() for p in agent.model.parameters()]))
+    for eager, fused in zip(*metrics, strict=True):
+        assert eager.keys() == fused.keys()
+        np.testing.assert_allclose(list(fused.values()), list(eager.values()), rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(weights[1], weights[0], rtol=1e-4, atol=1e-5)
+
+
 def test_a_failed_compilation_warns_and_plans_eagerly(monkeypatch) -> None:
     def broken(fn, **kwargs):
         def call(*args):
@@ -258,6 +278,7 @@ def test_a_failed_compilation_warns_and_plans_eagerly(monkeypatch) -> None:
         return call
 
     monkeypatch.setattr(torch, "compile", broken)
+    monkeypatch.setattr(layers, "_FUSED", layers._FusedKernels())  # nothing compiled yet
     actions = []
     for compiled in (False, True):
         torch.manual_seed(0)
@@ -269,10 +290,14 @@ def test_a_failed_compilation_warns_and_plans_eagerly(monkeypatch) -> None:
             actions.append([agent.act(obs, t0=t == 0) for t in range(2)])
         if compiled:
             assert [str(w.message) for w in caught] == [
+                "compile: torch.compile of the Mish activations failed (InvalidCxxCompiler: No "
+                "working C++ compiler found); running them eagerly (compile=false skips the "
+                "attempt)",
                 "compile: torch.compile of the planner failed (InvalidCxxCompiler: No working "
-                "C++ compiler found); planning eagerly (compile=false skips the attempt)"
+                "C++ compiler found); planning eagerly (compile=false skips the attempt)",
             ]
-            assert issubclass(caught[0].category, RunWarning) and agent.compile_seconds is None
+            assert all(issubclass(w.category, RunWarning) for w in caught)
+            assert agent.compile_seconds is None
     np.testing.assert_array_equal(actions[1], actions[0])
 
 

@@ -6,7 +6,8 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from demo3_agent.layers import SparseDropout, mish
+from demo3_agent import layers
+from demo3_agent.layers import Mish, SparseDropout, fuse_activations, mish, mlp
 
 
 def test_mish_matches_pytorch_forward_and_backward() -> None:
@@ -21,6 +22,33 @@ def test_mish_matches_pytorch_forward_and_backward() -> None:
         y = torch.randn(256, 64).to(dtype) * 5
         tol = 1e-5 if dtype == torch.float32 else 3e-2
         assert torch.allclose(mish(y).float(), F.mish(y.float()), atol=tol, rtol=tol)
+
+
+def test_the_fused_mish_matches_the_eager_one_forward_and_backward(monkeypatch) -> None:
+    """``compile``'s fused kernels: the same values and gradients to float rounding, for
+    every rank and dtype the model feeds them, with and without autograd."""
+    torch.manual_seed(0)
+    monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # small tensors take the eager form
+    net, fused = mlp(6, [32, 32], 3), mlp(6, [32, 32], 3)
+    fused.load_state_dict(net.state_dict())
+    assert fuse_activations(fused) == 2 and fuse_activations(net, fused=False) == 2
+    for shape in [(5, 6), (17, 6), (3, 4, 6)]:
+        x = torch.randn(*shape) * 3
+        outs = [m(x).sum() for m in (net, fused)]
+        torch.testing.assert_close(outs[1], outs[0])
+        grads = [
+            torch.autograd.grad(o, list(m.parameters()))
+            for o, m in zip(outs, (net, fused), strict=True)
+        ]
+        for g_fused, g_eager in zip(grads[1], grads[0], strict=True):
+            torch.testing.assert_close(g_fused, g_eager)
+        with torch.no_grad():
+            torch.testing.assert_close(fused(x), net(x))
+    for dtype in (torch.float32, torch.bfloat16):
+        y = torch.linspace(-40, 40, 801).to(dtype).requires_grad_(True)
+        tol = 1e-5 if dtype == torch.float32 else 3e-2
+        torch.testing.assert_close(Mish(fused=True)(y), mish(y), atol=tol, rtol=tol)
+    assert layers.fused_compile_seconds() > 0
 
 
 @pytest.mark.parametrize("p", [0.01, 0.2])
