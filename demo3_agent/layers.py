@@ -101,14 +101,14 @@ def _mish_grad(grad: torch.Tensor, x: torch.Tensor, tanh_softplus: torch.Tensor)
 class _FusedKernels:
     """:func:`mish`'s forward and backward through ``torch.compile``: one loop over the
     tensor each, where the eager form makes seven passes and eight. Compiled on first use
-    (for each input rank and dtype; shapes are dynamic), the compilation timed into
+    (for each dtype; the tensors come flat, their length dynamic), the compilation timed into
     :attr:`compile_seconds`; where compiling fails, one :class:`RunWarning` and the eager
     form from then on."""
 
     def __init__(self) -> None:
         self.compile_seconds = 0.0
         self.failed: str | None = None
-        self._seen: set[tuple[str, int, torch.dtype]] = set()
+        self._seen: set[tuple[str, torch.dtype]] = set()
         self._compiled: dict[str, Callable[..., object]] = {}
 
     def call(self, name: str, fn: Callable[..., object], *args: torch.Tensor) -> object:
@@ -117,7 +117,7 @@ class _FusedKernels:
         compiled = self._compiled.get(name)
         if compiled is None:
             compiled = self._compiled[name] = torch.compile(fn, dynamic=True)
-        key = (name, args[0].dim(), args[0].dtype)
+        key = (name, args[0].dtype)
         if key in self._seen:
             return compiled(*args)
         start = time.perf_counter()
@@ -146,16 +146,19 @@ def fused_compile_seconds() -> float:
 
 
 class _FusedMishFunction(torch.autograd.Function):
+    # the kernels see flat tensors: one compilation per dtype, whatever the rank
     @staticmethod
     def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor) -> torch.Tensor:
-        y, tanh_softplus = _FUSED.call("forward", _mish_and_factor, x)  # type: ignore[misc]
-        ctx.save_for_backward(x, tanh_softplus)
-        return y
+        flat = x.reshape(-1)
+        y, tanh_softplus = _FUSED.call("forward", _mish_and_factor, flat)  # type: ignore[misc]
+        ctx.save_for_backward(flat, tanh_softplus)
+        return y.view(x.shape)
 
     @staticmethod
     def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> torch.Tensor:
-        x, tanh_softplus = ctx.saved_tensors  # type: ignore[attr-defined]
-        return _FUSED.call("backward", _mish_grad, grad, x, tanh_softplus)  # type: ignore[return-value]
+        flat, tanh_softplus = ctx.saved_tensors  # type: ignore[attr-defined]
+        out = _FUSED.call("backward", _mish_grad, grad.reshape(-1), flat, tanh_softplus)
+        return out.view(grad.shape)  # type: ignore[attr-defined]
 
 
 #: below this many elements a compiled kernel's call overhead outweighs the passes it saves
@@ -169,7 +172,7 @@ def _fused_mish(x: torch.Tensor) -> torch.Tensor:
         return mish(x)
     if torch.is_grad_enabled() and x.requires_grad:
         return _FusedMishFunction.apply(x)
-    return _FUSED.call("value", _mish_value, x)  # type: ignore[return-value]
+    return _FUSED.call("value", _mish_value, x.reshape(-1)).view(x.shape)  # type: ignore[attr-defined]
 
 
 class Mish(nn.Module):

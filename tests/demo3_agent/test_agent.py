@@ -279,6 +279,7 @@ def test_a_failed_compilation_warns_and_plans_eagerly(monkeypatch) -> None:
 
     monkeypatch.setattr(torch, "compile", broken)
     monkeypatch.setattr(layers, "_FUSED", layers._FusedKernels())  # nothing compiled yet
+    monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # the tiny model's tensors too
     actions = []
     for compiled in (False, True):
         torch.manual_seed(0)
