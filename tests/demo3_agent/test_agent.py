@@ -260,6 +260,8 @@ def test_the_compiled_activations_update_as_the_eager_ones(monkeypatch) -> None:
         torch.manual_seed(0)
         cfg = Demo3Config(**{**TINY, "compile": compiled}, obs="state")
         agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        fused = [m.fused for m in agent.model.modules() if isinstance(m, layers.Mish)]
+        assert fused and all(f == compiled for f in fused)
         buf = EpisodeBuffer(1000, seed=0)
         buf.extend(_episode(np.random.default_rng(0), {"state": (10,)}) for _ in range(3))
         metrics.append([agent.update(buf.sample(16, 3)) for _ in range(3)])

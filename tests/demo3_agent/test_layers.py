@@ -28,7 +28,7 @@ def test_the_fused_mish_matches_the_eager_one_forward_and_backward(monkeypatch) 
     """``compile``'s fused kernels: the same values and gradients to float rounding, for
     every rank and dtype the model feeds them, with and without autograd."""
     torch.manual_seed(0)
-    monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # small tensors take the eager form
+    monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # else these would run eagerly
     net, fused = mlp(6, [32, 32], 3), mlp(6, [32, 32], 3)
     fused.load_state_dict(net.state_dict())
     assert fuse_activations(fused) == 2 and fuse_activations(net, fused=False) == 2
