@@ -90,10 +90,6 @@ def _mish_and_factor(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return x * tanh_softplus, tanh_softplus
 
 
-def _mish_value(x: torch.Tensor) -> torch.Tensor:
-    return _mish_and_factor(x)[0]
-
-
 def _mish_grad(grad: torch.Tensor, x: torch.Tensor, tanh_softplus: torch.Tensor) -> torch.Tensor:
     return grad * (tanh_softplus + x * (1 - tanh_softplus * tanh_softplus) * torch.sigmoid(x))
 
@@ -108,16 +104,16 @@ class _FusedKernels:
     def __init__(self) -> None:
         self.compile_seconds = 0.0
         self.failed: str | None = None
-        self._seen: set[tuple[str, torch.dtype]] = set()
-        self._compiled: dict[str, Callable[..., object]] = {}
+        self._seen: set[tuple[Callable[..., object], torch.dtype]] = set()
+        self._compiled: dict[Callable[..., object], Callable[..., object]] = {}
 
-    def call(self, name: str, fn: Callable[..., object], *args: torch.Tensor) -> object:
+    def call(self, fn: Callable[..., object], *args: torch.Tensor) -> object:
         if self.failed is not None:
             return fn(*args)
-        compiled = self._compiled.get(name)
+        compiled = self._compiled.get(fn)
         if compiled is None:
-            compiled = self._compiled[name] = torch.compile(fn, dynamic=True)
-        key = (name, args[0].dtype)
+            compiled = self._compiled[fn] = torch.compile(fn, dynamic=True)
+        key = (fn, args[0].dtype)
         if key in self._seen:
             return compiled(*args)
         start = time.perf_counter()
@@ -150,14 +146,14 @@ class _FusedMishFunction(torch.autograd.Function):
     @staticmethod
     def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor) -> torch.Tensor:
         flat = x.reshape(-1)
-        y, tanh_softplus = _FUSED.call("forward", _mish_and_factor, flat)  # type: ignore[misc]
+        y, tanh_softplus = _FUSED.call(_mish_and_factor, flat)  # type: ignore[misc]
         ctx.save_for_backward(flat, tanh_softplus)
         return y.view(x.shape)
 
     @staticmethod
     def backward(ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor) -> torch.Tensor:
         flat, tanh_softplus = ctx.saved_tensors  # type: ignore[attr-defined]
-        out = _FUSED.call("backward", _mish_grad, grad.reshape(-1), flat, tanh_softplus)
+        out = _FUSED.call(_mish_grad, grad.reshape(-1), flat, tanh_softplus)
         return out.view(grad.shape)  # type: ignore[attr-defined]
 
 
@@ -166,13 +162,12 @@ _FUSED_MIN_ELEMENTS = 1 << 15
 
 
 def _fused_mish(x: torch.Tensor) -> torch.Tensor:
-    if torch.compiler.is_compiling():  # inside a compiled caller (the planner): traced with it
-        return _mish_value(x)
-    if x.numel() < _FUSED_MIN_ELEMENTS:
+    # inside a compiled caller (the planner) the eager form is traced with it
+    if torch.compiler.is_compiling() or x.numel() < _FUSED_MIN_ELEMENTS:
         return mish(x)
     if torch.is_grad_enabled() and x.requires_grad:
         return _FusedMishFunction.apply(x)
-    return _FUSED.call("value", _mish_value, x.reshape(-1)).view(x.shape)  # type: ignore[attr-defined]
+    return _FUSED.call(mish, x.reshape(-1)).view(x.shape)  # type: ignore[attr-defined]
 
 
 class Mish(nn.Module):
