@@ -13,7 +13,6 @@ from pathlib import Path
 
 import torch
 
-from demo3_agent.buffer import sample_stage_states
 from demo3_agent.layers import fuse_activations, fused_compile_seconds
 from stagegym.devices import keep_freed_memory
 
@@ -31,19 +30,12 @@ def main(config: str, repeats: int) -> None:
             fuse_activations(bench.agent.model, fused=fused)
             benches[mode, fused] = bench
 
+    bench_agent._clock = time.process_time  # CPU time, as `bench_agent --cpu`
+
     def step(bench) -> tuple[float, float]:
-        batch, num_demo = bench_agent.sample_batch(bench.cfg, bench.replay, bench.demos)
-        disc = None
-        if bench.balanced:
-            buffers = [b for b in (bench.demos, bench.replay) if len(b)]
-            disc = sample_stage_states(
-                buffers, bench.cfg.disc_examples_per_class, bench_agent.NUM_STAGES, bench.disc_rng
-            )
-        start = time.process_time()
-        bench.agent.update(batch, num_demo=num_demo, disc_batch=disc)
-        updated = time.process_time()
-        bench.agent.act(bench.obs, t0=False)
-        return (updated - start) * 1e3, (time.process_time() - updated) * 1e3
+        """ms of the update alone (its sampling taken out) and of the planning step."""
+        with_sampling, sampling, plan = bench.step()
+        return with_sampling - sampling, plan
 
     for bench in benches.values():  # warm-up: compilation, allocator
         for _ in range(3):
