@@ -403,6 +403,25 @@ class StageEnv(gym.Env):
         """The stage flags of the current simulator state."""
         return self._flags()
 
+    def stage_progress(self) -> float | None:
+        """How near the current state is to the next stage, by the task's own geometry: minus
+        the distance that the next stage's condition thresholds (e.g. gripper to block before
+        the grasp, block to goal while carrying); ``0.0`` at success; ``None`` where the task
+        defines none. A reference for measuring learned rewards, never a reward itself.
+
+        Example:
+            >>> import gymnasium as gym, stagegym
+            >>> env = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state")
+            >>> _ = env.reset(seed=0)
+            >>> env.unwrapped.stage_progress() < 0
+            True
+        """
+        stage = stage_reward(self._flags(), self.stage_names)
+        if stage >= self.num_stages:
+            return 0.0
+        value = self._sim_stage_progress(stage)
+        return None if value is None else float(value)
+
     # ----------------------------------------------------------------- internals
     # reset() and step() are written from the pieces below so that a batched adapter
     # (ManiSkill's GPU simulation) can reuse them on arrays of envs.
@@ -566,6 +585,11 @@ class StageEnv(gym.Env):
 
     def _sim_dense_reward(self) -> float:
         raise NotImplementedError
+
+    def _sim_stage_progress(self, stage: int) -> float | None:
+        """Minus the distance the condition of stage ``stage + 1`` thresholds, for the current
+        state at ``stage < N`` (:meth:`stage_progress`); ``None``: not defined here."""
+        return None
 
     def _sim_get_state(self) -> np.ndarray:
         raise NotImplementedError

@@ -80,6 +80,27 @@ def test_expert_passes_through_the_stages(env: gym.Env) -> None:
     assert steps[-1][1]["max_stage"] == 2
 
 
+@pytest.mark.parametrize("stages", [None, 1, 2, 3])
+def test_stage_progress_nears_zero_through_the_expert_s_stages(stages: int | None) -> None:
+    from stagegym.envs.toy_stack import toy_stack_expert_action
+
+    if stages is None:
+        env, expert = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state"), toy_expert_action
+    else:
+        env = gym.make("StageGym/ToyStack-v0", obs_mode="state", stages=stages)
+        expert = toy_stack_expert_action
+    env.reset(seed=5)
+    base = env.unwrapped
+    by_stage: dict[int, list[float]] = {0: [base.stage_progress()]}
+    for _ in range(100):
+        *_, info = env.step(expert(base))
+        by_stage.setdefault(info["stage"], []).append(base.stage_progress())
+    for stage in range(base.num_stages):  # each stage ends nearer its next one than it began
+        assert by_stage[stage][-1] > by_stage[stage][0], (stage, by_stage[stage])
+        assert all(v < 0 for v in by_stage[stage])
+    assert set(by_stage[base.num_stages]) == {0.0}
+
+
 def test_horizon_truncates_at_100_agent_steps(env: gym.Env) -> None:
     env.reset(seed=0)
     for t in range(1, 101):

@@ -40,9 +40,13 @@ def test_reward_quality_prints_the_learner_beside_floor_and_ceiling(
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("StageGym/ToyStack-v0: 8 held-out episodes")
     rows = [line.split()[:2] for line in lines[2:-1]]
-    expected = [[name, str(k)] for name in ("fitted", "untrained", "dense") for k in range(3)]
+    expected = [
+        [name, str(k)] for name in ("fitted", "untrained", "progress", "dense") for k in range(3)
+    ]
     assert rows == expected  # one row per scorer and stage below success
     table = json.loads(out.read_text())
+    # the task's own progress measure: gripper to A, a monotone function of the dense reward
+    assert table["rows"]["progress"]["stages"][0]["pooled_rho"] == pytest.approx(1.0)
     dense = table["rows"]["dense"]["stages"][0]
     assert dense["pooled_rho"] == pytest.approx(1.0)
     assert table["num_stages"] == 3

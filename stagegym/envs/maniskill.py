@@ -578,7 +578,8 @@ class PickPlace(ManiSkillTask):
     **Stages:** (1) ``cube_grasped``: ManiSkill's ``is_grasped`` (``agent.is_grasping(cube)``:
     >= 0.5 N on both fingers within 85 degrees of the closing direction); (2)
     ``cube_near_goal``: ManiSkill's ``is_obj_placed`` (cube within 0.025 m of the goal);
-    (3) ``success`` (placed and the robot static).
+    (3) ``success`` (placed and the robot static). ``stage_progress()``: minus the TCP-cube
+    distance, then minus the cube-goal distance, then minus the fastest arm joint's speed.
 
     Cameras: ``base`` and ``hand`` (wrist camera).
     """
@@ -596,6 +597,16 @@ class PickPlace(ManiSkillTask):
 
     def _goal(self, ms: Any) -> Any:
         return ms.goal_site.pose.p
+
+    def _sim_stage_progress(self, stage: int) -> float:
+        ms = self._ms
+        cube = _to_numpy(ms.cube.pose.p)[0]
+        if stage == 0:
+            return -float(np.linalg.norm(_to_numpy(ms.agent.tcp.pose.p)[0] - cube))
+        if stage == 1:
+            return -float(np.linalg.norm(cube - _to_numpy(ms.goal_site.pose.p)[0]))
+        arm_speed = np.abs(_to_numpy(ms.agent.robot.get_qvel())[0, :-2])  # what "static" bounds
+        return -float(arm_speed.max())
 
 
 class StackCube(ManiSkillTask):

@@ -17,7 +17,9 @@ hand/gripper/object poses, the previous frame's, the goal position). The camera 
 Meta-World's ``corner4`` (the view TD-MPC2, MoDem and DEMO3 use), mounted upside down in the
 model and rotated 180 degrees here. Every goal is drawn as a marker in that view, so there is no
 ``goal`` key. ``reward_mode="dense"`` returns Meta-World's v2 shaped reward (0 to 10) of the
-last simulator step.
+last simulator step. ``stage_progress()``: minus the hand-object distance before the grasp,
+minus Meta-World's ``obj_to_target`` after it (undefined on assembly, whose info does not
+compute it).
 
 The grasp flag is our own: Meta-World's ``grasp_success`` is a per-task heuristic that
 misses real grasps (on peg-insert-side it stays False through 12 of 50 successful expert
@@ -76,6 +78,8 @@ class MetaWorldTask(_mujoco.MujocoStageEnv):
     available_cameras: ClassVar[tuple[str, ...]] = tuple(_CAMERAS)
     #: body whose geoms make up the object to grasp
     grasp_body: ClassVar[str]
+    #: whether Meta-World's info carries the object-target distance its success thresholds
+    reports_obj_to_target: ClassVar[bool] = True
 
     @property
     def sim_observation(self) -> np.ndarray:
@@ -155,6 +159,13 @@ class MetaWorldTask(_mujoco.MujocoStageEnv):
 
     def _sim_dense_reward(self) -> float:
         return float(self._mw_reward)
+
+    def _sim_stage_progress(self, stage: int) -> float | None:
+        if stage == 0:  # the grasp: hand to object
+            return -float(np.linalg.norm(self._obs[0:3] - self._obs[4:7]))
+        if not self.reports_obj_to_target:
+            return None
+        return -float(self._mw_info["obj_to_target"])  # what Meta-World's success thresholds
 
     # ----------------------------------------------------------------- observations
     def _sim_proprio(self) -> np.ndarray:
@@ -263,6 +274,7 @@ class MetaWorldAssembly(MetaWorldTask):
 
     task = TASKS["StageGym/MetaWorldAssembly-v0"]
     grasp_body = "RoundNut"
+    reports_obj_to_target = False  # assembly-v3's info holds 0.0 there at every step
 
 
 class MetaWorldPegInsertSide(MetaWorldTask):

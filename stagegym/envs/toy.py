@@ -35,7 +35,8 @@ class ToyPickPlace(StageEnv):
     **Success Conditions:** the block is within 0.1 of the goal centre.
 
     **Stages:** (1) ``block_grasped``: the gripper is closed and holds the block;
-    (2) ``success``.
+    (2) ``success``. ``stage_progress()``: minus the gripper-block distance before the grasp,
+    minus the block-goal distance after it.
 
     Cameras: ``top`` (the whole square, y up) and ``hand`` (a window of half-width 0.6
     centred on the gripper). The goal is visible in ``top``, so there is no ``goal`` key.
@@ -105,6 +106,11 @@ class ToyPickPlace(StageEnv):
         reach = 1.0 - np.tanh(5.0 * np.linalg.norm(self._gripper - self._block))
         place = 1.0 - np.tanh(5.0 * np.linalg.norm(self._block - self._goal))
         return float(reach + (1.0 + place if self._held else 0.0))
+
+    def _sim_stage_progress(self, stage: int) -> float:
+        if stage == 0:
+            return -float(np.linalg.norm(self._gripper - self._block))
+        return -float(np.linalg.norm(self._block - self._goal))
 
     def _sim_proprio(self) -> np.ndarray:
         return np.concatenate([self._gripper, self._velocity, [self._closed]])

@@ -62,8 +62,9 @@ class ToyStack(StageEnv):
     ``info["stage_flags"]`` and the stage reward follow it (``stages=1`` with the default
     ``reward_mode="stages"`` rewards exactly as ``reward_mode="success"`` does at any
     ``stages``). The dense reward and the physics do not depend on it. Anything but 1, 2 or
-    3 raises ``ValueError``. Tools that read the task table (``TaskSpec``: demo generation,
-    the shipped demos, DEMO3's trainer) see the 3-stage task.
+    3 raises ``ValueError``. ``stage_progress()``: minus the gripper-A distance before the
+    grasp, minus the A-B distance (xy) after it. Tools that read the task table
+    (``TaskSpec``: demo generation, the shipped demos, DEMO3's trainer) see the 3-stage task.
 
     Cameras: ``top`` (the whole square, y up; a held A casts a shadow) and ``hand`` (a window
     of half-width 0.6 centred on the gripper). Both blocks are visible in ``top``, so there is
@@ -186,6 +187,11 @@ class ToyStack(StageEnv):
         if flags["block_a_above_b"]:
             reward += 1.0 + (1.0 - np.tanh(25.0 * d_ab))
         return float(reward)
+
+    def _sim_stage_progress(self, stage: int) -> float:
+        if self.stage_names[stage] == "block_a_grasped":
+            return -self._distance(self._gripper, self._block_a)
+        return -self._distance(self._block_a, self._block_b)
 
     def _sim_proprio(self) -> np.ndarray:
         return np.concatenate([self._gripper, self._velocity, [self._closure]])

@@ -335,8 +335,11 @@ def quality_table(
     config: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """:func:`stagegym.reward.quality.reward_quality` of one learned reward on ``task``'s
-    held-out rollouts, beside the floor (fresh, untrained discriminators) and the ceiling
-    (the simulator's dense reward): ``{"task", "num_stages", "rows": {name: quality}}``.
+    held-out rollouts, beside the floor (fresh, untrained discriminators), the task's own
+    progress measure where it has one (``progress``: a reward that knew the distances its
+    stages threshold, the most a learned term can reach against a dense reward that also
+    scores other things) and the ceiling (the simulator's dense reward):
+    ``{"task", "num_stages", "rows": {name: quality}}``.
 
     The learned reward is a DEMO3 run's discriminators (``run``), a learner saved with
     ``wrapper.save()`` (``learner``), or (neither given) a wrapper learner fitted here by
@@ -389,6 +392,8 @@ def quality_table(
         rows["untrained"] = q.reward_quality(
             q.score_episodes(learner_scorer(fresh), held), held, spec.num_stages
         )
+    if all(e.progress is not None for e in held):
+        rows["progress"] = q.reward_quality([e.progress for e in held], held, spec.num_stages)
     rows["dense"] = q.reward_quality([e.dense for e in held], held, spec.num_stages)
     return {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
 

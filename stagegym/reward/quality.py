@@ -9,7 +9,8 @@ trajectory gets closer to stage ``k + 1``. This module measures that without an 
    env made with ``reward_mode="dense"``: each step then carries the simulator's own shaped
    reward beside the stage.
 2. A *scorer* gives each reached state a score (the learned term of a DEMO3 run, of a
-   saved wrapper learner, of fresh untrained discriminators, or the dense reward itself).
+   saved wrapper learner, of fresh untrained discriminators, the task's own progress measure
+   :meth:`~stagegym.core.StageEnv.stage_progress`, or the dense reward itself).
 3. :func:`reward_quality` compares, per stage ``k < N`` on the states reached at stage ``k``:
 
    - ``pooled_rho``: Spearman of score and dense reward over all those states;
@@ -99,6 +100,9 @@ class HeldoutEpisode:
     """Its reset seed."""
     success: bool
     """Whether it reached success."""
+    progress: np.ndarray | None = None
+    """``(T,)`` the task's own progress measure of those states
+    (:meth:`~stagegym.core.StageEnv.stage_progress`), or ``None`` where it defines none."""
 
 
 def heldout_rollouts(
@@ -136,7 +140,14 @@ def heldout_rollouts(
                 ep_seed = seed + 1000 * round(10 * rate) + i
                 rng = np.random.default_rng(ep_seed)
                 policy = act if rate == 0 else _noisy(act, rate, rng, env.action_space)
-                result = run_episode(env, _Driven(expert, policy), seed=ep_seed, observations=True)
+                progress: list[float | None] = []
+
+                def record(*_: Any, into: list[float | None] = progress) -> None:
+                    into.append(env.unwrapped.stage_progress())
+
+                result = run_episode(
+                    env, _Driven(expert, policy), seed=ep_seed, observations=True, on_step=record
+                )
                 rows = result.observations[1:]
                 out.append(
                     HeldoutEpisode(
@@ -146,6 +157,7 @@ def heldout_rollouts(
                         noise=float(rate),
                         seed=ep_seed,
                         success=bool(result.success),
+                        progress=None if None in progress else np.asarray(progress, np.float64),
                     )
                 )
                 bar.update()

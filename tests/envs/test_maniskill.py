@@ -268,6 +268,23 @@ def test_expert_reaches_every_stage(name: str, state_env) -> None:
     assert info["stage"] == 0 and not any(info["stage_flags"].values()), info["stage_flags"]
 
 
+def test_pickplace_stage_progress_nears_zero_through_the_expert_s_stages(state_env) -> None:
+    from stagegym.experts import get_expert
+
+    task_id = "StageGym/PickPlace-v0"
+    expert, env = get_expert(task_id), state_env(task_id)
+    obs, info = env.reset(seed=0)
+    expert.reset(env.unwrapped)
+    by_stage = {0: [env.unwrapped.stage_progress()]}
+    for _ in range(100):
+        obs, *_, info = env.step(expert.act(env.unwrapped, obs))
+        by_stage.setdefault(info["stage"], []).append(env.unwrapped.stage_progress())
+    assert {0, 1, 3} <= set(by_stage)  # the expert may place and stop in one step
+    for stage in set(by_stage) - {3}:  # each stage ends nearer its next one than it began
+        assert by_stage[stage][-1] > by_stage[stage][0], (stage, by_stage[stage])
+    assert set(by_stage[3]) == {0.0}
+
+
 def _set_pose(actor, p, q=(1.0, 0.0, 0.0, 0.0)) -> None:
     import sapien
 

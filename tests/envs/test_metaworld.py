@@ -161,3 +161,21 @@ def test_dense_reward_is_metaworlds(envs):
         assert rewards[-1] == pytest.approx(env.unwrapped._mw_reward)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("task_id", _IDS)
+def test_stage_progress_nears_zero_through_the_expert_s_stages(envs, task_id):
+    env = envs[task_id]
+    obs, info = env.reset(seed=_SEED)
+    expert = _expert(task_id)
+    expert.reset(env.unwrapped)
+    by_stage = {0: [env.unwrapped.stage_progress()]}
+    for _ in range(100):
+        obs, *_, info = env.step(expert.act(env.unwrapped, obs))
+        by_stage.setdefault(info["stage"], []).append(env.unwrapped.stage_progress())
+    assert by_stage[0][-1] > by_stage[0][0], by_stage[0]  # the hand nears the object
+    if env.unwrapped.reports_obj_to_target:  # then the object its target
+        assert by_stage[1][-1] > by_stage[1][0], by_stage[1]
+    else:
+        assert set(by_stage[1]) == {None}
+    assert set(by_stage[2]) == {0.0}  # at success
