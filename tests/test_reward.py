@@ -12,11 +12,14 @@ from hypothesis.extra import numpy as hnp
 from stagegym.reward import (
     MAX_BETA,
     RewardConfig,
+    SampleBuffer,
     StageDiscriminators,
     check_beta,
     dense_reward,
     max_stage_labels,
+    stage_targets,
 )
+from stagegym.reward.discriminators import bootstrapped_targets
 
 _stages = st.integers(1, 5)
 
@@ -247,3 +250,40 @@ def test_the_learner_lends_targets_by_default_and_the_radius_is_checked() -> Non
     assert RewardConfig().neighbour_radius == 0.4
     with pytest.raises(ValueError, match="neighbour_radius must be >= 0"):
         RewardConfig(neighbour_radius=-1.0)
+
+
+@given(trajectories(), st.floats(0.5, 1.0))
+@settings(max_examples=50, deadline=None)
+def test_bootstrapped_targets_have_the_progress_targets_as_fixed_point(case, discount) -> None:
+    # exact next-state estimates reproduce the stored targets wherever the trajectory goes
+    # on to pass its stage (the others bootstrap from what they lead to, not from 0)
+    rewards, _ = case
+    stored = torch.as_tensor(stage_targets(rewards, discount=discount))
+    stage = torch.as_tensor(rewards)
+    following = torch.cat([stage[1:], stage[-1:]])
+    continues = torch.arange(len(stage)) < len(stage) - 1
+    # the probability at t + 1 of stage r_t's discriminator, when r_{t+1} == r_t
+    next_probability = torch.cat([stored[1:], stored[-1:]])
+    got = bootstrapped_targets(stage, following, continues, stored, next_probability, discount)
+    # passing without first falling back below the stage (a fall-back bootstraps to 0)
+    change = [next((r for r in rewards[t + 1 :] if r != rewards[t]), rewards[t])
+              for t in range(len(rewards))]  # fmt: skip
+    passing = torch.as_tensor(np.array(change) > rewards)
+    assert torch.allclose(got[passing], stored[passing])
+
+
+def test_a_sample_buffer_links_each_sample_to_its_successor_through_wraps_and_copies() -> None:
+    buffer = SampleBuffer({"x": ((1,), np.dtype(np.float32))}, capacity=5)
+    for start in (0, 10, 20):  # three episodes of 3: the third wraps round the ring
+        rows = np.arange(start, start + 3, dtype=np.float32).reshape(3, 1)
+        buffer.add({"x": rows}, np.zeros(3, np.int64), np.zeros(3, np.float32))
+    x = buffer.obs["x"][:, 0]
+    *_, (following, _, continues) = buffer.take(np.arange(5), successors=True)
+    linked = {float(a): float(b) for a, b, c in zip(x, following["x"][:, 0], continues) if c}
+    # slots: 12 20 21 22 11; the second episode's first row was overwritten by the third's
+    assert linked == {11.0: 12.0, 20.0: 21.0, 21.0: 22.0}
+    copy = SampleBuffer({"x": ((1,), np.dtype(np.float32))}, capacity=5)
+    copy.load_state(buffer.state())
+    np.testing.assert_array_equal(copy.continues, buffer.continues)
+    grown = copy.grown(8)
+    assert grown.continues[: grown.size].sum() == buffer.continues.sum()

@@ -69,6 +69,9 @@ class RewardConfig:
     or the paper's ``max_stage``."""
     progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
+    bootstrap: bool = False
+    """Bootstrap the ``progress`` targets one step from the discriminators' own estimate at
+    the next state (:func:`~stagegym.reward.discriminators.bootstrapped_targets`)."""
     neighbour_radius: float = 0.4
     """Kernel radius (times the square root of the feature size) within which a passing state
     lends its target to the zero-target states of its stage in a batch
@@ -99,6 +102,8 @@ class RewardConfig:
             )
         if self.target not in TARGETS:
             raise ValueError(f"target must be one of {TARGETS}, got {self.target!r}")
+        if self.bootstrap and self.target != "progress":
+            raise ValueError(f"bootstrap needs target='progress', got {self.target!r}")
         if not 0.0 < self.progress_discount <= 1.0:
             raise ValueError(f"progress_discount must be in (0, 1], got {self.progress_discount}")
         if not self.neighbour_radius >= 0.0:

@@ -46,7 +46,9 @@ class SampleBuffer:
     """Ring buffer of (observation, stage, discriminator target) samples, numpy on the host.
 
     The target of a sample is its discriminator's training target in ``[0, 1]``
-    (:func:`~stagegym.reward.stages.stage_targets`).
+    (:func:`~stagegym.reward.stages.stage_targets`). Each sample also knows whether the next
+    slot holds its episode's next sample (:meth:`take` with ``successors=True``), for
+    bootstrapped targets.
 
     ``np.zeros`` maps pages lazily, so a large capacity costs memory only once it fills; when
     full, the oldest samples are overwritten.
@@ -64,6 +66,9 @@ class SampleBuffer:
         >>> obs, stage, target = buffer.sample(np.random.default_rng(0), 5)
         >>> obs["state"].shape, stage.shape
         ((5, 2), (5,))
+        >>> *_, (next_obs, next_stage, continues) = buffer.take(np.array([0, 1, 2]), True)
+        >>> next_stage.tolist(), continues.tolist()  # the episode's last row has no next one
+        ([1, 1, 0], [True, True, False])
     """
 
     def __init__(self, layout: Mapping[str, tuple[tuple[int, ...], np.dtype]], capacity: int):
@@ -73,27 +78,41 @@ class SampleBuffer:
         }
         self.stage = np.zeros(self.capacity, np.int16)
         self.target = np.zeros(self.capacity, np.float32)
+        self.continues = np.zeros(self.capacity, bool)
         self.size = 0
         self._next = 0
 
-    def add(self, obs: Mapping[str, np.ndarray], stage: np.ndarray, target: np.ndarray) -> None:
-        """Store a batch of samples (one row per entry of ``stage``), overwriting the oldest."""
+    def add(
+        self,
+        obs: Mapping[str, np.ndarray],
+        stage: np.ndarray,
+        target: np.ndarray,
+        continues: np.ndarray | None = None,
+    ) -> None:
+        """Store a batch of samples (one row per entry of ``stage``), overwriting the oldest.
+        ``continues[i]``: row ``i + 1`` is the next sample of row ``i``'s episode (default:
+        the batch is one episode in order, so every row but the last)."""
         n = len(stage)
+        if continues is None:
+            continues = np.arange(n) < n - 1
         if n > self.capacity:  # keep the newest
             obs = {k: v[-self.capacity :] for k, v in obs.items()}
-            stage, target, n = stage[-self.capacity :], target[-self.capacity :], self.capacity
+            stage, target = stage[-self.capacity :], target[-self.capacity :]
+            continues, n = continues[-self.capacity :], self.capacity
         idx = (self._next + np.arange(n)) % self.capacity
         for k, arr in self.obs.items():
             arr[idx] = obs[k]
         self.stage[idx] = stage
         self.target[idx] = target
+        self.continues[idx] = continues
         self._next = int((self._next + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
-    def sample(self, rng: np.random.Generator, n: int) -> Batch:
-        """``n`` samples drawn uniformly with replacement: (observations, stages, targets)."""
+    def sample(self, rng: np.random.Generator, n: int, successors: bool = False) -> Any:
+        """``n`` samples drawn uniformly with replacement: (observations, stages, targets),
+        and their successors with ``successors`` (:meth:`take`)."""
         idx = np.sort(rng.integers(0, self.size, n))  # sorted: friendlier memory access
-        return self.take(idx)
+        return self.take(idx, successors)
 
     def class_indices(self, stage: int) -> tuple[np.ndarray, np.ndarray]:
         """The stored samples of ``stage``: those with a positive target, and the others."""
@@ -101,16 +120,26 @@ class SampleBuffer:
         positive = self.target[: self.size] > 0
         return np.flatnonzero(at & positive), np.flatnonzero(at & ~positive)
 
-    def take(self, idx: np.ndarray) -> Batch:
-        """The samples at ``idx``: (observations, stages, targets)."""
-        return {k: v[idx] for k, v in self.obs.items()}, self.stage[idx], self.target[idx]
+    def take(self, idx: np.ndarray, successors: bool = False) -> Any:
+        """The samples at ``idx``: (observations, stages, targets); with ``successors``, a
+        fourth item ``(next observations, next stages, continues)``: each sample's next one
+        in its episode, meaningful where ``continues``."""
+        batch = {k: v[idx] for k, v in self.obs.items()}, self.stage[idx], self.target[idx]
+        if not successors:
+            return batch
+        after = (idx + 1) % self.capacity
+        # a slot that was never written holds zeros and is never marked as continued into
+        following = ({k: v[after] for k, v in self.obs.items()}, self.stage[after],
+                     self.continues[idx] & (after < self.size))  # fmt: skip
+        return (*batch, following)
 
     def grown(self, capacity: int) -> SampleBuffer:
         """A copy with room for ``capacity`` samples, holding the same ones."""
         new = SampleBuffer({k: (v.shape[1:], v.dtype) for k, v in self.obs.items()}, capacity)
         n = self.size
         if n:
-            new.add({k: v[:n] for k, v in self.obs.items()}, self.stage[:n], self.target[:n])
+            new.add({k: v[:n] for k, v in self.obs.items()}, self.stage[:n], self.target[:n],
+                    self.continues[:n])  # fmt: skip
         return new
 
     def state(self) -> dict[str, Any]:
@@ -120,6 +149,7 @@ class SampleBuffer:
             "obs": {k: torch.from_numpy(v[:n].copy()) for k, v in self.obs.items()},
             "stage": torch.from_numpy(self.stage[:n].copy()),
             "target": torch.from_numpy(self.target[:n].copy()),
+            "continues": torch.from_numpy(self.continues[:n].copy()),
             "next": self._next,
         }
 
@@ -128,20 +158,25 @@ class SampleBuffer:
         self.size, self._next = 0, 0
         stage = state["stage"].numpy()
         if len(stage):
+            continues = state.get("continues")  # absent from older checkpoints
             self.add(
-                {k: v.numpy() for k, v in state["obs"].items()}, stage, state["target"].numpy()
+                {k: v.numpy() for k, v in state["obs"].items()},
+                stage,
+                state["target"].numpy(),
+                None if continues is None else continues.numpy(),
             )
             self._next = int(state["next"]) % self.capacity
 
 
 def sample_balanced(
     buffers: Sequence[SampleBuffer], shares: Sequence[float], per_class: int, num_stages: int,
-    rng: np.random.Generator,
-) -> Batch | None:  # fmt: skip
+    rng: np.random.Generator, successors: bool = False,
+) -> Any:  # fmt: skip
     """Stage- and class-balanced samples: for each stage ``k < num_stages``, ``per_class``
     samples with a positive target and ``per_class`` without, drawn with replacement from
     ``buffers`` in the proportions ``shares`` (a buffer without a class gives its share to
-    the others; a class no buffer has is left out). ``None`` when nothing is stored.
+    the others; a class no buffer has is left out). ``None`` when nothing is stored. With
+    ``successors``, each sample's successor too (:meth:`SampleBuffer.take`).
 
     Example:
         >>> buf = SampleBuffer({"x": ((1,), np.dtype(np.float32))}, capacity=10)
@@ -165,7 +200,7 @@ def sample_balanced(
                                      np.full(len(have), 1 / len(have)))  # fmt: skip
             for (buffer, idx, _), n in zip(have, counts, strict=True):
                 if n:
-                    parts.append(buffer.take(np.sort(rng.choice(idx, n))))
+                    parts.append(buffer.take(np.sort(rng.choice(idx, n)), successors))
     return concat_batches(parts) if parts else None
 
 

@@ -39,7 +39,7 @@ from torch.nn import functional as F
 
 from stagegym.reward.stages import MAX_BETA, check_beta
 
-__all__ = ["StageDiscriminators", "dense_reward", "neighbour_targets"]
+__all__ = ["StageDiscriminators", "bootstrapped_targets", "dense_reward", "neighbour_targets"]
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 
@@ -93,6 +93,36 @@ def _as_target(label: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
     if label.dtype == torch.bool or label.is_floating_point():
         return label
     return label > stage
+
+
+def bootstrapped_targets(
+    stage: torch.Tensor,
+    next_stage: torch.Tensor,
+    continues: torch.Tensor,
+    stored: torch.Tensor,
+    next_probability: torch.Tensor,
+    discount: float,
+) -> torch.Tensor:
+    """Progress targets bootstrapped one step: ``1`` where the next state passes the stage,
+    ``0`` where it falls back below it, else ``discount`` times the discriminator's
+    probability at the next state (``next_probability``: its stage's discriminator, of a
+    slowly updated copy, on the next state); an episode's last state (``continues`` false)
+    keeps its ``stored`` target. Along a passing segment the fixed point is the stored
+    progress target ``discount ** (d - 1)``; a segment that never passes no longer gets 0
+    everywhere, but what its states lead to. All arguments are ``(...)`` tensors.
+
+    Example:
+        >>> stage, following = torch.tensor([0, 0, 0, 1]), torch.tensor([0, 1, 0, 0])
+        >>> bootstrapped_targets(stage, following, torch.tensor([True, True, False, True]),
+        ...                      torch.tensor([0.0, 1.0, 0.3, 0.0]),
+        ...                      torch.tensor([0.5, 0.2, 0.9, 0.9]), discount=0.9)
+        tensor([0.4500, 1.0000, 0.3000, 0.0000])
+    """
+    stored = stored.float()
+    target = float(discount) * next_probability.float()
+    target = torch.where(next_stage > stage, torch.ones_like(target), target)
+    target = torch.where(next_stage < stage, torch.zeros_like(target), target)
+    return torch.where(continues, target, stored)
 
 
 def neighbour_targets(

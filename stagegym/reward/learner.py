@@ -16,6 +16,7 @@ global RNGs untouched), so the same data gives the same rewards, bit for bit on 
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
@@ -44,13 +45,20 @@ from stagegym.reward.data import (
     load_demos,
     sample_balanced,
 )
-from stagegym.reward.discriminators import StageDiscriminators, dense_reward, neighbour_targets
+from stagegym.reward.discriminators import (
+    StageDiscriminators,
+    bootstrapped_targets,
+    dense_reward,
+    neighbour_targets,
+)
 from stagegym.reward.encoders import StageEncoder
 from stagegym.reward.stages import stage_targets
 
 __all__ = ["Encoder", "StageRewardLearner"]
 
 _FORMAT_VERSION = 2
+#: per-update step of the bootstrapped targets' discriminator copy towards the trained ones
+_TARGET_RATE = 0.01
 
 Encoder = nn.Module | Callable[[Mapping[str, torch.Tensor]], torch.Tensor]
 """What ``encoder=`` takes besides ``"default"``: a dict of batched tensors -> features."""
@@ -150,6 +158,10 @@ class StageRewardLearner:
                 activation=getattr(nn, ACTIVATIONS[config.activation]),
                 num_layers=config.num_layers,
             ).to(self.device)
+        # the slowly updated copy whose estimates the bootstrapped targets read
+        self.target_discriminators = (
+            copy.deepcopy(self.discriminators).requires_grad_(False) if config.bootstrap else None
+        )
         params = list(self.discriminators.parameters())
         if self.train_encoder and isinstance(self.encoder, nn.Module):
             params += [p for p in self.encoder.parameters() if p.requires_grad]
@@ -331,11 +343,11 @@ class StageRewardLearner:
             share = self.demo_ratio if self.online.size else 1.0
             per_class = max(1, self.batch_size // (2 * self.num_stages))
             return sample_balanced([self.demos, self.online], [share, 1.0 - share], per_class,
-                                   self.num_stages, self._rng)  # fmt: skip
+                                   self.num_stages, self._rng, self.config.bootstrap)  # fmt: skip
         demo_size = 0 if self.demos is None else self.demos.size
         n_demo, n_online = demo_split(self.batch_size, self.demo_ratio, demo_size, self.online.size)
         parts = [
-            buffer.sample(self._rng, n)
+            buffer.sample(self._rng, n, self.config.bootstrap)
             for buffer, n in ((self.demos, n_demo), (self.online, n_online))
             if n > 0 and buffer is not None
         ]
@@ -355,24 +367,55 @@ class StageRewardLearner:
             batch = self._sample()
             if batch is None:
                 return {}
-            obs, stage, target = batch
+            obs, stage, target, *following = batch
             self.discriminators.train()
             if self.train_encoder:
                 self.encoder.train()
             stage_t = torch.as_tensor(stage.astype(np.int64), device=self.device)
             target_t = torch.as_tensor(target.astype(np.float32), device=self.device)
+            if following:
+                target_t = self._bootstrapped(stage_t, target_t, *following[0])
             z = self._encode(self._to_torch(obs), train=True)
             lent = neighbour_targets(z, stage_t, target_t, self.config.neighbour_radius)
             loss = self.discriminators.loss(z, stage_t, lent)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
+            if self.target_discriminators is not None:
+                pairs = zip(self.target_discriminators.parameters(),
+                            self.discriminators.parameters(), strict=True)  # fmt: skip
+                with torch.no_grad():
+                    for slow, fast in pairs:
+                        slow.lerp_(fast, _TARGET_RATE)
             self.num_updates += 1
             stats = {"loss": float(loss.detach())}
         if steps and stats:
             stats.update(self._accuracy(z.detach(), stage_t, target_t))
             self.last_stats = stats
         return stats
+
+    def _bootstrapped(
+        self,
+        stage: torch.Tensor,
+        stored: torch.Tensor,
+        next_obs: Mapping[str, np.ndarray],
+        next_stage: np.ndarray,
+        continues: np.ndarray,
+    ) -> torch.Tensor:
+        """:func:`~stagegym.reward.discriminators.bootstrapped_targets` of a batch, read from
+        the slowly updated discriminators on the next states."""
+        assert self.target_discriminators is not None
+        with torch.no_grad():
+            z_next = self._encode(self._to_torch(next_obs), train=False)
+            probability = torch.sigmoid(self.target_discriminators.logits(z_next, stage))
+        return bootstrapped_targets(
+            stage,
+            torch.as_tensor(next_stage.astype(np.int64), device=self.device),
+            torch.as_tensor(continues, device=self.device),
+            stored,
+            probability,
+            self.config.progress_discount,
+        )
 
     def _accuracy(
         self, z: torch.Tensor, stage: torch.Tensor, target: torch.Tensor
@@ -418,6 +461,9 @@ class StageRewardLearner:
             "format_version": _FORMAT_VERSION,
             "config": self._checkpoint_config(),
             "discriminators": self.discriminators.state_dict(),
+            "target_discriminators": None
+            if self.target_discriminators is None
+            else self.target_discriminators.state_dict(),
             "encoder": self.encoder.state_dict() if isinstance(self.encoder, nn.Module) else None,
             "optimizer": self.optimizer.state_dict(),
             "num_updates": self.num_updates,
@@ -448,6 +494,9 @@ class StageRewardLearner:
             )
         optimizer = state["optimizer"]
         self.discriminators.load_state_dict(state["discriminators"])
+        if self.target_discriminators is not None:
+            slow = state.get("target_discriminators") or state["discriminators"]
+            self.target_discriminators.load_state_dict(slow)
         if isinstance(self.encoder, nn.Module) and state["encoder"] is not None:
             self.encoder.load_state_dict(state["encoder"])
         self.optimizer.load_state_dict(optimizer)

@@ -312,6 +312,44 @@ def test_save_and_load_roundtrip(trained_toy, tmp_path) -> None:
         other.load(path)
 
 
+def test_bootstrapped_targets_learn_rises_and_resume_with_their_slow_copy(
+    toy_demos, tmp_path
+) -> None:
+    env = DiscriminatorRewardWrapper(
+        gym.make(TOY, **STATE), demos=toy_demos, update_every=100, gradient_steps=10, seed=0,
+        bootstrap=True,
+    )  # fmt: skip
+    collectors = [_toy_random(1), _toy_misplace, _toy_noisy(0.5, 2), _toy_noisy(0.8, 3)]
+    for i in range(12):
+        rollout(env, collectors[i % 4], seed=1000 + i)
+    env.learner.update(200)
+    learner = env.learner
+    slow, fast = learner.target_discriminators, learner.discriminators
+    assert not torch.equal(slow.out_weight, fast.out_weight)  # a copy that lags behind
+    stats = compare(env, _toy_expert, {0: _toy_random(7), 1: _toy_misplace}, range(100, 106))
+    for stage, (rise_ok, rise_bad, mean_ok, mean_bad) in stats.items():
+        # as the default learner's test, with a smaller margin on the means: the estimates
+        # the targets bootstrap from are still young after these few updates
+        assert rise_ok > rise_bad + 0.05, (stage, stats)
+        assert mean_ok > mean_bad + 0.05, (stage, stats)
+    path = env.save(tmp_path / "reward.pt", buffers=True)
+    resumed = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), seed=5, bootstrap=True)
+    resumed.load(path)
+    assert torch.equal(resumed.learner.target_discriminators.out_weight, slow.out_weight)
+    learner.update(5)
+    resumed.learner.update(5)  # the same batches, targets and steps after the resume
+    assert torch.equal(resumed.learner.discriminators.out_weight, fast.out_weight)
+    # a checkpoint without the copy (bootstrap off) starts it from the discriminators
+    plain = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), seed=0)
+    plain_path = plain.save(tmp_path / "plain.pt")
+    resumed.load(plain_path)
+    assert torch.equal(
+        resumed.learner.target_discriminators.out_weight, plain.learner.discriminators.out_weight
+    )
+    with pytest.raises(ValueError, match="bootstrap needs target='progress'"):
+        DiscriminatorRewardWrapper(gym.make(TOY, **STATE), bootstrap=True, target="max_stage")
+
+
 def test_vector_wrapper_matches_single_env_wrapper() -> None:
     kwargs = {"update_every": 30, "gradient_steps": 2, "seed": 4}
     single_env = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), **kwargs)
