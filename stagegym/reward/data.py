@@ -158,12 +158,12 @@ class SampleBuffer:
         self.size, self._next = 0, 0
         stage = state["stage"].numpy()
         if len(stage):
-            continues = state.get("continues")  # absent from older checkpoints
+            continues = state.get("continues")  # absent from older checkpoints: no links
             self.add(
                 {k: v.numpy() for k, v in state["obs"].items()},
                 stage,
                 state["target"].numpy(),
-                None if continues is None else continues.numpy(),
+                np.zeros(len(stage), bool) if continues is None else continues.numpy(),
             )
             self._next = int(state["next"]) % self.capacity
 
