@@ -279,7 +279,8 @@ def test_a_sample_buffer_links_each_sample_to_its_successor_through_wraps_and_co
         buffer.add({"x": rows}, np.zeros(3, np.int64), np.zeros(3, np.float32))
     x = buffer.obs["x"][:, 0]
     *_, (following, _, continues) = buffer.take(np.arange(5), successors=True)
-    linked = {float(a): float(b) for a, b, c in zip(x, following["x"][:, 0], continues) if c}
+    pairs = zip(x, following["x"][:, 0], continues, strict=True)
+    linked = {float(a): float(b) for a, b, linked_on in pairs if linked_on}
     # slots: 12 20 21 22 11; the second episode's first row was overwritten by the third's
     assert linked == {11.0: 12.0, 20.0: 21.0, 21.0: 22.0}
     copy = SampleBuffer({"x": ((1,), np.dtype(np.float32))}, capacity=5)
