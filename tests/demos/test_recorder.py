@@ -347,9 +347,11 @@ def test_a_second_writer_of_the_same_file_is_refused_naming_the_first(tmp_path):
 
 def test_two_recorders_in_two_processes_never_mix_their_episodes(tmp_path):
     """The second process is refused while the first records; the file holds the first's."""
-    path = tmp_path / "demos.hdf5"
+    path, release = tmp_path / "demos.hdf5", tmp_path / "release"
+    # the first keeps recording until the test releases it: however slowly the second
+    # process starts on a loaded machine, it finds the file held
     script = textwrap.dedent(f"""
-        import sys, time, gymnasium as gym, stagegym
+        import pathlib, sys, time, gymnasium as gym, stagegym
         from stagegym.demos import RecordDemos
         from stagegym.envs.toy import toy_expert_action
         env = RecordDemos(gym.make({TOY!r}, obs_mode="state", cameras=()), {str(path)!r})
@@ -360,7 +362,9 @@ def test_two_recorders_in_two_processes_never_mix_their_episodes(tmp_path):
             while not done:
                 _, _, term, trunc, _ = env.step(toy_expert_action(env.unwrapped))
                 done = term or trunc
-            time.sleep(0.3)
+        deadline = time.monotonic() + 120
+        while not pathlib.Path({str(release)!r}).exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
         env.close()
     """)
     first = subprocess.Popen([sys.executable, "-c", script, "0"], stdout=subprocess.PIPE,
@@ -368,6 +372,7 @@ def test_two_recorders_in_two_processes_never_mix_their_episodes(tmp_path):
     assert first.stdout is not None and first.stdout.readline().strip() == "holding"
     second = subprocess.run([sys.executable, "-c", script, "100"], capture_output=True,
                             text=True, timeout=120)  # fmt: skip
+    release.touch()
     assert first.wait(timeout=120) == 0
     assert second.returncode != 0 and "is in use by pid" in second.stderr
     assert sorted(ep.seed for ep in load(path)) == [0, 1, 2]
