@@ -33,6 +33,7 @@ from demo3_agent.world_model import WorldModel
 from stagegym.devices import describe_device, resolve_device
 from stagegym.errors import RunWarning
 from stagegym.reward import dense_reward
+from stagegym.reward.discriminators import bootstrapped_targets
 
 __all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
 
@@ -521,6 +522,8 @@ class Demo3Agent:
         if disc_batch:
             disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
             disc_target = torch.as_tensor(disc_batch["target"], device=self.device)
+            if cfg.disc_bootstrap:
+                disc_target = self._bootstrapped(disc_stage, disc_target, disc_batch)
             if cfg.disc_input == "latent" and cfg.disc_encoder_grad:
                 with self._autocast():
                     disc_z = m.encode(disc_obs).float()
@@ -540,6 +543,27 @@ class Demo3Agent:
             target_reward = data["reward"].float()
         self.disc_updates += 1
         return disc_loss, target_reward
+
+    def _bootstrapped(
+        self, stage: torch.Tensor, stored: torch.Tensor, disc_batch: Mapping[str, Any]
+    ) -> torch.Tensor:
+        """:func:`~stagegym.reward.discriminators.bootstrapped_targets` of a discriminator
+        batch sampled with its successors, read from the slowly updated discriminators."""
+        m = self.model
+        next_obs = {k: torch.as_tensor(disc_batch["next_obs"][k], device=self.device)
+                    for k in self.obs_keys}  # fmt: skip
+        next_z = None
+        if m.disc_encoder is None:
+            with torch.no_grad(), self._autocast():
+                next_z = m.encode(next_obs).float()
+        return bootstrapped_targets(
+            stage,
+            torch.as_tensor(disc_batch["next_stage"], device=self.device).long(),
+            torch.as_tensor(disc_batch["continues"], device=self.device),
+            stored,
+            m.disc_target_probability(stage, next_z, next_obs),
+            self.cfg.disc_progress_discount,
+        )
 
     def _update_pi(
         self, zs: torch.Tensor, demo_action: torch.Tensor | None = None

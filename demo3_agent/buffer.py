@@ -179,8 +179,12 @@ class EpisodeBuffer:
 
 
 def sample_stage_states(
-    buffers: Sequence[EpisodeBuffer], per_class: int, num_stages: int, rng: np.random.Generator
-) -> dict[str, np.ndarray]:
+    buffers: Sequence[EpisodeBuffer],
+    per_class: int,
+    num_stages: int,
+    rng: np.random.Generator,
+    successors: bool = False,
+) -> dict[str, Any]:
     """Class-balanced discriminator examples pooled over ``buffers`` (demos and replay).
 
     For each stage ``k < num_stages``: ``per_class`` states reached at stage ``k`` in
@@ -188,7 +192,10 @@ def sample_stage_states(
     states that many steps or fewer before it passed) and ``per_class`` of the others
     (negatives), drawn with replacement; a class with no example is left out. Returns the
     obs keys ``(B, ...)``, ``stage`` ``(B,)``, ``label`` (``True`` for positives) and
-    ``target`` (the buffers' discriminator targets of those states).
+    ``target`` (the buffers' discriminator targets of those states); with ``successors``
+    also each state's next one in its episode, for bootstrapped targets: ``next_obs`` (a
+    dict of the obs keys), ``next_stage`` and ``continues`` (``False`` at an episode's last
+    state, whose ``next_obs`` is then the state itself).
 
     Example:
         >>> import numpy as np
@@ -227,4 +234,13 @@ def sample_stage_states(
     out["stage"] = np.concatenate(stages)
     out["label"] = np.concatenate(labels)
     out["target"] = np.array([episodes[i][e]["stage_target"][t] for i, e, t in rows], np.float32)
+    if successors:
+        steps = [len(episodes[i][e]["reward"]) for i, e, _ in rows]
+        out["continues"] = np.array([t + 1 < n for (_, _, t), n in zip(rows, steps, strict=True)])
+        following = [(i, e, t + 1 if t + 1 < n else t)
+                     for (i, e, t), n in zip(rows, steps, strict=True)]  # fmt: skip
+        out["next_obs"] = {key: np.stack([episodes[i][e]["obs"][key][t + 1]
+                                          for i, e, t in following]) for key in keys}  # fmt: skip
+        out["next_stage"] = np.array([episodes[i][e]["reward"][t] for i, e, t in following],
+                                     np.float32)  # fmt: skip
     return out

@@ -352,6 +352,10 @@ class Demo3Config:
     ``max_stage`` (the paper's); ``None``: from ``schedule``."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
+    disc_bootstrap: bool = False
+    """Bootstrap the ``progress`` targets one step from a slowly updated copy of the
+    discriminators on each example's next state
+    (:func:`stagegym.reward.discriminators.bootstrapped_targets`; needs ``disc_balanced``)."""
     disc_neighbour_radius: float = 0.0
     """Radius (per square root of the feature size) within which a passing state lends its
     target to failing ones of its stage (``stagegym.reward.discriminators.neighbour_targets``;
@@ -509,6 +513,11 @@ class Demo3Config:
         if self.reward_quality_episodes < 0:
             raise ValueError(
                 f"reward_quality_episodes must be >= 0, got {self.reward_quality_episodes}"
+            )
+        if self.disc_bootstrap and (self.disc_target != "progress" or not self.disc_balanced):
+            raise ValueError(
+                "disc_bootstrap needs disc_target='progress' and disc_balanced, got "
+                f"disc_target={self.disc_target!r}, disc_balanced={self.disc_balanced}"
             )
         if self.disc_neighbour_radius < 0:
             raise ValueError(

@@ -545,6 +545,7 @@ class Trainer:
                 cfg.disc_examples_per_class,
                 self.num_stages,
                 self.disc_rng,
+                successors=cfg.disc_bootstrap,
             )
         return self.agent.update(batch, num_demo=num_demo, disc_batch=disc_batch)
 

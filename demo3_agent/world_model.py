@@ -90,6 +90,10 @@ class WorldModel(nn.Module):
             activation=getattr(nn, ACTIVATIONS[cfg.disc_activation]),
             num_layers=cfg.disc_layers,
         )
+        # the slowly updated copy whose estimates the bootstrapped targets read
+        self.target_discriminators: StageDiscriminators | None = None
+        if cfg.disc_bootstrap:
+            self.target_discriminators = copy.deepcopy(self.discriminators).requires_grad_(False)
         # TD-MPC2 initialises the last layers of reward and Q to zero: value 0 at start
         nn.init.zeros_(self.reward[-1].weight)
         nn.init.zeros_(self.reward[-1].bias)
@@ -140,6 +144,20 @@ class WorldModel(nn.Module):
         target = self._lent_targets(features, stage, target)
         loss = self.discriminators.loss_of(every, stage, target)
         return loss, self.discriminators.pick(every.detach(), stage)
+
+    @torch.no_grad()
+    def disc_target_probability(
+        self,
+        stage: torch.Tensor,
+        z: torch.Tensor | None = None,
+        obs: Mapping[str, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """The slowly updated discriminators' probability that each sample passes its stage
+        (``disc_bootstrap``), on the trained features of ``obs`` or ``z``."""
+        if self.target_discriminators is None:
+            raise ValueError("disc_target_probability needs disc_bootstrap")
+        features = self._disc_features(stage, z, obs)
+        return torch.sigmoid(self.target_discriminators.logits(features, stage))
 
     def _lent_targets(
         self, features: torch.Tensor, stage: torch.Tensor, target: torch.Tensor
@@ -250,6 +268,11 @@ class WorldModel(nn.Module):
         tau = self.cfg.tau
         for p, tp in zip(self.Qs.parameters(), self.target_Qs.parameters(), strict=True):
             tp.lerp_(p, tau)
+        if self.target_discriminators is not None:
+            pairs = zip(self.discriminators.parameters(),
+                        self.target_discriminators.parameters(), strict=True)  # fmt: skip
+            for p, tp in pairs:
+                tp.lerp_(p, tau)
 
 
 @torch.compiler.disable

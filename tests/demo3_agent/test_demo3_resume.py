@@ -97,6 +97,26 @@ def test_a_resumed_run_keeps_its_learned_reward_log(tmp_path: Path) -> None:
     assert _steps(run / "reward.csv") == [100, 200, 300]
 
 
+def test_a_run_with_bootstrapped_targets_resumes_with_its_slow_discriminators(
+    tmp_path: Path,
+) -> None:
+    demo3 = ["--mode=demo3", "--bc-steps=20", "--bc-eval-every=20", "--disc-gate=0",
+             "--reward-quality-episodes=0", "--disc-bootstrap=true"]  # fmt: skip
+    run = _run(tmp_path, *demo3, "--steps=200")
+    slow = _slow_discriminators(run)
+    assert slow and all(torch.isfinite(v).all() for v in slow.values())
+    _run(tmp_path, *demo3, "--steps=300", "--resume")
+    assert _curve(run) == [100, 200, 300]
+    later = _slow_discriminators(run)
+    assert any(not torch.equal(slow[k], later[k]) for k in slow)  # restored, then trained on
+
+
+def _slow_discriminators(run: Path) -> dict[str, torch.Tensor]:
+    state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=True)
+    return {k: v for k, v in state["agent"]["model"].items()
+            if k.startswith("target_discriminators.")}  # fmt: skip
+
+
 def test_corrupt_checkpoints_and_episode_files(tmp_path: Path, capsys) -> None:
     run = _run(tmp_path, "--steps=200", "--checkpoint-every=100")
     latest = run / "checkpoint.pt"

@@ -397,3 +397,63 @@ def test_neighbour_targets_lend_passing_targets_to_near_misses() -> None:
         else:
             assert torch.equal(lent, target)
     assert losses[0.0] != losses[0.4]
+
+
+def test_bootstrapped_targets_read_the_slow_discriminators_on_the_next_state() -> None:
+    """With ``disc_bootstrap`` a discriminator example's target is 1 where its next state
+    passes the stage, else the discount times the slow copy's probability at that state
+    (its stored target at an episode's last state); the copy follows the trained
+    discriminators at ``tau``. Without progress targets or balanced batches it is refused."""
+    from demo3_agent.buffer import sample_stage_states
+
+    assert Demo3Config(task="ToyPickPlace").disc_bootstrap is False
+    for wrong in ({"disc_target": "max_stage"}, {"disc_balanced": False}):
+        with pytest.raises(ValueError, match="disc_bootstrap needs"):
+            Demo3Config(**{**TINY, "disc_bootstrap": True, **wrong})
+    episodes = [_demo_like_episode(np.random.default_rng(i)) for i in range(3)]
+    episodes[2]["reward"] = np.zeros(20)  # one that never passes: its last state ends it
+    buf = EpisodeBuffer(10**4, seed=0, disc_target="progress", disc_discount=0.9)
+    buf.extend(episodes)
+    plain = sample_stage_states([buf], 64, 2, np.random.default_rng(0))
+    disc = sample_stage_states([buf], 64, 2, np.random.default_rng(0), successors=True)
+    assert all(np.array_equal(plain[k], disc[k]) for k in plain)  # the same draws, and more
+    for state, nxt, nxt_stage, goes_on in zip(
+        disc["state"], disc["next_obs"]["state"], disc["next_stage"], disc["continues"], strict=True
+    ):
+        ((e, t),) = [
+            (e, t)
+            for e, ep in enumerate(episodes)
+            for t in range(20)
+            if np.array_equal(ep["obs"]["state"][t + 1], state)
+        ]
+        assert goes_on == (t + 1 < 20)
+        following = t + 1 if goes_on else t
+        assert np.array_equal(nxt, episodes[e]["obs"]["state"][following + 1])
+        assert nxt_stage == episodes[e]["reward"][following]
+    assert not disc["continues"].all() and disc["continues"].any()
+
+    torch.manual_seed(0)
+    cfg = Demo3Config(**TINY, disc_bootstrap=True)
+    agent = Demo3Agent(cfg, {"state": (10,)}, 3, num_stages=2)
+    m = agent.model
+    assert Demo3Agent(Demo3Config(**TINY), {"state": (10,)}, 3, 2).model.target_discriminators \
+        is None  # fmt: skip
+    stage = torch.as_tensor(disc["stage"]).long()
+    stored = torch.as_tensor(disc["target"])
+    target = agent._bootstrapped(stage, stored, disc)
+    next_obs = {"state": torch.as_tensor(disc["next_obs"]["state"])}
+    probability = m.disc_target_probability(stage, None, next_obs)
+    passes = torch.as_tensor(disc["next_stage"]).long() > stage
+    goes_on = torch.as_tensor(disc["continues"])
+    assert torch.equal(target[~goes_on], stored[~goes_on])
+    assert (target[goes_on & passes] == 1).all()
+    rest = goes_on & ~passes
+    assert rest.any() and torch.allclose(target[rest], 0.9 * probability[rest])
+
+    slow = [p.clone() for p in m.target_discriminators.parameters()]
+    agent.update(buf.sample(16, 3), disc_batch=disc)
+    for s, fast, now in zip(slow, m.discriminators.parameters(),
+                            m.target_discriminators.parameters(), strict=True):  # fmt: skip
+        assert torch.allclose(now, s.lerp(fast.detach(), cfg.tau))
+    assert any(not torch.equal(s, now) for s, now in
+               zip(slow, m.target_discriminators.parameters(), strict=True))  # fmt: skip
