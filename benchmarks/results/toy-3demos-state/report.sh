@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The harness report of the sweep's committed runs and its variants (curves/<run>/ with a
-# harness.json: demo3@lent, demo3@bootstrap): the planned runs restored into a scratch
+# harness.json, e.g. demo3@lent): the planned runs restored into a scratch
 # sweep (rewritten), the variants placed beside them, then `stagegym harness report`;
 # summary.md / summary.csv / success_ToyPickPlace.png land here.
 set -euo pipefail
