@@ -167,22 +167,47 @@ class Demo3Agent:
     ) -> np.ndarray:
         """One action for one observation: MPPI (``plan``), the policy prior, or the frozen
         BC policy (``use_bc``). ``t0`` marks an episode's first step (no warm start)."""
+        batch = {key: np.asarray(obs[key])[None] for key in self.obs_keys}
+        t = np.zeros(1, dtype=np.int64) if t0 else np.ones(1, dtype=np.int64)
+        return self.act_batch(batch, t, eval_mode=eval_mode, plan=plan, use_bc=use_bc)[0]
+
+    @torch.no_grad()
+    def act_batch(
+        self,
+        obs: Mapping[str, np.ndarray],
+        t: np.ndarray,
+        *,
+        eval_mode: bool = False,
+        plan: bool = True,
+        use_bc: bool = False,
+    ) -> np.ndarray:
+        """:meth:`act` for a batch: ``obs`` stacked key by key (``(E, ...)``), ``t`` each
+        row's step in its episode (0: no warm start), actions ``(E, A)``. MPPI searches for
+        all rows in one batch, each row warm-started from its own last plan
+        (:func:`stagegym.episodes.run_episodes_side_by_side` is the loop that calls it)."""
         model = self.bc_model if use_bc and self.bc_model is not None else self.model
-        if t0 or use_bc or not plan:
+        fresh = torch.as_tensor(np.asarray(t) == 0, device=self.device)
+        if (
+            use_bc
+            or not plan
+            or (self._prev_mean is not None and self._prev_mean.shape[1] != fresh.shape[0])
+        ):
             # the warm start shifts the last plan by one step: only valid right after one
             self._prev_mean = None
         model.eval()
         with self._autocast():
-            z = model.encode(self._to_torch(obs, 0))
+            z = model.encode(self._to_torch(obs, 1))
             if use_bc or not plan:
-                action, _ = model.policy(z, deterministic=eval_mode or use_bc)
-                out = action[0]
+                out, _ = model.policy(z, deterministic=eval_mode or use_bc)
             else:
                 anchor = None
                 if self.cfg.mppi_bc_anchor and self.bc_model is not None:
-                    bc_z = self.bc_model.encode(self._to_torch(obs, 0))
-                    anchor = self.bc_model.policy(bc_z, deterministic=True)[0][0].float()
-                out = self._plan(z, eval_mode=eval_mode, anchor=anchor)
+                    bc_z = self.bc_model.encode(self._to_torch(obs, 1))
+                    anchor = self.bc_model.policy(bc_z, deterministic=True)[0].float()
+                warm = None
+                if self._prev_mean is not None and not bool(fresh.all()):
+                    warm = (self._prev_mean, ~fresh)
+                out, self._prev_mean = self._plan(z, eval_mode=eval_mode, anchor=anchor, warm=warm)
         self.model.train()
         return out.float().clamp(-1, 1).cpu().numpy()
 
@@ -229,67 +254,79 @@ class Demo3Agent:
         return value + discount * q.float()
 
     def _prior_rollouts(self, z: torch.Tensor, samples: int, mean_row: bool) -> torch.Tensor:
-        """Actions ``(H, rows, A)`` of the policy prior along the model's rollouts from ``z``
-        ``(1, L)``: ``samples`` sampled trajectories, after them (``mean_row``) the prior's
-        mean-action trajectory, all in one batch."""
+        """Actions ``(H, E, rows, A)`` of the policy prior along the model's rollouts from
+        each row of ``z`` ``(E, L)``: ``samples`` sampled trajectories, after them
+        (``mean_row``) the prior's mean-action trajectory, all in one batch."""
         rows = samples + int(mean_row)
-        actions = torch.empty(self.cfg.horizon, rows, self.action_dim, device=self.device)
-        zp = z.repeat(rows, 1)
+        num_envs = z.shape[0]
+        actions = torch.empty(self.cfg.horizon, num_envs * rows, self.action_dim,
+                              device=self.device)  # fmt: skip
+        zp = z.repeat_interleave(rows, 0)
+        is_mean_row = (torch.arange(num_envs * rows, device=self.device) % rows >= samples)[:, None]
         for t in range(self.cfg.horizon):
             action, info = self.model.policy(zp)
             if mean_row:
-                action = torch.cat([action[:samples], info["mean"][samples:]])
+                action = torch.where(is_mean_row, info["mean"], action)
             actions[t] = action
             if t < self.cfg.horizon - 1:
                 zp = self.model.next(zp, actions[t])
-        return actions
+        return actions.view(self.cfg.horizon, num_envs, rows, self.action_dim)
 
     def _plan(
-        self, z: torch.Tensor, *, eval_mode: bool, anchor: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        """MPPI from latent ``z`` ``(1, L)``; ``anchor``: a first action to centre on."""
+        self,
+        z: torch.Tensor,
+        *,
+        eval_mode: bool,
+        anchor: torch.Tensor | None = None,
+        warm: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """MPPI from each row of ``z`` ``(E, L)``, all rows' samples scored in one batch.
+        ``anchor`` ``(E, A)``: first actions to centre on; ``warm``: the last plans ``(H, E,
+        A)`` and the rows ``(E,)`` that continue them. Returns the actions ``(E, A)`` and
+        the plans ``(H, E, A)`` for the next step's warm start."""
         cfg, horizon, adim = self.cfg, self.cfg.horizon, self.action_dim
-        n_pi = cfg.num_pi_trajs
+        num_envs, samples, n_pi = z.shape[0], cfg.num_samples, cfg.num_pi_trajs
         if n_pi > 0 or cfg.mppi_prior_init:
             rollouts = self._prior_rollouts(z, n_pi, cfg.mppi_prior_init)
-            pi_actions = rollouts[:, :n_pi]
-        z = z.repeat(cfg.num_samples, 1)
-        mean = torch.zeros(horizon, adim, device=self.device)
-        std = torch.full((horizon, adim), cfg.max_std, device=self.device)
+            pi_actions = rollouts[:, :, :n_pi]
+        z = z.repeat_interleave(samples, 0)
+        mean = torch.zeros(horizon, num_envs, adim, device=self.device)
+        std = torch.full((horizon, num_envs, adim), cfg.max_std, device=self.device)
         if cfg.mppi_prior_init:
             # search near the prior's trajectory (continuing the last plan where there is
             # one), not around 0 with std 2: far-off samples are what the model overrates
-            mean = rollouts[:, -1].clone()
+            mean = rollouts[:, :, -1].clone()
             std.fill_(cfg.mppi_prior_std)
         if anchor is not None:  # the frozen BC policy's action on the real observation
             mean[0] = anchor
-        elif self._prev_mean is not None:
-            mean[:-1] = self._prev_mean[1:]
-        actions = torch.empty(horizon, cfg.num_samples, adim, device=self.device)
+        elif warm is not None:
+            last, continues = warm
+            mean[:-1] = torch.where(continues[:, None], last[1:], mean[:-1])
+        actions = torch.empty(horizon, num_envs, samples, adim, device=self.device)
         if n_pi > 0:
-            actions[:, :n_pi] = pi_actions
+            actions[:, :, :n_pi] = pi_actions
+        rows = torch.arange(num_envs, device=self.device)[:, None]
         for _ in range(cfg.iterations):
-            noise = torch.randn(horizon, cfg.num_samples - n_pi, adim, device=self.device)
-            actions[:, n_pi:] = (mean.unsqueeze(1) + std.unsqueeze(1) * noise).clamp(-1, 1)
-            value = self._score(z, actions).nan_to_num(0.0)
-            elite_idx = torch.topk(value.squeeze(1), cfg.num_elites, dim=0).indices
-            elite_value, elite_actions = value[elite_idx], actions[:, elite_idx]
-            score = torch.exp(cfg.temperature * (elite_value - elite_value.max(0).values))
-            score = score / score.sum(0)
-            mean = (score.unsqueeze(0) * elite_actions).sum(1)
-            var = (score.unsqueeze(0) * (elite_actions - mean.unsqueeze(1)) ** 2).sum(1)
+            noise = torch.randn(horizon, num_envs, samples - n_pi, adim, device=self.device)
+            actions[:, :, n_pi:] = (mean.unsqueeze(2) + std.unsqueeze(2) * noise).clamp(-1, 1)
+            flat = actions.view(horizon, num_envs * samples, adim)
+            value = self._score(z, flat).nan_to_num(0.0).view(num_envs, samples)
+            elite_idx = torch.topk(value, cfg.num_elites, dim=1).indices
+            elite_value, elite_actions = value[rows, elite_idx], actions[:, rows, elite_idx]
+            score = torch.exp(cfg.temperature * (elite_value - elite_value.max(1, True).values))
+            score = score / score.sum(1, True)
+            mean = (score[None, :, :, None] * elite_actions).sum(2)
+            var = (score[None, :, :, None] * (elite_actions - mean.unsqueeze(2)) ** 2).sum(2)
             std = var.sqrt().clamp(cfg.min_std, cfg.max_std)
         if eval_mode and cfg.mppi_eval_mean:
             # the score-weighted mean: with a model that cannot rank the elites yet this is
             # the search's centre (the prior), not one elite drawn at random
-            self._prev_mean = mean
-            return mean[0].clamp(-1, 1)
-        choice = torch.multinomial(score.squeeze(1), 1)
-        action = elite_actions[0, choice[0]]
+            return mean[0].clamp(-1, 1), mean
+        choice = torch.multinomial(score, 1)[:, 0]
+        action = elite_actions[0, rows[:, 0], choice]
         if not eval_mode:
-            action = action + std[0] * torch.randn(adim, device=self.device)
-        self._prev_mean = mean
-        return action.clamp(-1, 1)
+            action = action + std[0] * torch.randn(num_envs, adim, device=self.device)
+        return action.clamp(-1, 1), mean
 
     # ------------------------------------------------------------------ learning
     def _batch(self, batch: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:

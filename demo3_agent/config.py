@@ -144,9 +144,9 @@ SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
 #: the fields a ``--resume`` may change (budget, logging, hardware, and ``preset``, whose
 #: values are compared field by field); every other field is the run's identity, which a
 #: resume must repeat (``stagegym.training.check_same_run``)
-RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every",
-                              "save_video", "device", "bf16", "threads", "compile",
-                              "keep_freed_memory", "run_dir", "run_name", "extra",
+RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "eval_side_by_side",
+                              "checkpoint_every", "save_video", "device", "bf16", "threads",
+                              "compile", "keep_freed_memory", "run_dir", "run_name", "extra",
                               "preset"})  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
@@ -411,6 +411,9 @@ class Demo3Config:
     """Phase 2: evaluate every this many env steps."""
     eval_episodes: int | None = None
     """Episodes per evaluation (``None``: from ``preset``)."""
+    eval_side_by_side: int | None = None
+    """Evaluation episodes run at once, one env each and one batched search per step
+    (``None``: all of ``eval_episodes`` on the built-in tasks, 1 on the simulators)."""
     checkpoint_every: int = 5_000
     """Save a resumable checkpoint every this many env steps (and at every episode end
     after it)."""
@@ -534,6 +537,11 @@ class Demo3Config:
             raise ValueError(
                 f"model_size must be one of {list(MODEL_SIZES)}, got {self.model_size!r}"
             )
+        if self.eval_side_by_side is None:
+            from stagegym.specs import get_spec
+
+            builtin = get_spec(self.task).backend == "builtin"
+            self.eval_side_by_side = self.eval_episodes if builtin else 1
         for key, value in MODEL_SIZES[self.model_size].items():
             if not getattr(self, key):
                 setattr(self, key, value)
@@ -553,9 +561,10 @@ class Demo3Config:
     def _check_ranges(self) -> None:
         """The counts, ratios and rates a run divides by or loops over, in the SB3 trainer's
         words (``eval_every=0`` would divide by zero, ``eval_episodes=0`` average nothing)."""
-        for name in ("steps", "eval_every", "eval_episodes", "checkpoint_every", "batch_size",
-                     "buffer_size", "horizon", "bc_eval_every", "bc_patience", "iterations",
-                     "num_samples", "num_elites"):  # fmt: skip
+        for name in ("steps", "eval_every", "eval_episodes", "eval_side_by_side",
+                     "checkpoint_every", "batch_size", "buffer_size", "horizon",
+                     "bc_eval_every", "bc_patience", "iterations", "num_samples",
+                     "num_elites"):  # fmt: skip
             value = getattr(self, name)
             if value is not None and value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")

@@ -102,11 +102,13 @@ def evaluate_run(
     policy: str = "planner",
     video: str | Path | None = None,
     device: str | None = None,
+    side_by_side: int | None = None,
 ) -> dict[str, Any]:
     """Evaluate the run or checkpoint at ``path`` (see :func:`load_run`): ``episodes``
     episodes (``None``: the run's ``eval_episodes``) seeded ``seed, seed + 1, ...``
     (``None``: the run's evaluation seed) of ``policy`` (``planner`` or ``prior``), the
-    first written to ``video`` if given.
+    first written to ``video`` if given, ``side_by_side`` of them at once (``None``: as
+    the run evaluated, its ``eval_side_by_side``).
 
     Returns :func:`stagegym.evaluation.evaluate_policy`'s result (``success_rate``,
     ``max_stage``, ``return``, ``successes``) with ``task``, ``mode``, ``run_seed``,
@@ -119,17 +121,21 @@ def evaluate_run(
     # one env for the agent's shapes and the episodes; a state run's has no cameras, so
     # for a video it renders them beside the agent's keys
     cameras = {"obs_mode": "rgb+state", "cameras": spec.cameras}
-    env = training.make_env(cfg, **(cameras if video is not None and cfg.obs == "state" else {}))
+    env_kwargs = cameras if video is not None and cfg.obs == "state" else {}
+    envs = [training.make_env(cfg, **env_kwargs)]
     try:
-        cfg, agent, state, checkpoint = load_run(path, device=device, env=env)
+        cfg, agent, state, checkpoint = load_run(path, device=device, env=envs[0])
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         episodes = cfg.eval_episodes if episodes is None else int(episodes)
         seed = training.eval_seed(cfg) if seed is None else int(seed)
-        result = evaluate(agent, env, episodes, seed, plan=policy == "planner",
+        width = cfg.eval_side_by_side if side_by_side is None else int(side_by_side)
+        envs += [training.make_env(cfg, **env_kwargs) for _ in range(min(width, episodes) - 1)]
+        result = evaluate(agent, envs, episodes, seed, plan=policy == "planner",
                           video_path=None if video is None else Path(video))  # fmt: skip
     finally:
-        env.close()
+        for env in envs:
+            env.close()
     written = video is not None and Path(video).exists()
     return {
         **result,
@@ -148,7 +154,7 @@ def evaluate_run(
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line: the run or checkpoint, ``--episodes``, ``--seed``, ``--video``,
-    ``--policy`` and ``--device``."""
+    ``--policy``, ``--side-by-side`` and ``--device``."""
     parser = argparse.ArgumentParser(
         prog="demo3-eval",
         description="Evaluate a DEMO3 run's checkpoint on seeded episodes of its task.",
@@ -166,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--policy", choices=POLICIES, default="planner",
                         help="who acts: the MPPI planner (as in the run's eval/success_rate) "
                         "or the policy prior alone (eval/pi_success_rate)")  # fmt: skip
+    parser.add_argument("--side-by-side", type=int, default=None, metavar="N",
+                        help="episodes run at once, one batched search per step (default: "
+                        "the run's --eval-side-by-side)")  # fmt: skip
     parser.add_argument("--device", default=None,
                         help="auto, cpu, cuda, ... (default: the run's --device)")  # fmt: skip
     return parser
@@ -178,9 +187,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.side_by_side is not None and args.side_by_side < 1:
+        parser.error(f"--side-by-side must be >= 1, got {args.side_by_side}")
     with training_errors(parser) as failed:
         result = evaluate_run(args.path, episodes=args.episodes, seed=args.seed,
-                              policy=args.policy, video=args.video, device=args.device)  # fmt: skip
+                              policy=args.policy, video=args.video, device=args.device,
+                              side_by_side=args.side_by_side)  # fmt: skip
     if failed:
         return failed.code
     last_seed = result["seed"] + result["episodes"] - 1

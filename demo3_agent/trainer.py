@@ -30,7 +30,7 @@ import pickle
 import random
 import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,12 @@ from stagegym.checkpoints import load_latest, reading
 from stagegym.core import is_image_key
 from stagegym.devices import configure_process
 from stagegym.errors import CheckpointError, DifferentRunError
-from stagegym.evaluation import evaluate_policy, plot_success, scalar_metrics, write_results
+from stagegym.evaluation import (
+    evaluate_side_by_side,
+    plot_success,
+    scalar_metrics,
+    write_results,
+)
 from stagegym.reward.cli import plot_env_kwargs
 from stagegym.reward.plot import plot_stage_rewards
 from stagegym.reward.quality import flat_metrics, heldout_rollouts, reward_quality, score_episodes
@@ -97,7 +102,7 @@ def load_demos(cfg: Demo3Config, keys: list[str], image_size: int | None) -> lis
 
 def evaluate(
     agent: Demo3Agent,
-    env: gym.Env,
+    envs: gym.Env | Sequence[gym.Env],
     episodes: int,
     seed: int,
     *,
@@ -106,10 +111,12 @@ def evaluate(
     video_path: Path | None = None,
 ) -> dict[str, Any]:
     """Success rate, max stage and return over ``episodes`` seeded evaluation episodes of
-    the planner, the policy prior (``plan=False``) or the frozen BC policy (``use_bc``)."""
-    return evaluate_policy(
-        lambda obs, t: agent.act(obs, t0=t == 0, eval_mode=True, use_bc=use_bc, plan=plan),
-        env,
+    the planner, the policy prior (``plan=False``) or the frozen BC policy (``use_bc``),
+    ``len(envs)`` episodes side by side (one batched search per step)."""
+    envs = [envs] if isinstance(envs, gym.Env) else list(envs)
+    return evaluate_side_by_side(
+        lambda obs, t: agent.act_batch(obs, t, eval_mode=True, use_bc=use_bc, plan=plan),
+        envs,
         episodes,
         seed,
         video_path=video_path,
@@ -285,7 +292,8 @@ class Trainer:
 
         # the training env pays the reward the agent learns from; evaluations count success
         self.env = training.make_env(cfg, reward_mode=cfg.reward_mode)
-        self.eval_env = training.make_env(cfg)
+        # the evaluation episodes run side by side, one env each
+        self.eval_envs = [training.make_env(cfg) for _ in range(cfg.eval_side_by_side)]
         self.spec = stagegym.get_spec(cfg.task)
         self.num_stages = self.env.unwrapped.num_stages  # the task's, or at cfg.stages
         shapes = agent_obs_shapes(self.env, cfg)
@@ -334,8 +342,7 @@ class Trainer:
         :class:`~stagegym.errors.DifferentRunError` (the run keeps its own)."""
         done = int(self.state["step"])
         if self.cfg.steps < done:
-            self.env.close()
-            self.eval_env.close()
+            self.close_envs()
             raise DifferentRunError(
                 f"{self.run_dir}: --steps {self.cfg.steps} is below the {done} steps this run "
                 f"has done; a resume cannot undo steps: pass --steps {done} or more (the "
@@ -403,7 +410,7 @@ class Trainer:
             if step % cfg.bc_eval_every == 0 or step == cfg.bc_steps:
                 # the policy itself is evaluated: the world model is not trained in phase 1
                 result = evaluate(
-                    agent, self.eval_env, cfg.eval_episodes, self.eval_seed, use_bc=True
+                    agent, self.eval_envs, cfg.eval_episodes, self.eval_seed, use_bc=True
                 )
                 self.logger.log(step, scalar_metrics(result, "bc/eval"))
                 score = result["success_rate"] + 1e-3 * result["max_stage"]
@@ -557,8 +564,8 @@ class Trainer:
         cfg, step = self.cfg, self.state["step"]
         video = self.run_dir / "videos" / f"eval_{step}.mp4" if cfg.save_video else None
         episodes = cfg.eval_episodes
-        result = evaluate(self.agent, self.eval_env, episodes, self.eval_seed, video_path=video)
-        prior = evaluate(self.agent, self.eval_env, episodes, self.eval_seed, plan=False)
+        result = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed, video_path=video)
+        prior = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed, plan=False)
         result.update({f"pi_{k}": v for k, v in prior.items()})
         result["step"] = step
         quality = self.reward_quality() if cfg.learned_reward else None
@@ -661,8 +668,12 @@ class Trainer:
         self.close()
         return results
 
+    def close_envs(self) -> None:
+        """Close the training env and the evaluation envs."""
+        for env in (self.env, *self.eval_envs):
+            env.close()
+
     def close(self) -> None:
-        """Close the logs and both envs."""
+        """Close the logs and the envs."""
         self.logger.close()
-        self.env.close()
-        self.eval_env.close()
+        self.close_envs()

@@ -25,7 +25,7 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -35,10 +35,21 @@ import numpy as np
 from stagegym.core import is_image_key
 from stagegym.video import compose_frame
 
-__all__ = ["EnvPolicy", "EpisodeResult", "Policy", "StepCallback", "run_episode"]
+__all__ = [
+    "BatchPolicy",
+    "EnvPolicy",
+    "EpisodeResult",
+    "Policy",
+    "StepCallback",
+    "run_episode",
+    "run_episodes_side_by_side",
+]
 
 #: ``policy(obs)``: the action for observation ``obs``
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
+#: ``policy(obs, t)``: one action per row of ``obs`` (observations stacked key by key), ``t``
+#: each row's step in its episode (:func:`run_episodes_side_by_side`)
+BatchPolicy = Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]
 #: ``on_step(obs, reward, info)``: called after every step with what it returned
 StepCallback = Callable[[dict[str, np.ndarray], float, dict[str, Any]], None]
 
@@ -94,6 +105,50 @@ class EpisodeResult:
         return sum(self.rewards)
 
 
+class _Recording:
+    """What :func:`run_episode` keeps of one episode as it goes, from the reset on."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        seed: int,
+        obs: dict[str, np.ndarray],
+        info: dict[str, Any],
+        *,
+        frames: bool,
+        observations: bool,
+    ) -> None:
+        self.seed, self.frames, self.observations = seed, frames, observations
+        self.num_stages = env.unwrapped.num_stages
+        self.cameras = frames and any(is_image_key(key) for key in obs)
+        self.kept_frames = (
+            [compose_frame(obs, info["stage"], self.num_stages)] if self.cameras else []
+        )
+        self.kept_obs = [obs] if observations else []
+        self.stages, self.rewards = [int(info["stage"])], []
+
+    def add(self, obs: dict[str, np.ndarray], reward: float, info: dict[str, Any]) -> None:
+        """One step's outcome."""
+        self.stages.append(int(info["stage"]))
+        self.rewards.append(float(reward))
+        if self.cameras:
+            self.kept_frames.append(compose_frame(obs, info["stage"], self.num_stages))
+        if self.observations:
+            self.kept_obs.append(obs)
+
+    def result(self, info: dict[str, Any]) -> EpisodeResult:
+        """The episode, given its last step's ``info``."""
+        return EpisodeResult(
+            seed=self.seed,
+            success=bool(info["success"]),
+            max_stage=int(info["max_stage"]),
+            stages=self.stages,
+            rewards=self.rewards,
+            frames=self.kept_frames if self.frames else None,
+            observations=self.kept_obs if self.observations else None,
+        )
+
+
 def run_episode(
     env: gym.Env,
     policy: Policy | EnvPolicy | None,
@@ -116,11 +171,7 @@ def run_episode(
     base = env.unwrapped
     if isinstance(policy, EnvPolicy):
         policy.reset(base)
-    num_stages = base.num_stages
-    cameras = frames and any(is_image_key(key) for key in obs)
-    kept_frames = [compose_frame(obs, info["stage"], num_stages)] if cameras else []
-    kept_obs = [obs] if observations else []
-    stages, rewards = [int(info["stage"])], []
+    recording = _Recording(env, seed, obs, info, frames=frames, observations=observations)
     done = False
     while not done:
         if policy is None:
@@ -130,21 +181,75 @@ def run_episode(
         else:
             action = policy(obs)
         obs, reward, terminated, truncated, info = env.step(action)
-        stages.append(int(info["stage"]))
-        rewards.append(float(reward))
-        if cameras:
-            kept_frames.append(compose_frame(obs, info["stage"], num_stages))
-        if observations:
-            kept_obs.append(obs)
+        recording.add(obs, float(reward), info)
         if on_step is not None:
             on_step(obs, float(reward), info)
         done = terminated or truncated
-    return EpisodeResult(
-        seed=seed,
-        success=bool(info["success"]),
-        max_stage=int(info["max_stage"]),
-        stages=stages,
-        rewards=rewards,
-        frames=kept_frames if frames else None,
-        observations=kept_obs if observations else None,
-    )
+    return recording.result(info)
+
+
+def run_episodes_side_by_side(
+    envs: Sequence[gym.Env],
+    policy: BatchPolicy,
+    seeds: Sequence[int],
+    *,
+    frames: bool = False,
+) -> list[EpisodeResult]:
+    """The episodes seeded ``seeds``, run ``len(envs)`` at a time in lockstep: one call of
+    ``policy`` per step for all of them, as a planner that batches its search wants.
+
+    ``policy(obs, t)`` gets the envs' observations stacked key by key (``(len(envs), ...)``)
+    and each env's step in its episode (``0`` at an episode's first step, ``-1`` once the
+    env has no episode left, its last observation standing in so that the batch keeps its
+    shape), and returns one action per env. An env whose episode ends starts the next
+    seed. ``frames`` keeps the frames of the first episode (``seeds[0]``). The results are
+    in the order of ``seeds`` and, episode by episode, what :func:`run_episode` returns
+    for the same env, seed and actions.
+
+    Example:
+        >>> import gymnasium as gym, stagegym
+        >>> envs = [gym.make("StageGym/ToyPickPlace-v0", obs_mode="state", cameras=())
+        ...         for _ in range(2)]
+        >>> zeros = lambda obs, t: np.zeros((len(t), 3), dtype=np.float32)
+        >>> results = run_episodes_side_by_side(envs, zeros, seeds=[5, 6, 7])
+        >>> [r.seed for r in results], [r.length for r in results]
+        ([5, 6, 7], [100, 100, 100])
+    """
+    if not envs:
+        raise ValueError("run_episodes_side_by_side needs at least one env")
+    seeds = list(seeds)
+    envs = list(envs)[: len(seeds)]
+    queue = iter(range(len(seeds)))
+    results: list[EpisodeResult | None] = [None] * len(seeds)
+    # per env: [episode index, recording, step] of its running episode, or None
+    slots: list[list[Any] | None] = [None] * len(envs)
+    last_obs: list[dict[str, np.ndarray]] = [{}] * len(envs)
+
+    def start(j: int) -> None:
+        index = next(queue, None)
+        if index is None:
+            slots[j] = None
+            return
+        obs, info = envs[j].reset(seed=seeds[index])
+        keep = frames and index == 0
+        slots[j] = [index, _Recording(envs[j], seeds[index], obs, info, frames=keep,
+                                      observations=False), 0]  # fmt: skip
+        last_obs[j] = obs
+
+    for j in range(len(envs)):
+        start(j)
+    while any(slot is not None for slot in slots):
+        batch = {key: np.stack([obs[key] for obs in last_obs]) for key in last_obs[0]}
+        t = np.array([-1 if slot is None else slot[2] for slot in slots])
+        actions = np.asarray(policy(batch, t))
+        for j, slot in enumerate(slots):
+            if slot is None:
+                continue
+            obs, reward, terminated, truncated, info = envs[j].step(actions[j])
+            slot[1].add(obs, float(reward), info)
+            slot[2] += 1
+            last_obs[j] = obs
+            if terminated or truncated:
+                results[slot[0]] = slot[1].result(info)
+                start(j)
+    return [result for result in results if result is not None]

@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from stagegym.atomic import atomic_path, write_json
-from stagegym.episodes import run_episode
+from stagegym.episodes import BatchPolicy, EpisodeResult, run_episode, run_episodes_side_by_side
 from stagegym.errors import ResultsError
 from stagegym.extras import require
 from stagegym.video import write_mp4
@@ -38,6 +38,7 @@ __all__ = [
     "RESULTS_FILE",
     "RESULTS_VERSION",
     "evaluate_policy",
+    "evaluate_side_by_side",
     "interaction_limits",
     "plot_success",
     "read_results",
@@ -85,6 +86,37 @@ def evaluate_policy(
         )
         for episode in range(episodes)
     ]
+    return _summary(results, video_path)
+
+
+def evaluate_side_by_side(
+    act: BatchPolicy,
+    envs: Sequence[gym.Env],
+    episodes: int,
+    seed: int,
+    *,
+    video_path: str | Path | None = None,
+) -> dict[str, Any]:
+    """:func:`evaluate_policy` with ``len(envs)`` episodes at a time in lockstep
+    (:func:`~stagegym.episodes.run_episodes_side_by_side`): ``act(obs, t)`` answers one
+    batch of observations per step, so a planner searches for all of them in one call.
+    The same seeds, the same result keys.
+
+    Example:
+        >>> import gymnasium as gym, stagegym
+        >>> envs = [gym.make("StageGym/ToyPickPlace-v0", obs_mode="state", cameras=())
+        ...         for _ in range(2)]
+        >>> zeros = lambda obs, t: np.zeros((len(t), 3), dtype=np.float32)
+        >>> evaluate_side_by_side(zeros, envs, 3, seed=0)["successes"]
+        [0, 0, 0]
+    """
+    seeds = [seed + episode for episode in range(episodes)]
+    results = run_episodes_side_by_side(envs, act, seeds, frames=video_path is not None)
+    return _summary(results, video_path)
+
+
+def _summary(results: Sequence[EpisodeResult], video_path: str | Path | None) -> dict[str, Any]:
+    """The evaluation result of ``results``, the first episode written to ``video_path``."""
     if video_path is not None and results and results[0].frames:
         write_mp4(video_path, results[0].frames)
     successes = [int(r.success) for r in results]

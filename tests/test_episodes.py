@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 
 import stagegym  # noqa: F401  (registers the ids)
-from stagegym.episodes import EpisodeResult, run_episode
+from stagegym.episodes import EpisodeResult, run_episode, run_episodes_side_by_side
 from stagegym.experts import get_expert
 
 TOY = "StageGym/ToyPickPlace-v0"
@@ -82,3 +82,36 @@ def test_frames_observations_and_on_step() -> None:
     first, _ = env.reset(seed=0)
     assert all(np.array_equal(first[k], result.observations[0][k]) for k in first)
     assert run_episode(_env(), None, seed=0, frames=True).frames == []  # no cameras
+
+
+def test_side_by_side_episodes_are_the_one_by_one_episodes() -> None:
+    """Two envs, five seeds, episodes of different lengths (ending at success): each
+    episode is the one :func:`run_episode` gives its seed, an env whose episode ends starts
+    the next seed, and only the first episode keeps frames."""
+    envs = [gym.make(TOY, terminate_on_success=True) for _ in range(2)]
+    experts = [get_expert(TOY) for _ in envs]
+    steps_seen = []
+
+    def experts_side_by_side(obs, t):  # each env's expert, restarted with its episode
+        steps_seen.append(t.tolist())
+        actions = np.zeros((len(envs), 3), np.float32)
+        for j, (env, expert) in enumerate(zip(envs, experts, strict=True)):
+            if t[j] == 0:
+                expert.reset(env.unwrapped)
+            if t[j] >= 0:
+                actions[j] = expert.act(env.unwrapped, {k: v[j] for k, v in obs.items()})
+        return actions
+
+    seeds = [3, 4, 5, 6, 7]
+    results = run_episodes_side_by_side(envs, experts_side_by_side, seeds, frames=True)
+    alone = [run_episode(_env(terminate_on_success=True), get_expert(TOY), seed=s) for s in seeds]
+    assert [r.seed for r in results] == seeds
+    for together, single in zip(results, alone, strict=True):
+        assert (together.success, together.max_stage, together.stages, together.rewards) == (
+            single.success, single.max_stage, single.stages, single.rewards
+        )  # fmt: skip
+    assert len({r.length for r in results}) > 1  # the envs ran out of step
+    assert len(results[0].frames) == results[0].length + 1
+    assert all(r.frames is None for r in results[1:])
+    assert steps_seen[0] == [0, 0] and steps_seen[-1].count(-1) == 1  # one env done first
+    assert sum(row.count(0) for row in steps_seen) == len(seeds)

@@ -18,7 +18,8 @@ from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import SIZE_PRESETS, Demo3Config, horizon_discount
 from demo3_agent.math import soft_ce, two_hot, two_hot_inv
 from demo3_agent.train import main, train
-from stagegym import devices
+from demo3_agent.trainer import agent_obs_shapes, evaluate
+from stagegym import devices, training
 from stagegym.errors import RunWarning
 
 
@@ -249,6 +250,41 @@ def test_the_compiled_planner_acts_as_the_eager_one(mode: str) -> None:
         agents.append(agent)
     np.testing.assert_allclose(actions[1], actions[0], atol=1e-5)
     assert agents[0].compile_seconds is None and agents[1].compile_seconds > 0
+
+
+def test_a_batched_search_plans_each_row_as_if_alone(monkeypatch) -> None:
+    """``act_batch``: each row gets the action ``act`` gives its observation alone, warm
+    started from its own last plan unless its step is 0 (the noise set to zero so that the
+    search is deterministic: it returns its centre, the prior's or the shifted last plan)."""
+    torch.manual_seed(0)
+    cfg = Demo3Config(**TINY, obs="state", mppi_prior_init=True, mppi_bc_anchor=False)
+    agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+    monkeypatch.setattr(torch, "randn", lambda *size, **kw: torch.zeros(*size, **kw))
+    monkeypatch.setattr(torch, "randn_like", torch.zeros_like)
+    obs = np.random.default_rng(0).uniform(-1, 1, (3, 10)).astype(np.float32)
+    alone = [[agent.act({"state": row}, t0=True, eval_mode=True),
+              agent.act({"state": row}, eval_mode=True)] for row in obs]  # fmt: skip
+    batch = {"state": obs}
+    first = agent.act_batch(batch, np.zeros(3, np.int64), eval_mode=True)
+    second = agent.act_batch(batch, np.ones(3, np.int64), eval_mode=True)
+    restarted = agent.act_batch(batch, np.array([1, 0, 1]), eval_mode=True)
+    np.testing.assert_allclose(first, [a[0] for a in alone], atol=1e-5)
+    np.testing.assert_allclose(second, [a[1] for a in alone], atol=1e-5)
+    assert not np.allclose(first, second)  # the warm start moved the centre
+    np.testing.assert_allclose(restarted[1], first[1], atol=1e-5)
+
+
+def test_evaluating_side_by_side_gives_the_one_by_one_results() -> None:
+    """The policy prior (deterministic in evaluation) over five episodes, three envs side
+    by side against one: the same successes, stages and returns."""
+    torch.manual_seed(0)
+    cfg = Demo3Config(**TINY, obs="state", eval_episodes=5)
+    envs = [training.make_env(cfg) for _ in range(3)]
+    agent = Demo3Agent(cfg, agent_obs_shapes(envs[0], cfg), 3, 2)
+    one_by_one = evaluate(agent, envs[0], 5, 100, plan=False)
+    assert evaluate(agent, envs, 5, 100, plan=False) == one_by_one
+    assert cfg.eval_side_by_side == 5  # a built-in task: all of them at once
+    assert Demo3Config(task="StageGym/PickPlace-v0").eval_side_by_side == 1  # a simulator
 
 
 def test_the_compiled_activations_update_as_the_eager_ones(monkeypatch) -> None:

@@ -32,7 +32,7 @@ def main(cameras: list[str], bc_steps: int, demos: str | None = None) -> None:
     run_trainer = trainer.Trainer(cfg, run, progress=False)
     print("observation keys", run_trainer.keys)
     run_trainer.pretrain_bc()
-    report(cfg, run_trainer.agent, run_trainer.eval_env, label=",".join(cameras))
+    report(cfg, run_trainer.agent, run_trainer.eval_envs, label=",".join(cameras))
     shutil.rmtree(run.parent, ignore_errors=True)
 
 
