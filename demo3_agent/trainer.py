@@ -25,12 +25,13 @@ unreadable.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pickle
 import random
 import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -112,15 +113,32 @@ def evaluate(
 ) -> dict[str, Any]:
     """Success rate, max stage and return over ``episodes`` seeded evaluation episodes of
     the planner, the policy prior (``plan=False``) or the frozen BC policy (``use_bc``),
-    ``len(envs)`` episodes side by side (one batched search per step)."""
+    ``len(envs)`` episodes side by side (one batched search per step). The planner's draws
+    come from a stream seeded by ``seed`` and the caller's stream goes on after as if the
+    episodes had not been run: how a run evaluates never changes how it trains."""
     envs = [envs] if isinstance(envs, gym.Env) else list(envs)
-    return evaluate_side_by_side(
-        lambda obs, t: agent.act_batch(obs, t, eval_mode=True, use_bc=use_bc, plan=plan),
-        envs,
-        episodes,
-        seed,
-        video_path=video_path,
-    )
+    with _own_random_stream(agent.device, seed):
+        return evaluate_side_by_side(
+            lambda obs, t: agent.act_batch(obs, t, eval_mode=True, use_bc=use_bc, plan=plan),
+            envs,
+            episodes,
+            seed,
+            video_path=video_path,
+        )
+
+
+@contextlib.contextmanager
+def _own_random_stream(device: torch.device, seed: int) -> Iterator[None]:
+    """Torch's draws inside (on the CPU and on ``device``) from a state seeded by ``seed``;
+    the states before are restored on the way out."""
+    cuda = []
+    if device.type == "cuda":
+        cuda = [torch.cuda.current_device() if device.index is None else device.index]
+    with torch.random.fork_rng(devices=cuda):
+        torch.default_generator.manual_seed(seed)
+        for index in cuda:
+            torch.cuda.default_generators[index].manual_seed(seed)
+        yield
 
 
 def sample_batch(
