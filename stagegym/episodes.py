@@ -106,7 +106,7 @@ class EpisodeResult:
 
 
 class _Recording:
-    """What :func:`run_episode` keeps of one episode as it goes, from the reset on."""
+    """What an episode loop keeps of one episode as it goes, from the reset on."""
 
     def __init__(
         self,
