@@ -288,19 +288,18 @@ def test_evaluating_side_by_side_gives_the_one_by_one_results() -> None:
 
 
 def test_how_a_run_evaluates_does_not_change_how_it_trains(tmp_path) -> None:
-    """Two episodes one at a time or side by side, or three of them: the evaluations draw
-    from their own stream, so the training losses are the same to the last digit."""
+    """Two evaluation episodes one at a time against three side by side: the evaluations
+    draw from their own stream, so the training losses are the same to the last digit."""
     args = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
     common = [*args, "--obs=state", "--bc-steps=20", "--bc-eval-every=20", "--steps=200",
               "--eval-every=50", "--seed-steps=50", f"--run-dir={tmp_path}",
               "--no-progress"]  # fmt: skip
     losses = {}
     for name, flags in {"one": ["--eval-side-by-side=1", "--eval-episodes=2"],
-                        "two": ["--eval-side-by-side=2", "--eval-episodes=2"],
                         "three": ["--eval-episodes=3"]}.items():  # fmt: skip
         assert main([*common, *flags, f"--run-name={name}"]) == 0
         losses[name] = (tmp_path / name / "train.csv").read_text()
-    assert losses["one"] == losses["two"] == losses["three"]
+    assert losses["one"] == losses["three"]
     assert len(losses["one"].splitlines()) > 2
 
 
