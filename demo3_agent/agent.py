@@ -186,11 +186,11 @@ class Demo3Agent:
         all rows in one batch, each row warm-started from its own last plan
         (:func:`stagegym.episodes.run_episodes_side_by_side` is the loop that calls it)."""
         model = self.bc_model if use_bc and self.bc_model is not None else self.model
-        fresh = torch.as_tensor(np.asarray(t) == 0, device=self.device)
+        fresh = np.asarray(t) == 0
         if (
             use_bc
             or not plan
-            or (self._prev_mean is not None and self._prev_mean.shape[1] != fresh.shape[0])
+            or (self._prev_mean is not None and self._prev_mean.shape[1] != len(fresh))
         ):
             # the warm start shifts the last plan by one step: only valid right after one
             self._prev_mean = None
@@ -205,8 +205,8 @@ class Demo3Agent:
                     bc_z = self.bc_model.encode(self._to_torch(obs, 1))
                     anchor = self.bc_model.policy(bc_z, deterministic=True)[0].float()
                 warm = None
-                if self._prev_mean is not None and not bool(fresh.all()):
-                    warm = (self._prev_mean, ~fresh)
+                if self._prev_mean is not None and not fresh.all():
+                    warm = (self._prev_mean, torch.as_tensor(~fresh, device=self.device))
                 out, self._prev_mean = self._plan(z, eval_mode=eval_mode, anchor=anchor, warm=warm)
         self.model.train()
         return out.float().clamp(-1, 1).cpu().numpy()

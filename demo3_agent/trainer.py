@@ -311,7 +311,8 @@ class Trainer:
         # the training env pays the reward the agent learns from; evaluations count success
         self.env = training.make_env(cfg, reward_mode=cfg.reward_mode)
         # the evaluation episodes run side by side, one env each
-        self.eval_envs = [training.make_env(cfg) for _ in range(cfg.eval_side_by_side)]
+        width = min(cfg.eval_side_by_side, cfg.eval_episodes)
+        self.eval_envs = [training.make_env(cfg) for _ in range(width)]
         self.spec = stagegym.get_spec(cfg.task)
         self.num_stages = self.env.unwrapped.num_stages  # the task's, or at cfg.stages
         shapes = agent_obs_shapes(self.env, cfg)

@@ -127,6 +127,11 @@ class _Recording:
         self.kept_obs = [obs] if observations else []
         self.stages, self.rewards = [int(info["stage"])], []
 
+    @property
+    def length(self) -> int:
+        """The steps so far."""
+        return len(self.rewards)
+
     def add(self, obs: dict[str, np.ndarray], reward: float, info: dict[str, Any]) -> None:
         """One step's outcome."""
         self.stages.append(int(info["stage"]))
@@ -221,8 +226,8 @@ def run_episodes_side_by_side(
     envs = list(envs)[: len(seeds)]
     queue = iter(range(len(seeds)))
     results: list[EpisodeResult | None] = [None] * len(seeds)
-    # per env: [episode index, recording, step] of its running episode, or None
-    slots: list[list[Any] | None] = [None] * len(envs)
+    # per env: the index in ``seeds`` and the recording of its running episode, or None
+    slots: list[tuple[int, _Recording] | None] = [None] * len(envs)
     last_obs: list[dict[str, np.ndarray]] = [{}] * len(envs)
 
     def start(j: int) -> None:
@@ -232,24 +237,24 @@ def run_episodes_side_by_side(
             return
         obs, info = envs[j].reset(seed=seeds[index])
         keep = frames and index == 0
-        slots[j] = [index, _Recording(envs[j], seeds[index], obs, info, frames=keep,
-                                      observations=False), 0]  # fmt: skip
+        slots[j] = (index, _Recording(envs[j], seeds[index], obs, info, frames=keep,
+                                      observations=False))  # fmt: skip
         last_obs[j] = obs
 
     for j in range(len(envs)):
         start(j)
     while any(slot is not None for slot in slots):
         batch = {key: np.stack([obs[key] for obs in last_obs]) for key in last_obs[0]}
-        t = np.array([-1 if slot is None else slot[2] for slot in slots])
+        t = np.array([-1 if slot is None else slot[1].length for slot in slots])
         actions = np.asarray(policy(batch, t))
         for j, slot in enumerate(slots):
             if slot is None:
                 continue
+            index, recording = slot
             obs, reward, terminated, truncated, info = envs[j].step(actions[j])
-            slot[1].add(obs, float(reward), info)
-            slot[2] += 1
+            recording.add(obs, float(reward), info)
             last_obs[j] = obs
             if terminated or truncated:
-                results[slot[0]] = slot[1].result(info)
+                results[index] = recording.result(info)
                 start(j)
     return [result for result in results if result is not None]
