@@ -32,7 +32,7 @@ from demo3_agent.math import soft_ce
 from demo3_agent.world_model import WorldModel
 from stagegym.devices import describe_device, resolve_device
 from stagegym.errors import RunWarning
-from stagegym.reward import dense_reward
+from stagegym.reward import dense_reward, potential_shaped_reward
 from stagegym.reward.discriminators import bootstrapped_targets
 
 __all__ = ["Demo3Agent", "RunningScale", "adam", "resolve_device"]
@@ -336,6 +336,8 @@ class Demo3Agent:
         for key in (k for k in keys if k in batch):
             x = torch.as_tensor(np.asarray(batch[key]), device=self.device)
             out[key] = x.transpose(0, 1).contiguous()
+        if "stage_before" in batch:
+            out["stage_before"] = torch.as_tensor(batch["stage_before"], device=self.device)
         return out
 
     def bc_update(self, batch: Mapping[str, np.ndarray]) -> dict[str, float]:
@@ -573,13 +575,36 @@ class Demo3Agent:
             progress = cfg.disc_target == "progress"
             disc_target = data["stage_target"] if progress else data["stage_label"].long()
             disc_loss, logits = m.disc_loss_and_logits(stage, disc_target, disc_z, next_obs)
-        if gated:
+        if gated and cfg.term_shaping == "potential":
+            stage_before, logits_before = self._logits_before(data, next_z)
+            target_reward = potential_shaped_reward(
+                stage_before, logits_before, stage, logits, self.num_stages, cfg.beta,
+                self.discount,
+            )  # fmt: skip
+        elif gated:
             target_reward = dense_reward(data["reward"].float(), logits, self.num_stages,
                                          cfg.beta)  # fmt: skip
         else:
             target_reward = data["reward"].float()
         self.disc_updates += 1
         return disc_loss, target_reward
+
+    @torch.no_grad()
+    def _logits_before(
+        self, data: Mapping[str, torch.Tensor], next_z: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The stages ``(H, B)`` of the states each step leaves and their discriminator
+        logits: the slices' observations ``0..H-1`` (latents: the first one encoded here,
+        the others are ``next_z``'s)."""
+        m, stage = self.model, data["reward"].long()
+        stage_before = torch.cat([data["stage_before"].long()[None], stage[:-1]])
+        obs_before = {k: data[k][:-1] for k in self.obs_keys}
+        z_before = None
+        if m.disc_encoder is None:
+            with self._autocast():
+                z_first = m.encode({k: v[0] for k, v in obs_before.items()})
+            z_before = torch.cat([z_first[None], next_z[:-1]]).float()
+        return stage_before, m.disc_logits(stage_before, z_before, obs_before)
 
     def _bootstrapped(
         self, stage: torch.Tensor, stored: torch.Tensor, disc_batch: Mapping[str, Any]

@@ -128,6 +128,12 @@ class EpisodeBuffer:
                     for e, s in zip(which, starts, strict=True)
                 ]
             )
+        # the stage of each slice's first state: the reward that reached it, 0 at a reset
+        out["stage_before"] = np.array(
+            [self._episodes[e]["reward"][s - 1] if s else 0.0
+             for e, s in zip(which, starts, strict=True)],
+            dtype=first["reward"].dtype,
+        )  # fmt: skip
         return out
 
     def _stage_examples(self) -> dict[tuple[int, bool], np.ndarray]:

@@ -350,6 +350,10 @@ class Demo3Config:
     disc_target: str | None = None
     """The discriminators' targets (:func:`stagegym.reward.stage_targets`): ``progress`` or
     ``max_stage`` (the paper's); ``None``: from ``schedule``."""
+    term_shaping: str = "bonus"
+    """How the learned term enters the reward targets: ``bonus``, ``r + beta tanh(delta(s'))``
+    (the paper's), or ``potential``, ``r + gamma phi(s') - phi(s)`` with that term as ``phi``
+    (:func:`stagegym.reward.potential_shaped_reward`)."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
     disc_bootstrap: bool = False
@@ -496,6 +500,10 @@ class Demo3Config:
             raise ValueError(
                 f"disc_activation must be one of {sorted(ACTIVATIONS)}, got "
                 f"{self.disc_activation!r}"
+            )
+        if self.term_shaping not in ("bonus", "potential"):
+            raise ValueError(
+                f"term_shaping must be 'bonus' or 'potential', got {self.term_shaping!r}"
             )
         if not 0.0 < self.disc_progress_discount <= 1.0:
             raise ValueError(

@@ -19,7 +19,7 @@ from stagegym.reward import (
     max_stage_labels,
     stage_targets,
 )
-from stagegym.reward.discriminators import bootstrapped_targets
+from stagegym.reward.discriminators import bootstrapped_targets, potential_shaped_reward
 
 _stages = st.integers(1, 5)
 
@@ -102,6 +102,38 @@ def test_dense_reward_stays_in_its_stage_band(case, beta: float, data: st.DataOb
             assert reward[stage == k].max() < reward[stage > k].min()
     torch_reward = dense_reward(torch.from_numpy(stage), torch.from_numpy(logits), n, beta)
     np.testing.assert_allclose(torch_reward.numpy(), reward, rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=100)
+@given(
+    st.integers(1, 4).flatmap(
+        lambda n: st.tuples(
+            st.just(n), hnp.arrays(np.int64, st.integers(2, 30), elements=st.integers(0, n))
+        )
+    ),
+    st.floats(0.0, MAX_BETA),
+    st.floats(0.5, 1.0),
+    st.data(),
+)
+def test_a_potential_term_telescopes_along_a_trajectory(
+    case, beta: float, discount: float, data: st.DataObject
+) -> None:
+    """Summed along a path, the shaped reward is the stage reward's discounted sum plus the
+    end state's discounted potential minus the start state's: no state pays per step."""
+    n, stages = case  # stages[t]: the stage of state t; the step t -> t + 1 reaches stages[t + 1]
+    logits = data.draw(
+        hnp.arrays(np.float64, stages.shape, elements=st.floats(-30, 30, allow_nan=False))
+    )
+    shaped = potential_shaped_reward(
+        stages[:-1], logits[:-1], stages[1:], logits[1:], n, beta, discount
+    )
+    phi = dense_reward(stages, logits, n, beta) - stages
+    weights = discount ** np.arange(len(shaped))
+    expected = (weights * stages[1:]).sum() + discount ** len(shaped) * phi[-1] - phi[0]
+    np.testing.assert_allclose((weights * shaped).sum(), expected, rtol=1e-9, atol=1e-9)
+    as_torch = [torch.from_numpy(x) for x in (stages[:-1], logits[:-1], stages[1:], logits[1:])]
+    torch_shaped = potential_shaped_reward(*as_torch, n, beta, discount)
+    np.testing.assert_allclose(torch_shaped.numpy(), shaped, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("beta", [0.34, 0.5, -0.1, 1.0])

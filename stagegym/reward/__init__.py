@@ -7,7 +7,8 @@ trained on maximum stage labels ``s_t = max_{t' >= t} r_{t'}``. The modules:
 - :mod:`~stagegym.reward.stages`: :func:`max_stage_labels`, :func:`stage_targets` (the
   discriminators' targets), :func:`check_beta`, :data:`MAX_BETA` (numpy only: the demo
   tools use them without importing torch);
-- :mod:`~stagegym.reward.discriminators`: :class:`StageDiscriminators`, :func:`dense_reward`
+- :mod:`~stagegym.reward.discriminators`: :class:`StageDiscriminators`, :func:`dense_reward`,
+  :func:`potential_shaped_reward`
   (pure numpy + torch, shared with the DEMO3 agent);
 - :mod:`~stagegym.reward.encoders`: :class:`StageEncoder`, the default observation encoder;
 - :mod:`~stagegym.reward.config`: :class:`RewardConfig`, the learner's hyperparameters;
@@ -40,7 +41,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from stagegym.reward.config import RewardConfig
     from stagegym.reward.data import SampleBuffer, concat_batches, demo_split
-    from stagegym.reward.discriminators import StageDiscriminators, dense_reward
+    from stagegym.reward.discriminators import (
+        StageDiscriminators,
+        dense_reward,
+        potential_shaped_reward,
+    )
     from stagegym.reward.encoders import StageEncoder
     from stagegym.reward.learner import StageRewardLearner
     from stagegym.reward.stages import (
@@ -63,6 +68,7 @@ __all__ = [
     "demo_split",
     "dense_reward",
     "max_stage_labels",
+    "potential_shaped_reward",
     "stage_targets",
     "steps_to_next_stage",
 ]
@@ -79,6 +85,7 @@ _HOMES = {
     "demo_split": "data",
     "dense_reward": "discriminators",
     "max_stage_labels": "stages",
+    "potential_shaped_reward": "discriminators",
     "stage_targets": "stages",
     "steps_to_next_stage": "stages",
 }

@@ -39,7 +39,13 @@ from torch.nn import functional as F
 
 from stagegym.reward.stages import MAX_BETA, check_beta
 
-__all__ = ["StageDiscriminators", "bootstrapped_targets", "dense_reward", "neighbour_targets"]
+__all__ = [
+    "StageDiscriminators",
+    "bootstrapped_targets",
+    "dense_reward",
+    "neighbour_targets",
+    "potential_shaped_reward",
+]
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 
@@ -85,6 +91,38 @@ def dense_reward(stage: ArrayT, logits: ArrayT, num_stages: int, beta: float = M
     base = stage_arr.astype(np.float64)
     out = np.where(stage_arr >= num_stages, float(num_stages), base + beta * np.tanh(logit_arr))
     return out
+
+
+def potential_shaped_reward(
+    stage_before: ArrayT,
+    logits_before: ArrayT,
+    stage: ArrayT,
+    logits: ArrayT,
+    num_stages: int,
+    beta: float = MAX_BETA,
+    discount: float = 1.0,
+) -> ArrayT:
+    """The stage reward with the learned term as a potential:
+    ``r_t + discount * phi(s_{t+1}) - phi(s_t)``, ``phi = beta * tanh(delta_r(s))`` (0 at
+    success), the dense reward's term of the state left (``stage_before``, ``logits_before``)
+    and of the state reached (``stage``, ``logits``).
+
+    Unlike :func:`dense_reward`'s bonus, a potential cannot change which behaviour is
+    optimal for the stage reward (Ng, Harada and Russell, 1999): along any path the terms
+    telescope to the end state's potential minus the start's, so a state that the
+    discriminators overrate pays once on arrival and back on departure, never per step.
+    Works on numpy arrays and torch tensors like :func:`dense_reward`.
+
+    Example:
+        >>> import numpy as np
+        >>> before, logits_before = np.array([0, 0, 1]), np.array([0.0, 20.0, 20.0])
+        >>> stage, logits = np.array([0, 1, 2]), np.array([20.0, -20.0, 0.0])
+        >>> potential_shaped_reward(before, logits_before, stage, logits, 2, beta=0.25).round(3)
+        array([0.25, 0.5 , 1.75])
+    """
+    term_after = dense_reward(stage, logits, num_stages, beta) - stage
+    term_before = dense_reward(stage_before, logits_before, num_stages, beta) - stage_before
+    return stage + discount * term_after - term_before
 
 
 def _as_target(label: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:

@@ -237,6 +237,40 @@ def test_one_discriminator_pass_gives_the_loss_and_reward_logits_of_two(
     loss.backward()  # the loss keeps its graph
 
 
+@pytest.mark.parametrize("disc_input", ["obs", "latent"])
+def test_potential_shaping_targets_the_term_of_the_state_reached_minus_the_state_left(
+    disc_input: str,
+) -> None:
+    torch.manual_seed(0)
+    cfg = Demo3Config(**TINY, term_shaping="potential", disc_input=disc_input, disc_gate=0)
+    agent = Demo3Agent(cfg, {"state": (10,)}, 3, num_stages=2)
+    rng = np.random.default_rng(0)
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(rng, {"state": (10,)}) for _ in range(3))
+    batch = buf.sample(16, 3)
+    data = agent._batch(batch)
+    obs = {k: data[k] for k in agent.obs_keys}
+    next_obs = {k: v[1:] for k, v in obs.items()}
+    _, next_z, disc_z = agent._encode(obs, next_obs, {})
+    _, target = agent._learned_reward(data, None, {}, disc_z, next_z, next_obs)
+
+    # the term of every state of the slices, each at the stage it is in
+    states = torch.as_tensor(batch["state"]).transpose(0, 1)
+    stage_of = torch.cat([torch.as_tensor(batch["stage_before"])[None], data["reward"]]).long()
+    term = torch.stack([
+        torch.as_tensor(agent.learned_term({"state": states[t].numpy()}, stage_of[t].numpy()))
+        for t in range(4)
+    ]) * cfg.beta  # fmt: skip
+    expected = data["reward"] + agent.discount * term[1:] - term[:-1]
+    torch.testing.assert_close(target, expected.float(), rtol=1e-4, atol=1e-5)
+    assert not torch.allclose(term, torch.zeros_like(term))
+    # each slice leaves the stage its first state was reached with (0 after a reset)
+    for row, first_state in enumerate(batch["state"][:, 0]):
+        episode = next(e for e in buf._episodes if (e["obs"]["state"] == first_state).all(1).any())
+        start = int(np.flatnonzero((episode["obs"]["state"] == first_state).all(1))[0])
+        assert batch["stage_before"][row] == (episode["reward"][start - 1] if start else 0.0)
+
+
 @pytest.mark.parametrize("mode", ["tdmpc2", "demo3"])  # mean of 2 random members; min of all
 def test_the_compiled_planner_acts_as_the_eager_one(mode: str) -> None:
     """``compile``: the same actions to float rounding, the compilation timed once."""
