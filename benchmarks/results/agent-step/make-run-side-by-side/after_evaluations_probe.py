@@ -1,0 +1,74 @@
+"""Does an evaluation run side by side slow the training steps after it?
+
+`make run`'s agent (the `cpu` preset on ToyPickPlace, 300 BC steps, 1,000 seeding steps),
+then chunks of 300 training steps (one planned action and one update each), each right
+after a 10-episode evaluation run side by side (S) or one episode at a time (O), in the
+order given, at the given torch thread count. From a checkout whose demos `make run` made:
+
+    python after_evaluations_probe.py 2 SOOSSOOSSOOS
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from demo3_agent.config import Demo3Config
+from demo3_agent.trainer import Trainer, evaluate
+
+
+def main(threads: int, order: str) -> None:
+    cfg = Demo3Config(
+        task="ToyPickPlace",
+        demos="runs/quickstart/demos/ToyPickPlace.hdf5",
+        preset="cpu",
+        threads=threads,
+        steps=6000,
+        bc_steps=300,
+        eval_episodes=10,
+        run_dir=tempfile.mkdtemp(),
+    )
+    trainer = Trainer(cfg, Path(cfg.run_dir) / "probe", progress=False)
+    trainer.pretrain_bc()
+    while trainer.state["step"] < 1000:  # the seeding episodes, learning after each step
+        trainer.collect_episode()
+    env, agent = trainer.env, trainer.agent
+    obs, _ = env.reset(seed=1)
+    t = 0
+
+    def train_chunk(steps: int = 300) -> tuple[float, float, float, float]:
+        nonlocal obs, t
+        wall, cpu = time.perf_counter(), time.process_time()
+        acting = updating = 0.0
+        for _ in range(steps):
+            start = time.perf_counter()
+            action = agent.act(obs, t0=t == 0)
+            acting += time.perf_counter() - start
+            obs, _, terminated, truncated, _ = env.step(action)
+            t += 1
+            if terminated or truncated:
+                obs, _ = env.reset(seed=t)
+                t = 0
+            start = time.perf_counter()
+            trainer.update()
+            updating += time.perf_counter() - start
+        return time.perf_counter() - wall, time.process_time() - cpu, acting, updating
+
+    print("warm", train_chunk(100), flush=True)
+    for kind in order:
+        envs = trainer.eval_envs if kind == "S" else trainer.eval_envs[:1]
+        start = time.perf_counter()
+        evaluate(agent, envs, 10, 123)
+        seconds = time.perf_counter() - start
+        wall, cpu, acting, updating = train_chunk()
+        print(
+            f"{kind} eval {seconds:5.1f}s | chunk wall {wall:6.1f} cpu {cpu:6.1f} "
+            f"act {acting:5.1f} update {updating:5.1f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]), sys.argv[2])
