@@ -76,6 +76,12 @@ class RewardConfig:
     """Kernel radius (times the square root of the feature size) within which a passing state
     lends its target to the zero-target states of its stage in a batch
     (:func:`~stagegym.reward.discriminators.neighbour_targets`; 0: off, the paper's)."""
+    shaping: str = "bonus"
+    """How the learned term enters the reward: ``bonus``, ``r + beta tanh(delta(s'))`` (the
+    paper's), or ``potential``, ``r + shaping_discount * phi(s') - phi(s)`` with that term as
+    ``phi`` (:func:`~stagegym.reward.discriminators.potential_shaped_reward`)."""
+    shaping_discount: float = 0.99
+    """With ``shaping="potential"``: the discount of the learner the reward is for."""
     capacity: int = 100_000
     """Online buffer size in samples (memory pages are only used as it fills)."""
     train_encoder: bool | None = None
@@ -106,6 +112,10 @@ class RewardConfig:
             raise ValueError(f"bootstrap needs target='progress', got {self.target!r}")
         if not 0.0 < self.progress_discount <= 1.0:
             raise ValueError(f"progress_discount must be in (0, 1], got {self.progress_discount}")
+        if self.shaping not in ("bonus", "potential"):
+            raise ValueError(f"shaping must be 'bonus' or 'potential', got {self.shaping!r}")
+        if not 0.0 < self.shaping_discount <= 1.0:
+            raise ValueError(f"shaping_discount must be in (0, 1], got {self.shaping_discount}")
         if not self.neighbour_radius >= 0.0:
             raise ValueError(f"neighbour_radius must be >= 0, got {self.neighbour_radius}")
         for name in ("hidden_dim", "num_layers"):

@@ -7,7 +7,10 @@ learning the encoder ``h`` and the stage discriminators ``delta_k`` online:
 1. Every step, the observation after the step is encoded and scored by its own stage's
    discriminator; the wrapper returns the dense reward and puts the sparse one in
    ``info["stage_reward"]`` and the learned term in ``info["learned_reward"]``. Until the
-   first update the learned term is exactly 0.
+   first update the learned term is exactly 0. With ``shaping="potential"`` the term is a
+   potential instead: the step pays ``r_t + gamma * phi(o_{t+1}) - phi(o_t)``, ``phi`` the
+   term each state was given (a reset scores the episode's first state), so that no state
+   pays per step for being overrated (:func:`~stagegym.reward.potential_shaped_reward`).
 2. Each finished episode (terminated, truncated, or cut short by ``reset()``) is labelled
    with its maximum stage labels ``s_t = max_{t' >= t} r_{t'}`` and stored; the demos are
    labelled the same way once, up front.
@@ -82,6 +85,17 @@ class _RewardFeed:
     def __init__(self, learner: StageRewardLearner, num_envs: int) -> None:
         self.learner = learner
         self.episodes = [_Episode() for _ in range(num_envs)]
+        self.potential = learner.config.shaping == "potential"
+        # with a potential: the learned term each env's current state was given
+        self.terms = np.zeros(num_envs)
+
+    def start(
+        self, obs: Mapping[str, np.ndarray], stages: np.ndarray, rows: np.ndarray | None = None
+    ) -> None:
+        """Note the learned terms of the first states of the envs just reset (``rows``, by
+        default all): the potentials their first steps leave."""
+        if self.potential:
+            self.terms[slice(None) if rows is None else rows] = self.learner.reward(obs, stages)[1]
 
     def flush(self) -> None:
         """Store every running episode (an episode cut short by ``reset()`` still teaches)."""
@@ -98,6 +112,11 @@ class _RewardFeed:
         """Dense rewards and learned terms of every row; the ``valid`` rows (real steps, not
         a vector env's autoreset steps) are recorded and counted."""
         dense, learned = self.learner.reward(obs, stages)
+        if self.potential:
+            # a vector env's autoreset rows score the new episode's first state: its term is
+            # the one the next step leaves, as for every other row
+            dense = stages + self.learner.config.shaping_discount * learned - self.terms
+            self.terms = learned.copy()
         keys = self.learner.keys
         for i in np.flatnonzero(valid):
             self.episodes[i].append({k: obs[k][i] for k in keys}, int(stages[i]), keys)
@@ -193,8 +212,8 @@ class DiscriminatorRewardWrapper(_LearnedRewardBase, gym.Wrapper):
             arguments are then unused).
         **overrides: fields of :class:`~stagegym.reward.RewardConfig` replacing the
             config's: ``beta``, ``demo_ratio``, ``update_every``, ``gradient_steps``,
-            ``batch_size``, ``lr``, ``hidden_dim``, ``capacity``, ``train_encoder``,
-            ``device``, ``seed``, ``num_threads``.
+            ``batch_size``, ``lr``, ``hidden_dim``, ``shaping``, ``shaping_discount``,
+            ``capacity``, ``train_encoder``, ``device``, ``seed``, ``num_threads``.
 
     Example:
         >>> import gymnasium as gym, stagegym
@@ -222,7 +241,10 @@ class DiscriminatorRewardWrapper(_LearnedRewardBase, gym.Wrapper):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         self._feed.flush()
-        return self.env.reset(seed=seed, options=options)
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._feed.start({k: obs[k][None] for k in self.learner.keys},
+                         np.array([int(info.get("stage", 0))]))  # fmt: skip
+        return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -277,7 +299,10 @@ class DiscriminatorRewardVectorWrapper(_LearnedRewardBase, gym.vector.VectorWrap
     ) -> tuple[Any, dict[str, Any]]:
         self._feed.flush()
         self._autoreset[:] = False
-        return self.env.reset(seed=seed, options=options)
+        obs, info = self.env.reset(seed=seed, options=options)
+        stages = np.asarray(info.get("stage", np.zeros(self.num_envs)), dtype=np.int64)
+        self._feed.start({k: np.asarray(obs[k]) for k in self.learner.keys}, stages)
+        return obs, info
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
         obs, rewards, terminated, truncated, info = self.env.step(actions)
@@ -296,6 +321,11 @@ class DiscriminatorRewardVectorWrapper(_LearnedRewardBase, gym.vector.VectorWrap
                 stages[i] = int(final_info["stage"][i])
         valid = ~self._autoreset  # NextStep: a step right after `done` is only a reset
         dense, learned = self._feed.step(scored, stages, done, valid)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            restarted = np.flatnonzero(done)  # the returned obs: the next episode's first
+            first_stages = np.asarray(info["stage"], dtype=np.int64)[restarted]
+            self._feed.start({k: np.asarray(obs[k])[restarted] for k in keys}, first_stages,
+                             restarted)  # fmt: skip
         out = np.where(valid, dense, rewards).astype(np.float64)
         info = dict(info)
         info["stage_reward"] = np.asarray(rewards, dtype=np.float64)

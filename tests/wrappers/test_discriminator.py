@@ -387,6 +387,54 @@ def test_vector_wrapper_learns_from_every_sub_env(mode: str) -> None:
     env.close()
 
 
+@pytest.mark.parametrize("mode", ["single", "next_step", "same_step"])
+def test_a_potential_pays_the_change_of_the_learned_term(toy_demos, mode: str) -> None:
+    """With ``shaping="potential"`` each step pays ``r + gamma phi(s') - phi(s)``, where
+    ``phi(s)`` is the term the state left was given (a reset's first state included)."""
+    space = gym.make(TOY, **STATE).observation_space
+    learner = StageRewardLearner(space, 2, demos=toy_demos, shaping="potential",
+                                 shaping_discount=0.9, update_every=10**6, seed=0)  # fmt: skip
+    learner.update(50)  # trained, and no update while stepping: phi stays one function
+
+    def term(obs: dict, stages: Any) -> np.ndarray:
+        return learner.reward({k: np.asarray(obs[k]) for k in learner.keys}, stages)[1]
+
+    rng, seen = np.random.default_rng(0), []
+    if mode == "single":
+        env = DiscriminatorRewardWrapper(gym.make(TOY, **STATE), learner=learner)
+        obs, info = env.reset(seed=0)
+        left = term({k: v[None] for k, v in obs.items()}, [info["stage"]])[0]
+        for _ in range(250):
+            obs, reward, term_, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+            reached = info["learned_reward"]
+            assert reward == pytest.approx(info["stage_reward"] + 0.9 * reached - left, abs=1e-9)
+            left, seen = reached, [*seen, reached]
+            if term_ or trunc:
+                obs, info = env.reset()
+                left = term({k: v[None] for k, v in obs.items()}, [info["stage"]])[0]
+    else:
+        kwargs = {"vector_kwargs": {"autoreset_mode": "SameStep"}} if mode == "same_step" else {}
+        env = DiscriminatorRewardVectorWrapper(
+            gym.make_vec(TOY, num_envs=2, **kwargs, **STATE), learner=learner
+        )
+        obs, info = env.reset(seed=0)
+        left, restarting = term(obs, info["stage"]), np.zeros(2, bool)
+        for _ in range(250):
+            action = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+            obs, reward, term_, trunc, info = env.step(action)
+            done, valid = term_ | trunc, ~restarting
+            reached = info["learned_reward"]
+            expected = info["stage_reward"] + 0.9 * reached - left
+            np.testing.assert_allclose(reward[valid], expected[valid], atol=1e-9)
+            seen += list(reached[valid])
+            left = np.where(valid, reached, left)
+            new_first = restarting | (done if mode == "same_step" else False)
+            left = np.where(new_first, term(obs, info["stage"]), left)
+            restarting = done if mode == "next_step" else np.zeros(2, bool)
+    assert np.abs(seen).max() > 1e-3  # the term is not 0, so the check above has teeth
+    env.close()
+
+
 def test_images_and_a_custom_encoder() -> None:
     env = DiscriminatorRewardWrapper(
         gym.make(TOY, image_size=32), demos="ToyPickPlace", update_every=50, gradient_steps=2
