@@ -1,0 +1,72 @@
+"""Is `make run`'s training step faster at two torch threads than at one?
+
+`make run`'s agent (the `cpu` preset on ToyPickPlace, 300 BC steps, 1,000 seeding steps),
+then chunks of 300 training steps (one planned action and one update each) at the torch
+thread counts given, in that order, in one process:
+
+    python threads_probe.py 1221122112
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from demo3_agent.config import Demo3Config
+from demo3_agent.trainer import Trainer
+
+
+def main(order: str) -> None:
+    cfg = Demo3Config(
+        task="ToyPickPlace",
+        demos="runs/quickstart/demos/ToyPickPlace.hdf5",
+        preset="cpu",
+        threads=2,
+        steps=6000,
+        bc_steps=300,
+        eval_episodes=10,
+        run_dir=tempfile.mkdtemp(),
+    )
+    trainer = Trainer(cfg, Path(cfg.run_dir) / "probe", progress=False)
+    trainer.pretrain_bc()
+    while trainer.state["step"] < 1000:  # the seeding episodes, learning after each step
+        trainer.collect_episode()
+    env, agent = trainer.env, trainer.agent
+    obs, _ = env.reset(seed=1)
+    t = 0
+
+    def train_chunk(steps: int = 300) -> tuple[float, float, float, float]:
+        nonlocal obs, t
+        wall, cpu = time.perf_counter(), time.process_time()
+        acting = updating = 0.0
+        for _ in range(steps):
+            start = time.perf_counter()
+            action = agent.act(obs, t0=t == 0)
+            acting += time.perf_counter() - start
+            obs, _, terminated, truncated, _ = env.step(action)
+            t += 1
+            if terminated or truncated:
+                obs, _ = env.reset(seed=t)
+                t = 0
+            start = time.perf_counter()
+            trainer.update()
+            updating += time.perf_counter() - start
+        return time.perf_counter() - wall, time.process_time() - cpu, acting, updating
+
+    print("warm", train_chunk(100), flush=True)
+    for threads in order:
+        torch.set_num_threads(int(threads))
+        wall, cpu, acting, updating = train_chunk()
+        print(
+            f"{threads} thread(s) | chunk wall {wall:6.1f} cpu {cpu:6.1f} "
+            f"act {acting:5.1f} update {updating:5.1f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
