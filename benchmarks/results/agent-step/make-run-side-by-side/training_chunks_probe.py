@@ -1,10 +1,14 @@
-"""Is `make run`'s training step faster at two torch threads than at one?
+"""How long `make run`'s training steps take after each kind of evaluation, or at each
+torch thread count, in one process.
 
-`make run`'s agent (the `cpu` preset on ToyPickPlace, 300 BC steps, 1,000 seeding steps),
-then chunks of 300 training steps (one planned action and one update each) at the torch
-thread counts given, in that order, in one process:
+`make run`'s agent (the `cpu` preset on ToyPickPlace, 300 BC steps, 1,000 seeding steps,
+two torch threads), then one chunk of 300 training steps (one planned action and one update
+each) per letter of ORDER: ``S`` / ``O`` run a 10-episode evaluation side by side / one
+episode at a time before the chunk, a digit sets the torch thread count for it. From a
+checkout whose demos `make run` made:
 
-    python threads_probe.py 1221122112
+    python training_chunks_probe.py SOOSSOOSSOOS   # after-evaluations.txt
+    python training_chunks_probe.py 1221122112     # threads.txt
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from pathlib import Path
 import torch
 
 from demo3_agent.config import Demo3Config
-from demo3_agent.trainer import Trainer
+from demo3_agent.trainer import Trainer, evaluate
 
 
 def main(order: str) -> None:
@@ -58,11 +62,18 @@ def main(order: str) -> None:
         return time.perf_counter() - wall, time.process_time() - cpu, acting, updating
 
     print("warm", train_chunk(100), flush=True)
-    for threads in order:
-        torch.set_num_threads(int(threads))
+    for letter in order:
+        if letter.isdigit():
+            torch.set_num_threads(int(letter))
+            label = f"{letter} thread(s)"
+        else:
+            envs = trainer.eval_envs if letter == "S" else trainer.eval_envs[:1]
+            start = time.perf_counter()
+            evaluate(agent, envs, 10, 123)
+            label = f"{letter} eval {time.perf_counter() - start:5.1f}s"
         wall, cpu, acting, updating = train_chunk()
         print(
-            f"{threads} thread(s) | chunk wall {wall:6.1f} cpu {cpu:6.1f} "
+            f"{label} | chunk wall {wall:6.1f} cpu {cpu:6.1f} "
             f"act {acting:5.1f} update {updating:5.1f}",
             flush=True,
         )
