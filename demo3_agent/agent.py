@@ -401,7 +401,7 @@ class Demo3Agent:
         metrics: dict[str, float] = {}
         if cfg.learned_reward:
             disc_loss, reward = self._learned_reward(
-                data, disc_batch, disc_obs, disc_z, next_z, next_obs
+                data, disc_batch, disc_obs, disc_z, z0, next_z, next_obs
             )
             metrics["train/disc_loss"] = float(disc_loss.detach())
             metrics["train/learned_reward"] = float((reward - stage).abs().mean())
@@ -543,11 +543,13 @@ class Demo3Agent:
         disc_batch: Mapping[str, np.ndarray] | None,
         disc_obs: Mapping[str, torch.Tensor],
         disc_z: torch.Tensor | None,
+        z0: torch.Tensor,
         next_z: torch.Tensor,
         next_obs: Mapping[str, torch.Tensor],
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The discriminators' loss and the reward targets ``r + beta tanh(delta_r)`` of the
-        reached states (the stage reward alone until ``disc_gate`` updates have run).
+        """The discriminators' loss and the reward targets of the reached states,
+        ``r + beta tanh(delta_r)`` or with ``term_shaping="potential"`` that term's change
+        (the stage reward alone until ``disc_gate`` updates have run).
 
         The discriminators train on ``disc_batch`` (class-balanced examples) where there is
         one, else on the batch's reached states; they read the observations or, with
@@ -576,7 +578,7 @@ class Demo3Agent:
             disc_target = data["stage_target"] if progress else data["stage_label"].long()
             disc_loss, logits = m.disc_loss_and_logits(stage, disc_target, disc_z, next_obs)
         if gated and cfg.term_shaping == "potential":
-            stage_before, logits_before = self._logits_before(data, next_z)
+            stage_before, logits_before = self._logits_before(data, z0, next_z)
             target_reward = potential_shaped_reward(
                 stage_before, logits_before, stage, logits, self.num_stages, cfg.beta,
                 self.discount,
@@ -591,19 +593,16 @@ class Demo3Agent:
 
     @torch.no_grad()
     def _logits_before(
-        self, data: Mapping[str, torch.Tensor], next_z: torch.Tensor
+        self, data: Mapping[str, torch.Tensor], z0: torch.Tensor, next_z: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The stages ``(H, B)`` of the states each step leaves and their discriminator
-        logits: the slices' observations ``0..H-1`` (latents: the first one encoded here,
-        the others are ``next_z``'s)."""
+        logits: the slices' observations ``0..H-1`` (latents: ``z0``, then ``next_z``'s)."""
         m, stage = self.model, data["reward"].long()
         stage_before = torch.cat([data["stage_before"].long()[None], stage[:-1]])
         obs_before = {k: data[k][:-1] for k in self.obs_keys}
         z_before = None
         if m.disc_encoder is None:
-            with self._autocast():
-                z_first = m.encode({k: v[0] for k, v in obs_before.items()})
-            z_before = torch.cat([z_first[None], next_z[:-1]]).float()
+            z_before = torch.cat([z0.detach()[None], next_z[:-1]]).float()
         return stage_before, m.disc_logits(stage_before, z_before, obs_before)
 
     def _bootstrapped(

@@ -251,8 +251,8 @@ def test_potential_shaping_targets_the_term_of_the_state_reached_minus_the_state
     data = agent._batch(batch)
     obs = {k: data[k] for k in agent.obs_keys}
     next_obs = {k: v[1:] for k, v in obs.items()}
-    _, next_z, disc_z = agent._encode(obs, next_obs, {})
-    _, target = agent._learned_reward(data, None, {}, disc_z, next_z, next_obs)
+    z0, next_z, disc_z = agent._encode(obs, next_obs, {})
+    _, target = agent._learned_reward(data, None, {}, disc_z, z0, next_z, next_obs)
 
     # the term of every state of the slices, each at the stage it is in
     states = torch.as_tensor(batch["state"]).transpose(0, 1)
