@@ -549,7 +549,8 @@ class Demo3Agent:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The discriminators' loss and the reward targets of the reached states,
         ``r + beta tanh(delta_r)`` or with ``term_shaping="potential"`` that term's change
-        (the stage reward alone until ``disc_gate`` updates have run).
+        (the stage reward alone until ``disc_gate`` updates have run), the term scored by
+        the discriminators' copy that lags them at ``term_tau``.
 
         The discriminators train on ``disc_batch`` (class-balanced examples) where there is
         one, else on the batch's reached states; they read the observations or, with
@@ -571,12 +572,13 @@ class Demo3Agent:
             # two passes: one over both batches would backpropagate through the reward's rows
             disc_loss = m.disc_loss(disc_stage, disc_target, disc_z, disc_obs)
             if gated:
-                with torch.no_grad():
-                    logits = m.disc_logits(stage, next_z, next_obs)
+                logits = m.term_logits(stage, next_z, next_obs)
         else:
             progress = cfg.disc_target == "progress"
             disc_target = data["stage_target"] if progress else data["stage_label"].long()
             disc_loss, logits = m.disc_loss_and_logits(stage, disc_target, disc_z, next_obs)
+            if gated and m.term_discriminators is not None:
+                logits = m.term_logits(stage, next_z, next_obs)
         if gated and cfg.term_shaping == "potential":
             stage_before, logits_before = self._logits_before(data, z0, next_z)
             target_reward = potential_shaped_reward(
@@ -603,7 +605,7 @@ class Demo3Agent:
         z_before = None
         if m.disc_encoder is None:
             z_before = torch.cat([z0.detach()[None], next_z[:-1]]).float()
-        return stage_before, m.disc_logits(stage_before, z_before, obs_before)
+        return stage_before, m.term_logits(stage_before, z_before, obs_before)
 
     def _bootstrapped(
         self, stage: torch.Tensor, stored: torch.Tensor, disc_batch: Mapping[str, Any]
@@ -670,7 +672,7 @@ class Demo3Agent:
         if self.model.disc_encoder is None:
             with self._autocast():
                 z = self.model.encode(obs_t).float()
-        logits = self.model.disc_logits(stage_t, z, obs_t)
+        logits = self.model.term_logits(stage_t, z, obs_t)
         self.model.train()
         return stage_t, logits
 

@@ -354,6 +354,10 @@ class Demo3Config:
     """How the learned term enters the reward targets: ``bonus``, ``r + beta tanh(delta(s'))``
     (the paper's), or ``potential``, ``r + gamma phi(s') - phi(s)`` with that term as ``phi``
     (:func:`stagegym.reward.potential_shaped_reward`)."""
+    term_tau: float = 1.0
+    """Rate at which the copy of the discriminators (encoder included) that scores the reward
+    targets' learned term follows the trained ones; 1: the trained ones themselves (the
+    paper's)."""
     disc_progress_discount: float = 0.9
     """Per-step discount of the ``progress`` targets towards the next stage."""
     disc_bootstrap: bool = False
@@ -505,6 +509,8 @@ class Demo3Config:
             raise ValueError(
                 f"term_shaping must be 'bonus' or 'potential', got {self.term_shaping!r}"
             )
+        if not 0.0 < self.term_tau <= 1.0:
+            raise ValueError(f"term_tau must be in (0, 1], got {self.term_tau}")
         if not 0.0 < self.disc_progress_discount <= 1.0:
             raise ValueError(
                 f"disc_progress_discount must be in (0, 1], got {self.disc_progress_discount}"

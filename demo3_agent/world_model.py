@@ -94,6 +94,13 @@ class WorldModel(nn.Module):
         self.target_discriminators: StageDiscriminators | None = None
         if cfg.disc_bootstrap:
             self.target_discriminators = copy.deepcopy(self.discriminators).requires_grad_(False)
+        # the copy that scores the reward targets' term, where it lags the trained ones
+        self.term_discriminators: StageDiscriminators | None = None
+        self.term_disc_encoder: StageEncoder | None = None
+        if cfg.term_tau < 1.0:
+            self.term_discriminators = copy.deepcopy(self.discriminators).requires_grad_(False)
+            if self.disc_encoder is not None:
+                self.term_disc_encoder = copy.deepcopy(self.disc_encoder).requires_grad_(False)
         # TD-MPC2 initialises the last layers of reward and Q to zero: value 0 at start
         nn.init.zeros_(self.reward[-1].weight)
         nn.init.zeros_(self.reward[-1].bias)
@@ -115,6 +122,20 @@ class WorldModel(nn.Module):
         """Each sample's own stage's discriminator logit, shaped like ``stage``: on ``obs``
         with ``disc_input="obs"``, else on the latents ``z``."""
         return self.discriminators.logits(self._disc_features(stage, z, obs), stage)
+
+    @torch.no_grad()
+    def term_logits(
+        self,
+        stage: torch.Tensor,
+        z: torch.Tensor | None = None,
+        obs: Mapping[str, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """:meth:`disc_logits` from the discriminators that score the learned term: their
+        copy that follows the trained ones at ``term_tau``, or the trained ones at 1."""
+        if self.term_discriminators is None:
+            return self.disc_logits(stage, z, obs)
+        features = self._disc_features(stage, z, obs, self.term_disc_encoder)
+        return self.term_discriminators.logits(features, stage)
 
     def disc_loss(
         self,
@@ -167,17 +188,23 @@ class WorldModel(nn.Module):
         return neighbour_targets(features, stage, target, self.cfg.disc_neighbour_radius)
 
     def _disc_features(
-        self, stage: torch.Tensor, z: torch.Tensor | None, obs: Mapping[str, torch.Tensor] | None
+        self,
+        stage: torch.Tensor,
+        z: torch.Tensor | None,
+        obs: Mapping[str, torch.Tensor] | None,
+        encoder: StageEncoder | None = None,
     ) -> torch.Tensor:
-        if self.disc_encoder is None:
+        if encoder is None:
+            encoder = self.disc_encoder
+        if encoder is None:
             if z is None:
                 raise ValueError("discriminators on the latent need z")
             return z.float()
         if obs is None:
             raise ValueError("discriminators on the observations need obs")
         lead = stage.shape  # e.g. (H, B): the encoder takes one batch axis
-        flat = {k: obs[k].reshape(-1, *obs[k].shape[len(lead) :]) for k in self.disc_encoder.keys}
-        return self.disc_encoder(flat).reshape(*lead, -1)
+        flat = {k: obs[k].reshape(-1, *obs[k].shape[len(lead) :]) for k in encoder.keys}
+        return encoder(flat).reshape(*lead, -1)
 
     # -------------------------------------------------------------- encoding and model
     def encode(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
@@ -265,14 +292,26 @@ class WorldModel(nn.Module):
 
     @torch.no_grad()
     def soft_update_target(self) -> None:
-        tau = self.cfg.tau
-        for p, tp in zip(self.Qs.parameters(), self.target_Qs.parameters(), strict=True):
-            tp.lerp_(p, tau)
+        """Move the slowly updated copies towards what they follow: the target Q ensemble
+        and the bootstrap's discriminators at ``tau``, the term's at ``term_tau``."""
+        _follow(self.target_Qs, self.Qs, self.cfg.tau)
         if self.target_discriminators is not None:
-            pairs = zip(self.discriminators.parameters(),
-                        self.target_discriminators.parameters(), strict=True)  # fmt: skip
-            for p, tp in pairs:
-                tp.lerp_(p, tau)
+            _follow(self.target_discriminators, self.discriminators, self.cfg.tau)
+        if self.term_discriminators is not None:
+            _follow(self.term_discriminators, self.discriminators, self.cfg.term_tau)
+        if self.term_disc_encoder is not None:
+            assert self.disc_encoder is not None
+            _follow(self.term_disc_encoder, self.disc_encoder, self.cfg.term_tau)
+
+
+@torch.no_grad()
+def _follow(follower: nn.Module, trained: nn.Module, rate: float) -> None:
+    """Polyak-average ``follower``'s parameters ``rate`` of the way to ``trained``'s; buffers
+    (running input statistics: the data's, not learned) are copied outright."""
+    for p, tp in zip(trained.parameters(), follower.parameters(), strict=True):
+        tp.lerp_(p, rate)
+    for b, tb in zip(trained.buffers(), follower.buffers(), strict=True):
+        tb.copy_(b)
 
 
 @torch.compiler.disable

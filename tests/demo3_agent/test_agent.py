@@ -271,6 +271,52 @@ def test_potential_shaping_targets_the_term_of_the_state_reached_minus_the_state
         assert batch["stage_before"][row] == (episode["reward"][start - 1] if start else 0.0)
 
 
+@pytest.mark.parametrize("disc_input", ["obs", "latent"])
+def test_a_lagging_copy_of_the_discriminators_scores_the_term_and_follows_at_its_rate(
+    disc_input: str,
+) -> None:
+    torch.manual_seed(0)
+    cfg = Demo3Config(**TINY, term_tau=0.25, disc_input=disc_input, disc_gate=0)
+    agent = Demo3Agent(cfg, {"state": (10,)}, 3, num_stages=2)
+    m = agent.model
+    trained = [*m.discriminators.parameters(), *(m.disc_encoder or torch.nn.Module()).parameters()]
+    lagging = [*m.term_discriminators.parameters(),
+               *(m.term_disc_encoder or torch.nn.Module()).parameters()]  # fmt: skip
+    assert len(trained) == len(lagging) and not any(p.requires_grad for p in lagging)
+    rng = np.random.default_rng(0)
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(rng, {"state": (10,)}) for _ in range(3))
+    if m.disc_encoder is not None:
+        m.disc_encoder.update_normalizer({"state": rng.normal(3.0, 2.0, (50, 10))})
+    before = [p.detach().clone() for p in trained]
+    lagging_before = [tp.detach().clone() for tp in lagging]
+    agent.update(buf.sample(16, 3))
+    for tp0, p, tp in zip(lagging_before, trained, lagging, strict=True):
+        torch.testing.assert_close(tp, tp0 + 0.25 * (p.detach() - tp0))
+    assert any(not torch.equal(p0, p) for p0, p in zip(before, trained, strict=True))
+    if m.disc_encoder is not None:  # input statistics are shared outright
+        for b, tb in zip(m.disc_encoder.buffers(), m.term_disc_encoder.buffers(), strict=True):
+            torch.testing.assert_close(tb, b)
+
+    # the reward targets (and the term plots and quality scores read) are the copy's
+    batch = buf.sample(16, 3)
+    data = agent._batch(batch)
+    obs = {k: data[k] for k in agent.obs_keys}
+    next_obs = {k: v[1:] for k, v in obs.items()}
+    z0, next_z, disc_z = agent._encode(obs, next_obs, {})
+    _, target = agent._learned_reward(data, None, {}, disc_z, z0, next_z, next_obs)
+    stage = data["reward"].long()
+    with torch.no_grad():
+        lagging_term = torch.tanh(m.term_logits(stage, next_z, next_obs))
+        trained_term = torch.tanh(m.disc_logits(stage, next_z, next_obs))
+    expected = data["reward"] + cfg.beta * lagging_term * (stage < 2)
+    torch.testing.assert_close(target, expected.float(), rtol=1e-4, atol=1e-5)
+    assert not torch.allclose(lagging_term, trained_term)
+    states = torch.as_tensor(batch["state"])[:, 1]
+    plotted = agent.learned_term({"state": states.numpy()}, data["reward"][0].numpy())
+    torch.testing.assert_close(torch.as_tensor(plotted), lagging_term[0], rtol=1e-4, atol=1e-5)
+
+
 @pytest.mark.parametrize("mode", ["tdmpc2", "demo3"])  # mean of 2 random members; min of all
 def test_the_compiled_planner_acts_as_the_eager_one(mode: str) -> None:
     """``compile``: the same actions to float rounding, the compilation timed once."""
