@@ -4,11 +4,14 @@ torch thread count, in one process.
 `make run`'s agent (the `cpu` preset on ToyPickPlace, 300 BC steps, 1,000 seeding steps,
 two torch threads), then one chunk of 300 training steps (one planned action and one update
 each) per letter of ORDER: ``S`` / ``O`` run a 10-episode evaluation side by side / one
-episode at a time before the chunk, a digit sets the torch thread count for it. From a
-checkout whose demos `make run` made:
+episode at a time before the chunk, a digit sets the torch thread count for it, ``P`` trains
+the chunk at one torch thread with each step's planning on the main thread beside the
+previous step's update on a second one (a timing only: the planner reads the parameters
+while the update writes them). From a checkout whose demos `make run` made:
 
     python training_chunks_probe.py SOOSSOOSSOOS   # after-evaluations.txt
     python training_chunks_probe.py 1221122112     # threads.txt
+    python training_chunks_probe.py 2PP22PP22P     # overlap.txt
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import torch
@@ -61,8 +65,41 @@ def main(order: str) -> None:
             updating += time.perf_counter() - start
         return time.perf_counter() - wall, time.process_time() - cpu, acting, updating
 
+    def overlapped_chunk(steps: int = 300) -> tuple[float, float, float, float]:
+        nonlocal obs, t
+        torch.set_num_threads(1)
+        wall, cpu = time.perf_counter(), time.process_time()
+        acting = waiting = 0.0
+        pending: Future | None = None
+        with ThreadPoolExecutor(1) as pool:
+            for _ in range(steps):
+                start = time.perf_counter()
+                action = agent.act(obs, t0=t == 0)
+                acting += time.perf_counter() - start
+                start = time.perf_counter()
+                if pending is not None:
+                    pending.result()
+                waiting += time.perf_counter() - start
+                obs, _, terminated, truncated, _ = env.step(action)
+                t += 1
+                if terminated or truncated:
+                    obs, _ = env.reset(seed=t)
+                    t = 0
+                pending = pool.submit(trainer.update)
+            assert pending is not None
+            pending.result()
+        return time.perf_counter() - wall, time.process_time() - cpu, acting, waiting
+
     print("warm", train_chunk(100), flush=True)
     for letter in order:
+        if letter == "P":
+            wall, cpu, acting, waiting = overlapped_chunk()
+            print(
+                f"P overlapped | chunk wall {wall:6.1f} cpu {cpu:6.1f} "
+                f"act {acting:5.1f} wait for update {waiting:5.1f}",
+                flush=True,
+            )
+            continue
         if letter.isdigit():
             torch.set_num_threads(int(letter))
             label = f"{letter} thread(s)"
