@@ -237,6 +237,19 @@ def test_one_discriminator_pass_gives_the_loss_and_reward_logits_of_two(
     loss.backward()  # the loss keeps its graph
 
 
+def _reward_targets(
+    agent: Demo3Agent, batch: dict
+) -> tuple[dict, torch.Tensor, dict, torch.Tensor]:
+    """The update's tensors of ``batch``, its reached latents and observations, and the
+    reward targets the update would learn from (no discriminator batch)."""
+    data = agent._batch(batch)
+    obs = {k: data[k] for k in agent.obs_keys}
+    next_obs = {k: v[1:] for k, v in obs.items()}
+    z0, next_z, disc_z = agent._encode(obs, next_obs, {})
+    _, target = agent._learned_reward(data, None, {}, disc_z, z0, next_z, next_obs)
+    return data, next_z, next_obs, target
+
+
 @pytest.mark.parametrize("disc_input", ["obs", "latent"])
 def test_potential_shaping_targets_the_term_of_the_state_reached_minus_the_state_left(
     disc_input: str,
@@ -248,11 +261,7 @@ def test_potential_shaping_targets_the_term_of_the_state_reached_minus_the_state
     buf = EpisodeBuffer(1000, seed=0)
     buf.extend(_episode(rng, {"state": (10,)}) for _ in range(3))
     batch = buf.sample(16, 3)
-    data = agent._batch(batch)
-    obs = {k: data[k] for k in agent.obs_keys}
-    next_obs = {k: v[1:] for k, v in obs.items()}
-    z0, next_z, disc_z = agent._encode(obs, next_obs, {})
-    _, target = agent._learned_reward(data, None, {}, disc_z, z0, next_z, next_obs)
+    data, _, _, target = _reward_targets(agent, batch)
 
     # the term of every state of the slices, each at the stage it is in
     states = torch.as_tensor(batch["state"]).transpose(0, 1)
@@ -300,11 +309,7 @@ def test_a_lagging_copy_of_the_discriminators_scores_the_term_and_follows_at_its
 
     # the reward targets (and the term plots and quality scores read) are the copy's
     batch = buf.sample(16, 3)
-    data = agent._batch(batch)
-    obs = {k: data[k] for k in agent.obs_keys}
-    next_obs = {k: v[1:] for k, v in obs.items()}
-    z0, next_z, disc_z = agent._encode(obs, next_obs, {})
-    _, target = agent._learned_reward(data, None, {}, disc_z, z0, next_z, next_obs)
+    data, next_z, next_obs, target = _reward_targets(agent, batch)
     stage = data["reward"].long()
     with torch.no_grad():
         lagging_term = torch.tanh(m.term_logits(stage, next_z, next_obs))

@@ -12,7 +12,11 @@ part (prediction minus stage) with the target's below the last stage, the value'
 and Spearman against that return, and the AUC with which the value at step ``--early`` ranks the
 episodes that went on to succeed above the others.
 
-    python value_probe.py RUN_DIR [RUN_DIR ...] [--episodes 40]
+    python value_probe.py RUN_DIR [RUN_DIR ...] [--episodes 40] [--planned 10]
+
+With ``--planned N`` also N fresh episodes of each run's planner: the reward head's
+prediction for the action it picks minus the target of the state reached, against the same
+on the replay (a planner that exploits the head's errors picks what it overrates).
 """
 
 from __future__ import annotations
@@ -34,10 +38,11 @@ from stagegym.reward import potential_shaped_reward
 
 
 @torch.no_grad()
-def probe(run_dir: Path, episodes: int, tail: int, early: int) -> str:
+def probe(run_dir: Path, episodes: int, tail: int, early: int, planned: int = 0) -> str:
     env = training.make_env(read_run_config(run_dir))
     try:
         cfg, agent, state, _ = load_run(run_dir, env=env)
+        planner_line = _planner_optimism(agent, cfg, env, run_dir, episodes, planned)
     finally:
         env.close()
     m = agent.model
@@ -86,6 +91,57 @@ def probe(run_dir: Path, episodes: int, tail: int, early: int) -> str:
         f"value bias {np.concatenate(biases).mean():+.2f}, "
         f"Spearman with the return {spearmanr(values_all, returns_all).statistic:+.2f}; "
         f"AUC of the step-{early} value for success {auc}"
+    ) + planner_line
+
+
+def _optimism(agent: Demo3Agent, cfg: Demo3Config, episode: dict) -> np.ndarray:
+    """Per step below the last stage: the reward head's prediction for the action taken
+    minus the target the reached state is given."""
+    obs = {k: torch.as_tensor(np.asarray(episode["obs"][k])) for k in agent.obs_keys}
+    action = torch.as_tensor(np.asarray(episode["action"]), dtype=torch.float32)
+    reward = np.asarray(episode["reward"], dtype=np.float64)
+    reached = {k: np.asarray(episode["obs"][k])[1:] for k in agent.obs_keys}
+    target = _targets(agent, cfg, episode, reached, reward)
+    agent.model.eval()
+    predicted = agent.model.reward_value(agent.model.encode(obs).float()[:-1], action)
+    return (predicted.squeeze(-1).numpy() - target)[reward < agent.num_stages]
+
+
+def _planner_optimism(
+    agent: Demo3Agent, cfg: Demo3Config, env, run_dir: Path, episodes: int, planned: int
+) -> str:
+    """``planned`` fresh episodes of the run's planner (reset seeds 8,000,000 on, seen by
+    no run): how much more the reward head promises for the actions it picks than the
+    reached states are given, against the same on the replay."""
+    if not planned:
+        return ""
+    torch.manual_seed(0)
+    rollouts, successes = [], 0
+    for i in range(planned):
+        obs, _ = env.reset(seed=8_000_000 + i)
+        keys = agent.obs_keys
+        record = {"obs": {k: [obs[k]] for k in keys}, "action": [], "reward": []}
+        done, t = False, 0
+        while not done:
+            action = agent.act(obs, t0=t == 0, eval_mode=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            for k in keys:
+                record["obs"][k].append(obs[k])
+            record["action"].append(action)
+            record["reward"].append(float(reward))
+            done, t = terminated or truncated, t + 1
+        successes += bool(info.get("success", False))
+        rollouts.append({"obs": {k: np.stack(v) for k, v in record["obs"].items()},
+                         "action": np.stack(record["action"]),
+                         "reward": np.asarray(record["reward"])})  # fmt: skip
+    replay = EpisodeBuffer.load_episodes(run_dir / "episodes")[-episodes:]
+    on_plans = np.concatenate([_optimism(agent, cfg, ep) for ep in rollouts])
+    on_replay = np.concatenate([_optimism(agent, cfg, ep) for ep in replay])
+    return (
+        f"\n  planner, {planned} fresh episodes ({successes} successes): reward head minus "
+        f"target {on_plans.mean():+.3f} (replay {on_replay.mean():+.3f}), "
+        f"above +0.1 in {np.mean(on_plans > 0.1):.0%} of steps "
+        f"(replay {np.mean(on_replay > 0.1):.0%})"
     )
 
 
@@ -111,10 +167,11 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--tail", type=int, default=60)
     parser.add_argument("--early", type=int, default=10)
+    parser.add_argument("--planned", type=int, default=0, help="fresh planner episodes")
     args = parser.parse_args()
     torch.set_num_threads(1)
     for run in args.runs:
-        print(probe(run, args.episodes, args.tail, args.early), flush=True)
+        print(probe(run, args.episodes, args.tail, args.early, args.planned), flush=True)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import tempfile
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -47,44 +48,44 @@ def main(order: str) -> None:
     obs, _ = env.reset(seed=1)
     t = 0
 
-    def train_chunk(steps: int = 300) -> tuple[float, float, float, float]:
+    def planned_action() -> tuple[Any, float]:
+        start = time.perf_counter()
+        return agent.act(obs, t0=t == 0), time.perf_counter() - start
+
+    def env_step(action: Any) -> None:
         nonlocal obs, t
+        obs, _, terminated, truncated, _ = env.step(action)
+        t += 1
+        if terminated or truncated:
+            obs, _ = env.reset(seed=t)
+            t = 0
+
+    def train_chunk(steps: int = 300) -> tuple[float, float, float, float]:
         wall, cpu = time.perf_counter(), time.process_time()
         acting = updating = 0.0
         for _ in range(steps):
-            start = time.perf_counter()
-            action = agent.act(obs, t0=t == 0)
-            acting += time.perf_counter() - start
-            obs, _, terminated, truncated, _ = env.step(action)
-            t += 1
-            if terminated or truncated:
-                obs, _ = env.reset(seed=t)
-                t = 0
+            action, seconds = planned_action()
+            acting += seconds
+            env_step(action)
             start = time.perf_counter()
             trainer.update()
             updating += time.perf_counter() - start
         return time.perf_counter() - wall, time.process_time() - cpu, acting, updating
 
     def overlapped_chunk(steps: int = 300) -> tuple[float, float, float, float]:
-        nonlocal obs, t
         torch.set_num_threads(1)
         wall, cpu = time.perf_counter(), time.process_time()
         acting = waiting = 0.0
         pending: Future | None = None
         with ThreadPoolExecutor(1) as pool:
             for _ in range(steps):
-                start = time.perf_counter()
-                action = agent.act(obs, t0=t == 0)
-                acting += time.perf_counter() - start
+                action, seconds = planned_action()
+                acting += seconds
                 start = time.perf_counter()
                 if pending is not None:
                     pending.result()
                 waiting += time.perf_counter() - start
-                obs, _, terminated, truncated, _ = env.step(action)
-                t += 1
-                if terminated or truncated:
-                    obs, _ = env.reset(seed=t)
-                    t = 0
+                env_step(action)
                 pending = pool.submit(trainer.update)
             assert pending is not None
             pending.result()
