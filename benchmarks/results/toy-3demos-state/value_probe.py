@@ -42,23 +42,41 @@ def probe(run_dir: Path, episodes: int, tail: int, early: int, planned: int = 0)
     env = training.make_env(read_run_config(run_dir))
     try:
         cfg, agent, state, _ = load_run(run_dir, env=env)
-        planner_line = _planner_optimism(agent, cfg, env, run_dir, episodes, planned)
+        online = EpisodeBuffer.load_episodes(run_dir / "episodes")[-episodes:]
+        replay_line, replay_optimism = _replay_fit(agent, cfg, online, tail, early)
+        planner_line = _planner_optimism(agent, cfg, env, planned, replay_optimism)
     finally:
         env.close()
-    m = agent.model
-    m.eval()
-    online = EpisodeBuffer.load_episodes(run_dir / "episodes")[-episodes:]
+    return f"{run_dir.name} (step {state['step']}, {replay_line}{planner_line}"
+
+
+def _fit(
+    agent: Demo3Agent, cfg: Demo3Config, episode: dict
+) -> tuple[np.ndarray, np.ndarray, torch.Tensor, torch.Tensor, np.ndarray]:
+    """Per step of ``episode``: its stage reward, the target the run learned from, the
+    latents (one more), the actions and the reward head's prediction for them."""
+    obs = {k: torch.as_tensor(np.asarray(episode["obs"][k])) for k in agent.obs_keys}
+    action = torch.as_tensor(np.asarray(episode["action"]), dtype=torch.float32)
+    reward = np.asarray(episode["reward"], dtype=np.float64)
+    reached = {k: np.asarray(episode["obs"][k])[1:] for k in agent.obs_keys}
+    target = _targets(agent, cfg, episode, reached, reward)
+    agent.model.eval()  # scoring the term leaves the model in training mode (dropout)
+    z = agent.model.encode(obs).float()
+    predicted = agent.model.reward_value(z[:-1], action).squeeze(-1).numpy()
+    return reward, target, z, action, predicted
+
+
+def _replay_fit(
+    agent: Demo3Agent, cfg: Demo3Config, online: list[dict], tail: int, early: int
+) -> tuple[str, np.ndarray]:
+    """The replay's figures as text, and per step below the last stage the reward head's
+    prediction minus the target (for the planner's comparison)."""
     errors, biases, values, returns, early_values, successes = [], [], [], [], [], []
-    term_pairs = []
+    term_pairs, optimism = [], []
     for ep in online:
-        obs = {k: torch.as_tensor(np.asarray(ep["obs"][k])) for k in agent.obs_keys}
-        action = torch.as_tensor(np.asarray(ep["action"]), dtype=torch.float32)
-        reward = np.asarray(ep["reward"], dtype=np.float64)
-        reached = {k: np.asarray(ep["obs"][k])[1:] for k in agent.obs_keys}
-        target = _targets(agent, cfg, ep, reached, reward)
-        z = m.encode(obs).float()
-        predicted = m.reward_value(z[:-1], action).squeeze(-1).numpy()
-        q = two_hot_inv(m.Q(z[:-1], action), cfg.vmin, cfg.vmax).mean(0).squeeze(-1).numpy()
+        reward, target, z, action, predicted = _fit(agent, cfg, ep)
+        q = two_hot_inv(agent.model.Q(z[:-1], action), cfg.vmin, cfg.vmax)
+        q = q.mean(0).squeeze(-1).numpy()
         discounted = np.zeros_like(target)
         running = 0.0
         for t in range(len(target) - 1, -1, -1):
@@ -68,6 +86,7 @@ def probe(run_dir: Path, episodes: int, tail: int, early: int, planned: int = 0)
         errors.append(np.abs(predicted - target))
         below = reward < agent.num_stages
         term_pairs.append(np.stack([predicted - reward, target - reward])[:, below])
+        optimism.append((predicted - target)[below])
         biases.append(q[keep] - discounted[keep])
         values.append(q[keep])
         returns.append(discounted[keep])
@@ -83,40 +102,27 @@ def probe(run_dir: Path, episodes: int, tail: int, early: int, planned: int = 0)
     if successes.any() and not successes.all():
         u = mannwhitneyu(early_values[successes], early_values[~successes]).statistic
         auc = f"{u / (successes.sum() * (~successes).sum()):.2f}"
-    return (
-        f"{run_dir.name} (step {state['step']}, {len(online)} episodes, "
-        f"{int(successes.sum())} successes): reward head |error| "
+    line = (
+        f"{len(online)} episodes, {int(successes.sum())} successes): reward head |error| "
         f"{np.concatenate(errors).mean():.3f}, Spearman of its term with the target's "
         f"{term_rho} (target term std {target_term.std():.3f}); "
         f"value bias {np.concatenate(biases).mean():+.2f}, "
         f"Spearman with the return {spearmanr(values_all, returns_all).statistic:+.2f}; "
         f"AUC of the step-{early} value for success {auc}"
-    ) + planner_line
-
-
-def _optimism(agent: Demo3Agent, cfg: Demo3Config, episode: dict) -> np.ndarray:
-    """Per step below the last stage: the reward head's prediction for the action taken
-    minus the target the reached state is given."""
-    obs = {k: torch.as_tensor(np.asarray(episode["obs"][k])) for k in agent.obs_keys}
-    action = torch.as_tensor(np.asarray(episode["action"]), dtype=torch.float32)
-    reward = np.asarray(episode["reward"], dtype=np.float64)
-    reached = {k: np.asarray(episode["obs"][k])[1:] for k in agent.obs_keys}
-    target = _targets(agent, cfg, episode, reached, reward)
-    agent.model.eval()
-    predicted = agent.model.reward_value(agent.model.encode(obs).float()[:-1], action)
-    return (predicted.squeeze(-1).numpy() - target)[reward < agent.num_stages]
+    )
+    return line, np.concatenate(optimism)
 
 
 def _planner_optimism(
-    agent: Demo3Agent, cfg: Demo3Config, env, run_dir: Path, episodes: int, planned: int
+    agent: Demo3Agent, cfg: Demo3Config, env, planned: int, on_replay: np.ndarray
 ) -> str:
     """``planned`` fresh episodes of the run's planner (reset seeds 8,000,000 on, seen by
     no run): how much more the reward head promises for the actions it picks than the
-    reached states are given, against the same on the replay."""
+    reached states are given, against ``on_replay``, the same on the replay."""
     if not planned:
         return ""
     torch.manual_seed(0)
-    rollouts, successes = [], 0
+    on_plans, successes = [], 0
     for i in range(planned):
         obs, _ = env.reset(seed=8_000_000 + i)
         keys = agent.obs_keys
@@ -131,12 +137,12 @@ def _planner_optimism(
             record["reward"].append(float(reward))
             done, t = terminated or truncated, t + 1
         successes += bool(info.get("success", False))
-        rollouts.append({"obs": {k: np.stack(v) for k, v in record["obs"].items()},
-                         "action": np.stack(record["action"]),
-                         "reward": np.asarray(record["reward"])})  # fmt: skip
-    replay = EpisodeBuffer.load_episodes(run_dir / "episodes")[-episodes:]
-    on_plans = np.concatenate([_optimism(agent, cfg, ep) for ep in rollouts])
-    on_replay = np.concatenate([_optimism(agent, cfg, ep) for ep in replay])
+        rollout = {"obs": {k: np.stack(v) for k, v in record["obs"].items()},
+                   "action": np.stack(record["action"]),
+                   "reward": np.asarray(record["reward"])}  # fmt: skip
+        reward, target, _, _, predicted = _fit(agent, cfg, rollout)
+        on_plans.append((predicted - target)[reward < agent.num_stages])
+    on_plans = np.concatenate(on_plans)
     return (
         f"\n  planner, {planned} fresh episodes ({successes} successes): reward head minus "
         f"target {on_plans.mean():+.3f} (replay {on_replay.mean():+.3f}), "

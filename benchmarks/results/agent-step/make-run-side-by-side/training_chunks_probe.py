@@ -11,7 +11,7 @@ while the update writes them). From a checkout whose demos `make run` made:
 
     python training_chunks_probe.py SOOSSOOSSOOS   # after-evaluations.txt
     python training_chunks_probe.py 1221122112     # threads.txt
-    python training_chunks_probe.py 2PP22PP22P     # overlap.txt
+    python training_chunks_probe.py 2PP22PP2       # overlap.txt
 """
 
 from __future__ import annotations
