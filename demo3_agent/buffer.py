@@ -72,8 +72,21 @@ class EpisodeBuffer:
     def num_steps(self) -> int:
         return self._steps
 
-    def add(self, episode: Mapping[str, Any]) -> None:
-        """Add ``{"obs": {key: (T+1, ...)}, "action": (T, A), "reward": (T,)}``."""
+    def add(self, episode: Mapping[str, Any], negatives: bool = True) -> None:
+        """Add ``{"obs": {key: (T+1, ...)}, "action": (T, A), "reward": (T,)}``.
+
+        ``negatives=False``: the states of the episode's segments that never pass their stage
+        are no discriminator examples (:func:`sample_stage_states`); the episode's slices
+        (:meth:`sample`) are unchanged.
+
+        Example:
+            >>> buffer = EpisodeBuffer(100)
+            >>> episode = {"obs": {"x": np.zeros((4, 1))}, "action": np.zeros((3, 1)),
+            ...            "reward": [0, 1, 1]}
+            >>> buffer.add(episode, negatives=False)
+            >>> sorted(buffer._stage_examples())
+            [(0, True)]
+        """
         obs = {
             k: np.asarray(v)
             for k, v in episode["obs"].items()
@@ -95,6 +108,7 @@ class EpisodeBuffer:
         stage_steps = {
             (int(k), bool(p)): np.flatnonzero((stage == k) & (positive == p))
             for k, p in set(zip(stage.tolist(), positive.tolist(), strict=True))
+            if p or negatives
         }
         item = {"obs": obs, "action": action, "reward": reward, "stage_label": label,
                 "stage_target": target, "stage_steps": stage_steps}  # fmt: skip

@@ -364,6 +364,10 @@ class Demo3Config:
     """Bootstrap the ``progress`` targets one step from a slowly updated copy of the
     discriminators on each example's next state
     (:func:`stagegym.reward.discriminators.bootstrapped_targets`; needs ``disc_balanced``)."""
+    disc_negatives: str = "all"
+    """Whose failing segments (states of a stage never passed) are the discriminators'
+    negatives: ``all`` episodes', or the ``seeding`` episodes' only (later episodes lend
+    their passing segments alone); needs ``disc_balanced``."""
     disc_neighbour_radius: float = 0.0
     """Radius (per square root of the feature size) within which a passing state lends its
     target to failing ones of its stage (``stagegym.reward.discriminators.neighbour_targets``;
@@ -531,6 +535,12 @@ class Demo3Config:
             raise ValueError(
                 f"reward_quality_episodes must be >= 0, got {self.reward_quality_episodes}"
             )
+        if self.disc_negatives not in ("all", "seeding"):
+            raise ValueError(
+                f"disc_negatives must be 'all' or 'seeding', got {self.disc_negatives!r}"
+            )
+        if self.disc_negatives == "seeding" and not self.disc_balanced:
+            raise ValueError("disc_negatives='seeding' needs disc_balanced (balanced batches)")
         if self.disc_bootstrap and (self.disc_target != "progress" or not self.disc_balanced):
             raise ValueError(
                 "disc_bootstrap needs disc_target='progress' and disc_balanced, got "

@@ -342,7 +342,10 @@ class Trainer:
         # after the checks: a refused resume leaves the run's configuration as it was
         write_json(self.run_dir / "config.json", cfg.to_dict())
         if resume:
-            self.replay.extend(_restore_episodes(self.episodes_dir, self.state))
+            start = 0
+            for episode in _restore_episodes(self.episodes_dir, self.state):
+                self.replay.add(episode, negatives=self.lends_negatives(start))
+                start += len(episode["action"])
         # phase 1 logs against BC updates: TensorBoard says so in the tags (bc_by_bc_step/...)
         self.logger = Logger(
             self.run_dir, keep_until=self._kept_log_steps(loaded), axes={"bc": "bc_step"}
@@ -478,6 +481,7 @@ class Trainer:
         every step; it is saved to ``episodes/``, added to the replay and logged. Returns
         the episode's arrays and its last ``info``."""
         cfg, state = self.cfg, self.state
+        start = state["step"]
         obs, info = self.env.reset(seed=cfg.seed * 100_000 + state["episode"])
         episode: dict[str, Any] = {
             "obs": {k: [obs[k]] for k in self.keys},
@@ -505,12 +509,17 @@ class Trainer:
             "reward": np.asarray(episode["reward"], np.float32),
         }
         EpisodeBuffer.save_episode(self.episodes_dir, state["episode"], finished)
-        self.replay.add(finished)
+        self.replay.add(finished, negatives=self.lends_negatives(start))
         self.agent.observe(finished["obs"])
         state["episode"] += 1
         outcome = {"success": float(info["success"]), "max_stage": float(info["max_stage"])}
         self.logger.log(state["step"], {f"train/episode_{k}": v for k, v in outcome.items()})
         return finished, info
+
+    def lends_negatives(self, start: int) -> bool:
+        """Whether the failing segments of the episode begun at interaction ``start`` are
+        discriminator negatives (``disc_negatives``)."""
+        return self.cfg.disc_negatives == "all" or start < self.seed_steps
 
     def planning_probability(self, step: int) -> float:
         """``alpha``: the probability that the planner, not the BC policy, acts at ``step``."""

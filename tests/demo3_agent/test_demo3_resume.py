@@ -111,6 +111,34 @@ def test_a_run_with_bootstrapped_targets_resumes_with_its_slow_discriminators(
     assert any(not torch.equal(slow[k], later[k]) for k in slow)  # restored, then trained on
 
 
+def test_only_the_seeding_episodes_lend_negatives_when_asked_and_after_a_resume(
+    tmp_path: Path,
+) -> None:
+    """``disc_negatives="seeding"``: episodes begun after seeding (step 150 here; 100 steps
+    each) add only their passing segments to the discriminators' examples, live and when the
+    replay is rebuilt on resume; the default keeps every episode's."""
+    demo3 = {"mode": "demo3", "bc-steps": 20, "bc-eval-every": 20, "disc-gate": 0,
+             "reward-quality-episodes": 0, "steps": 300, "disc-negatives": "seeding"}  # fmt: skip
+    cfg = Demo3Config(**_config(tmp_path, **demo3))
+    live = Trainer(cfg, tmp_path / "toy", progress=False)
+    live.run()
+    kinds = [{p for _, p in ep["stage_steps"]} for ep in live.replay._episodes]
+    assert len(kinds) == 3 and all(p is True for k in kinds[2:] for p in k)
+    assert any(False in k for k in kinds[:2])  # the seeding episodes' failures stay
+    resumed = Trainer(cfg, tmp_path / "toy", resume=True, progress=False)
+    assert [ep["stage_steps"].keys() for ep in resumed.replay._episodes] == [
+        ep["stage_steps"].keys() for ep in live.replay._episodes
+    ]
+    default = EpisodeBuffer(10**6)
+    default.extend(EpisodeBuffer.load_episodes(tmp_path / "toy" / "episodes"))
+    assert False in {p for _, p in default._episodes[2]["stage_steps"]}
+    assert Demo3Config(task="ToyPickPlace").disc_negatives == "all"
+    with pytest.raises(ValueError, match="disc_negatives must be 'all' or 'seeding'"):
+        Demo3Config(**{**TINY, "disc_negatives": "late"})
+    with pytest.raises(ValueError, match="disc_negatives='seeding' needs disc_balanced"):
+        Demo3Config(**{**TINY, "disc_negatives": "seeding", "disc_balanced": False})
+
+
 def _slow_discriminators(run: Path) -> dict[str, torch.Tensor]:
     state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=True)
     return {k: v for k, v in state["agent"]["model"].items()
