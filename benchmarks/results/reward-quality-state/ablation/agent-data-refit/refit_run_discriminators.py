@@ -3,13 +3,16 @@ first E replay episodes (RUN/episodes/*.npz), U updates of the batches the agent
 score them on the held-out rollouts of `stagegym reward quality`. Variants bound what the
 discriminators can memorise (label smoothing, a logit penalty, feature noise, weight decay,
 uniform batches, smaller balanced batches, noise on the positives only, E
-+ n uniformly random episodes); two initialisations each.
++ n uniformly random episodes, E + n open-loop replays of the demos with Gaussian action
+noise of std 0.1 / 0.2 / 0.4 in turn, the replay episodes cut after their last stage
+transition); two initialisations each.
 
     PYTHONPATH=. python refit_run_discriminators.py RUN E U plain,uniform,noise0.3,...
 
 Prints per variant and seed: stage 0 | stage 1 as pooled rho, within rho, AUC, and the share
 of held-out states whose logit is beyond +-5 (tanh saturated)."""
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -28,11 +31,60 @@ from stagegym.reward.discriminators import StageDiscriminators
 torch.set_num_threads(1)
 run, E, U = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 names = sys.argv[4].split(",")
-cfg = read_run_config(run)
+cfg = dataclasses.replace(read_run_config(run), term_tau=1.0)  # score the trained ones
 env = training.make_env(cfg)
 shapes, adim, N = agent_obs_shapes(env, cfg), env.action_space.shape[0], env.unwrapped.num_stages
 heldout = q.heldout_rollouts(cfg.task, episodes=10, progress=False)
 keys = list(shapes)
+REPLAY_NOISE = (0.1, 0.2, 0.4)  # Gaussian action noise of the demo replays, in turn
+source_demos = training.load_demos(cfg, progress=False)
+
+
+def uniform_action(rng):
+    return rng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
+
+
+def noisy_replay(demo, t, std, rng):
+    """The demo's action at step t (open loop from its seed) plus Gaussian noise of ``std``,
+    clipped to the action space; random once the demo's actions run out."""
+    if t >= len(demo.actions):
+        return uniform_action(rng)
+    noisy = np.asarray(demo.actions[t]) + std * rng.standard_normal(env.action_space.shape)
+    return np.clip(noisy, env.action_space.low, env.action_space.high).astype(np.float32)
+
+
+def collect(act, episode_seed):
+    o, _ = env.reset(seed=int(episode_seed))
+    obs_rows, acts, rews = [o], [], []
+    done = False
+    while not done:
+        a = act(len(acts), o)
+        o, _, term, trunc, info = env.step(a)
+        obs_rows.append(o)
+        acts.append(a)
+        rews.append(info["stage"])
+        done = term or trunc
+    return {
+        "obs": {k: np.stack([x[k] for x in obs_rows]) for k in keys},
+        "action": np.stack(acts),
+        "reward": np.asarray(rews, np.float32),
+    }
+
+
+def up_to_last_pass(ep):
+    """``ep`` cut after its last stage transition (``None`` if it never passes a stage): the
+    states of a segment that never passes are left out."""
+    rises = np.flatnonzero(np.diff(np.concatenate([[0.0], ep["reward"]])) > 0)
+    if not len(rises):
+        return None
+    end = int(rises[-1]) + 1
+    return {
+        "obs": {k: o[: end + 1] for k, o in ep["obs"].items()},
+        "action": ep["action"][:end],
+        "reward": ep["reward"][:end],
+    }
+
+
 orig_loss_of = StageDiscriminators.loss_of
 VARIANTS = {
     "plain": {},
@@ -47,6 +99,11 @@ VARIANTS = {
     "posnoise1.0": {"posnoise": 1.0},
     "random10": {"random": 10},
     "random30": {"random": 30},
+    "passing": {"passing": True},
+    "passing+random10": {"passing": True, "random": 10},
+    "passing+random30": {"passing": True, "random": 30},
+    "replays10": {"replays": 10},
+    "replays30": {"replays": 30},
 }
 for name in names:
     v = VARIANTS[name]
@@ -75,6 +132,11 @@ for name in names:
         replay.extend(demos)
         for d in demos:
             agent.observe(d["obs"])
+
+        def add_episode(ep, replay=replay, agent=agent):
+            replay.add(ep)
+            agent.observe(ep["obs"])
+
         for i in range(E):
             z = np.load(run / "episodes" / f"episode_{i:06d}.npz")
             ep = {
@@ -82,28 +144,22 @@ for name in names:
                 "action": z["action"],
                 "reward": z["reward"],
             }
-            replay.add(ep)
-            agent.observe(ep["obs"])
+            if v.get("passing"):
+                ep = up_to_last_pass(ep)
+            if ep is not None:
+                add_episode(ep)
         if v.get("random"):
             arng = np.random.default_rng(100 + seed)
             for i in range(v["random"]):
-                o, _ = env.reset(seed=20_000 + i)
-                obs_rows, acts, rews = [o], [], []
-                done = False
-                while not done:
-                    a = arng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
-                    o, r, term, trunc, info = env.step(a)
-                    obs_rows.append(o)
-                    acts.append(a)
-                    rews.append(info["stage"])
-                    done = term or trunc
-                ep = {
-                    "obs": {k: np.stack([x[k] for x in obs_rows]) for k in keys},
-                    "action": np.stack(acts),
-                    "reward": np.asarray(rews, np.float32),
-                }
-                replay.add(ep)
-                agent.observe(ep["obs"])
+                add_episode(collect(lambda t, o, g=arng: uniform_action(g), 20_000 + i))
+        if v.get("replays"):
+            arng = np.random.default_rng(200 + seed)
+            for i in range(v["replays"]):
+                demo = source_demos[i % len(source_demos)]
+                std = REPLAY_NOISE[i % len(REPLAY_NOISE)]
+                add_episode(
+                    collect(lambda t, o, d=demo, n=std, g=arng: noisy_replay(d, t, n, g), demo.seed)
+                )
         opt = torch.optim.Adam(m.disc_parameters(), lr=cfg.disc_lr, weight_decay=v.get("wd", 0.0))
         rng = np.random.default_rng(seed)
         per = v.get("per", cfg.disc_examples_per_class)
