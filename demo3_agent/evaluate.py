@@ -39,10 +39,36 @@ from stagegym.checkpoints import previous_path, read_json, reading
 from stagegym.dataclass_cli import training_errors
 from stagegym.errors import CheckpointError
 
-__all__ = ["POLICIES", "build_parser", "evaluate_run", "load_run", "main", "read_run_config"]
+__all__ = [
+    "POLICIES",
+    "PlannerPolicy",
+    "build_parser",
+    "evaluate_run",
+    "load_run",
+    "main",
+    "read_run_config",
+]
 
 #: what acts in the episodes: MPPI over the world model, or the policy prior alone
 POLICIES = ("planner", "prior")
+
+
+class PlannerPolicy:
+    """An agent's planner as a :class:`~stagegym.episodes.EnvPolicy` (evaluation mode,
+    warm-started from its last plan within an episode), for
+    :func:`stagegym.episodes.run_episode` and
+    :func:`stagegym.reward.quality.policy_rollouts`."""
+
+    def __init__(self, agent: Demo3Agent) -> None:
+        self.agent, self.first = agent, True
+
+    def reset(self, env: Any) -> None:
+        self.first = True
+
+    def act(self, env: Any, obs: dict[str, Any]) -> Any:
+        action = self.agent.act(obs, t0=self.first, eval_mode=True)
+        self.first = False
+        return action
 
 
 def _locate(path: str | Path) -> tuple[Path, Path]:

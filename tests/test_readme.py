@@ -59,8 +59,9 @@ BUDGET: dict[str, str | None] = {
     "demo3-eval runs/ToyPickPlace-demo3-s1 --episodes 20 --video eval.mp4": (
         "demo3-eval runs/ToyPickPlace-demo3-s1 --episodes 1 --video eval.mp4"
     ),
-    "stagegym reward quality ToyPickPlace --run runs/ToyPickPlace-demo3-s1": (
-        "stagegym reward quality ToyPickPlace --run runs/ToyPickPlace-demo3-s1 --episodes 1"
+    "stagegym reward quality ToyPickPlace --run runs/ToyPickPlace-demo3-s1 --planner-episodes 10": (
+        "stagegym reward quality ToyPickPlace --run runs/ToyPickPlace-demo3-s1 --episodes 1 "
+        "--planner-episodes 1"
     ),
     # the cpu preset's 4,000 BC steps alone take minutes; the smoke run above is its pipeline
     "stagegym train demo3 --task ToyPickPlace --preset cpu --steps 6000 --run-name cpu": None,

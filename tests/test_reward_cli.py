@@ -55,3 +55,8 @@ def test_reward_quality_prints_the_learner_beside_floor_and_ceiling(
 def test_reward_quality_refuses_two_sources(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit, match="at most one of"):
         main(["reward", "quality", "ToyPickPlace", "--untrained", "--learner", "x.pt"])
+
+
+def test_reward_quality_scores_a_planner_only_for_a_run() -> None:
+    with pytest.raises(SystemExit, match="--planner-episodes needs --run"):
+        main(["reward", "quality", "ToyPickPlace", "--untrained", "--planner-episodes", "2"])

@@ -41,6 +41,7 @@ __all__ = [
     "learned_reward_rollouts",
     "learner_scorer",
     "parse_setting",
+    "planner_quality",
     "plot_env_kwargs",
     "plot_learned_reward",
     "quality_table",
@@ -333,6 +334,7 @@ def quality_table(
     progress: bool = True,
     heldout: list[Any] | None = None,
     config: Mapping[str, Any] | None = None,
+    planner_episodes: int = 0,
 ) -> dict[str, Any]:
     """:func:`stagegym.reward.quality.reward_quality` of one learned reward on ``task``'s
     held-out rollouts, beside the floor (fresh, untrained discriminators), the task's own
@@ -347,7 +349,8 @@ def quality_table(
     and ``updates`` gradient steps; ``untrained``: the floor alone beside the ceiling.
     ``heldout``: rollouts from :func:`stagegym.reward.quality.heldout_rollouts` to reuse (in
     state observations; a run on pixels makes its own). ``config``: fields of
-    :class:`~stagegym.reward.RewardConfig` for the fitted learner.
+    :class:`~stagegym.reward.RewardConfig` for the fitted learner. ``planner_episodes``
+    (with ``run``): also ``"planner"``, :func:`planner_quality` on that many episodes.
     """
     from stagegym.reward import quality as q
 
@@ -371,6 +374,8 @@ def quality_table(
         rows[f"run@{state['step']}"] = q.reward_quality(
             q.score_episodes(agent.learned_term, held), held, spec.num_stages
         )
+        if planner_episodes:
+            planned = planner_quality(cfg, agent, planner_episodes, f"run@{state['step']}")
     else:
         held = heldout or q.heldout_rollouts(spec.id, episodes=episodes, progress=progress)
     if not untrained and run is None:
@@ -395,7 +400,42 @@ def quality_table(
     if all(e.progress is not None for e in held):
         rows["progress"] = q.reward_quality([e.progress for e in held], held, spec.num_stages)
     rows["dense"] = q.reward_quality([e.dense for e in held], held, spec.num_stages)
-    return {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
+    table = {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
+    if run is not None and planner_episodes:
+        table["planner"] = planned
+    return table
+
+
+def planner_quality(cfg: Any, agent: Any, episodes: int, name: str = "run") -> dict[str, Any]:
+    """A DEMO3 run's term (row ``name``), the task's progress and the dense reward scored
+    on ``episodes`` fresh episodes of the run's planner (``cfg`` and ``agent`` from
+    :func:`demo3_agent.evaluate.load_run`) in its own env with ``reward_mode="dense"``, the
+    planner's draws seeded by 0: ``{"episodes", "successes", "highest_stage", "rows"}``
+    (``highest_stage``: the mean over episodes)."""
+    import torch
+
+    from demo3_agent.evaluate import PlannerPolicy
+    from stagegym import training
+    from stagegym.reward import quality as q
+
+    env = training.make_env(cfg, reward_mode="dense")
+    try:
+        torch.manual_seed(0)
+        with torch.no_grad():
+            planned = q.policy_rollouts(env, PlannerPolicy(agent), episodes=episodes)
+    finally:
+        env.close()
+    n = agent.num_stages
+    rows = {name: q.reward_quality(q.score_episodes(agent.learned_term, planned), planned, n)}
+    if all(e.progress is not None for e in planned):
+        rows["progress"] = q.reward_quality([e.progress for e in planned], planned, n)
+    rows["dense"] = q.reward_quality([e.dense for e in planned], planned, n)
+    return {
+        "episodes": episodes,
+        "successes": sum(e.success for e in planned),
+        "highest_stage": float(np.mean([e.stage.max() for e in planned])),
+        "rows": rows,
+    }
 
 
 def parse_setting(text: str) -> tuple[str, Any]:
@@ -427,17 +467,25 @@ def _cmd_quality(args: argparse.Namespace) -> int:
         raise SystemExit(
             "stagegym reward quality: give at most one of --run, --learner, --untrained"
         )
+    if args.planner_episodes and not args.run:
+        raise SystemExit("stagegym reward quality: --planner-episodes needs --run")
     table = quality_table(
         args.task, run=args.run, learner=args.learner, untrained=args.untrained,
         episodes=args.episodes, train_episodes=args.train_episodes, updates=args.updates,
         seed=args.seed, device=args.device, progress=not args.quiet,
         config=dict(parse_setting(text) for text in args.set),
+        planner_episodes=args.planner_episodes,
     )  # fmt: skip
     rows = table["rows"]
     first = next(iter(rows.values()))
     print(f"{table['task']}: {first['episodes']} held-out episodes ({first['successes']} "
           f"successes), per stage below success")  # fmt: skip
     print(format_quality(rows))
+    if "planner" in table:
+        planned = table["planner"]
+        print(f"\nthe run's own planner: {planned['episodes']} episodes ({planned['successes']} "
+              f"successes), per stage below success")  # fmt: skip
+        print(format_quality(planned["rows"]))
     if args.json:
         Path(args.json).write_text(json.dumps(table, indent=1, default=float))
         print(f"wrote {args.json}")
@@ -472,6 +520,8 @@ def add_parser(subparsers: Any) -> None:
     q.add_argument("--learner", help="score a learner saved with wrapper.save()")
     q.add_argument("--untrained", action="store_true", help="only the floor and the ceiling")
     q.add_argument("--episodes", type=int, default=15, help="held-out episodes per noise rate")
+    q.add_argument("--planner-episodes", type=int, default=0,
+                   help="with --run: score its term on its own planner's episodes too")  # fmt: skip
     q.add_argument("--train-episodes", type=int, default=24,
                    help="noisy-expert episodes the fitted learner trains on")  # fmt: skip
     q.add_argument("--updates", type=int, default=2000, help="the fitted learner's steps")

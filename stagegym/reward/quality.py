@@ -25,7 +25,10 @@ trajectory gets closer to stage ``k + 1``. This module measures that without an 
      goes on to pass stage ``k``" (what the discriminators' labels ask).
 
 ``stagegym reward quality TASK`` prints the table (:mod:`stagegym.reward.cli`); the DEMO3
-trainer logs the same figures as ``reward/quality/...`` at every evaluation.
+trainer logs the same figures as ``reward/quality/...`` at every evaluation. The expert's
+states are not the ones a learner's planner reaches: :func:`policy_rollouts` rolls out any
+policy (seeds from :data:`PLANNER_SEED` on) for the same figures on its own states
+(``stagegym reward quality TASK --run RUN --planner-episodes N``).
 
 Example:
     >>> eps = heldout_rollouts("ToyPickPlace", episodes=2, rates=(0.0, 0.6), progress=False)
@@ -58,12 +61,14 @@ __all__ = [
     "HELDOUT_SEED",
     "METRICS",
     "NOISE_RATES",
+    "PLANNER_SEED",
     "HeldoutEpisode",
     "Scorer",
     "flat_metrics",
     "format_quality",
     "heldout_rollouts",
     "partial_spearman",
+    "policy_rollouts",
     "reward_quality",
     "score_episodes",
     "segment_auc",
@@ -74,6 +79,8 @@ NOISE_RATES: tuple[float, ...] = (0.0, 0.3, 0.6, 0.9)
 #: first seed of the held-out rollouts; rate ``p``'s episodes start at
 #: ``HELDOUT_SEED + 1000 * round(10 * p)``
 HELDOUT_SEED = 7_000_000
+#: first seed of :func:`policy_rollouts` (a learner's own episodes), disjoint from the above
+PLANNER_SEED = 8_000_000
 #: the per-stage figures of :func:`reward_quality`, in table order
 METRICS: tuple[str, ...] = ("pooled_rho", "within_rho", "ttn_rho", "dstep_rho", "auc")
 #: fewest states of a stage inside one episode for its within-episode figures
@@ -124,7 +131,6 @@ def heldout_rollouts(
     import gymnasium as gym
     from tqdm.auto import tqdm
 
-    from stagegym.episodes import run_episode
     from stagegym.reward.cli import _Driven, _noisy, expert_policy, plot_env_kwargs
     from stagegym.specs import get_spec
 
@@ -140,31 +146,53 @@ def heldout_rollouts(
                 ep_seed = seed + 1000 * round(10 * rate) + i
                 rng = np.random.default_rng(ep_seed)
                 policy = act if rate == 0 else _noisy(act, rate, rng, env.action_space)
-                progress: list[float | None] = []
-
-                def record(*_: Any, into: list[float | None] = progress) -> None:
-                    into.append(env.unwrapped.stage_progress())
-
-                result = run_episode(
-                    env, _Driven(expert, policy), seed=ep_seed, observations=True, on_step=record
-                )
-                rows = result.observations[1:]
-                out.append(
-                    HeldoutEpisode(
-                        obs={k: np.stack([r[k] for r in rows]) for k in rows[0]},
-                        stage=np.asarray(result.stages[1:], np.int64),
-                        dense=np.asarray(result.rewards, np.float64),
-                        noise=float(rate),
-                        seed=ep_seed,
-                        success=bool(result.success),
-                        progress=None if None in progress else np.asarray(progress, np.float64),
-                    )
-                )
+                out.append(_rollout(env, _Driven(expert, policy), ep_seed, float(rate)))
                 bar.update()
     finally:
         bar.close()
         env.close()
     return out
+
+
+def policy_rollouts(
+    env: Any, policy: Any, *, episodes: int = 10, seed: int = PLANNER_SEED
+) -> list[HeldoutEpisode]:
+    """``episodes`` rollouts of ``policy`` (an :class:`~stagegym.episodes.EnvPolicy`, as the
+    scripted experts are: reset at each episode's start, then asked for each action) in
+    ``env``, made with ``reward_mode="dense"``, on seeds from ``seed`` on: the states a
+    learner's own policy reaches, to score a learned term on where that learner goes.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from stagegym.experts import get_expert
+        >>> env = gym.make("StageGym/ToyPickPlace-v0", obs_mode="state", cameras=(),
+        ...                reward_mode="dense")
+        >>> eps = policy_rollouts(env, get_expert("ToyPickPlace"), episodes=2)
+        >>> [e.seed for e in eps], all(e.success for e in eps)
+        ([8000000, 8000001], True)
+    """
+    return [_rollout(env, policy, seed + i, 0.0) for i in range(episodes)]
+
+
+def _rollout(env: Any, policy: Any, seed: int, noise: float) -> HeldoutEpisode:
+    from stagegym.episodes import run_episode
+
+    progress: list[float | None] = []
+
+    def record(*_: Any) -> None:
+        progress.append(env.unwrapped.stage_progress())
+
+    result = run_episode(env, policy, seed=seed, observations=True, on_step=record)
+    rows = result.observations[1:]
+    return HeldoutEpisode(
+        obs={k: np.stack([r[k] for r in rows]) for k in rows[0]},
+        stage=np.asarray(result.stages[1:], np.int64),
+        dense=np.asarray(result.rewards, np.float64),
+        noise=noise,
+        seed=seed,
+        success=bool(result.success),
+        progress=None if None in progress else np.asarray(progress, np.float64),
+    )
 
 
 def score_episodes(scorer: Scorer, episodes: Sequence[HeldoutEpisode]) -> list[np.ndarray]:
