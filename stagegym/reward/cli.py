@@ -374,8 +374,6 @@ def quality_table(
         rows[f"run@{state['step']}"] = q.reward_quality(
             q.score_episodes(agent.learned_term, held), held, spec.num_stages
         )
-        if planner_episodes:
-            planned = planner_quality(cfg, agent, planner_episodes, f"run@{state['step']}")
     else:
         held = heldout or q.heldout_rollouts(spec.id, episodes=episodes, progress=progress)
     if not untrained and run is None:
@@ -402,7 +400,7 @@ def quality_table(
     rows["dense"] = q.reward_quality([e.dense for e in held], held, spec.num_stages)
     table = {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
     if run is not None and planner_episodes:
-        table["planner"] = planned
+        table["planner"] = planner_quality(cfg, agent, planner_episodes, f"run@{state['step']}")
     return table
 
 
