@@ -99,22 +99,32 @@ class BenchConfig:
     note: str = ""
 
 
+#: the CPU sweep's small model and planner (the ``cpu`` preset)
+_TOY_AGENT: dict[str, Any] = {
+    "model_size": "1M",
+    "latent_dim": 128,
+    "mlp_dim": 128,
+    "enc_dim": 256,
+    "num_samples": 128,
+    "iterations": 3,
+    "num_elites": 16,
+    "num_pi_trajs": 8,
+    "batch_size": 128,
+}
+
 CONFIGS: dict[str, BenchConfig] = {
     # the CPU sweep's small model and planner
     "state-toy": BenchConfig(
-        {
-            "model_size": "1M",
-            "latent_dim": 128,
-            "mlp_dim": 128,
-            "enc_dim": 256,
-            "num_samples": 128,
-            "iterations": 3,
-            "num_elites": 16,
-            "num_pi_trajs": 8,
-            "batch_size": 128,
-            "obs": "state",
-        },
+        {**_TOY_AGENT, "obs": "state"},
         {"state": (10,)},
+        3,
+        None,
+        "the kit cannot set mlp_dim, num_elites or num_pi_trajs",
+    ),
+    # the same agent from the built-in task's two 64 px cameras and proprio (the pixel sweep)
+    "pixel-toy": BenchConfig(
+        {**_TOY_AGENT, "obs": "rgb"},
+        {"rgb_top": (64, 64, 3), "rgb_hand": (64, 64, 3), "proprio": (5,)},
         3,
         None,
         "the kit cannot set mlp_dim, num_elites or num_pi_trajs",
@@ -384,6 +394,12 @@ def time_config(name: str, args: argparse.Namespace, python: Path | None) -> lis
             print(
                 f"{name} {bench.mode}: its first planning step, compilation included, took "
                 f"{bench.agent.compile_seconds:.1f} s",
+                file=sys.stderr,
+            )
+        if bench.agent.update_compile_seconds is not None:
+            print(
+                f"{name} {bench.mode}: its first update, compilation included, took "
+                f"{bench.agent.update_compile_seconds:.1f} s",
                 file=sys.stderr,
             )
     if fused_compile_seconds():

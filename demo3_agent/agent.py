@@ -49,6 +49,10 @@ def adam(params: Any, device: torch.device, **kwargs: Any) -> torch.optim.Adam:
     return torch.optim.Adam(params, fused=fused or None, **kwargs)
 
 
+#: what runs eagerly where a compiled part fails, for its warning
+_DOING = {"planner": "planning", "update": "updating"}
+
+
 def _bf16_supported(device: torch.device) -> bool:
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()
@@ -118,10 +122,20 @@ class Demo3Agent:
         self.rho = torch.tensor([cfg.rho**t for t in range(cfg.horizon + 1)], device=self.device)
         #: seconds the first compiled planning step took (``compile``), compilation included
         self.compile_seconds: float | None = None
-        score = self._estimate_value
-        self._score = self._compiled_once(score) if cfg.compile else score
+        #: seconds the first calls of the compiled update's two parts took (``compile_update``)
+        self.update_compile_seconds: float | None = None
+        self._score = self._estimate_value
         if cfg.compile:
+            self._score = self._compiled(
+                self._score, "_score", "compile", "planner", "compile_seconds"
+            )
             fuse_activations(self.model)
+        if cfg.compile_update:
+            for part in ("_model_losses", "_pi_losses"):
+                fn = self._compiled(
+                    getattr(self, part), part, "compile_update", "update", "update_compile_seconds"
+                )
+                setattr(self, part, fn)
 
     @staticmethod
     def describe_device(cfg: Demo3Config) -> str:
@@ -211,31 +225,37 @@ class Demo3Agent:
         self.model.train()
         return out.float().clamp(-1, 1).cpu().numpy()
 
-    def _compiled_once(self, fn: Any) -> Any:
-        """``fn`` through ``torch.compile``; its first call (the compilation) is timed into
-        :attr:`compile_seconds`; where compiling fails, a :class:`RunWarning` and ``fn``
-        itself. Random ops run eager's kernels: the same draws as eager."""
+    def _compiled(self, fn: Any, attr: str, flag: str, what: str, timer: str) -> Any:
+        """``fn`` (held in the attribute ``attr``) through ``torch.compile``, its first call
+        (the compilation) timed and added to the attribute ``timer``. Where compiling fails,
+        now or at a later recompilation, a :class:`RunWarning` naming the config ``flag``
+        and ``what`` was compiled (``planner``, ``update``), and ``fn`` itself from then on.
+        Random ops run eager's kernels: the same draws as eager."""
         compiled = torch.compile(fn, dynamic=False, options={"fallback_random": True})
+        first = True
 
-        def first_call(*args: torch.Tensor) -> torch.Tensor:
+        def call(*args: Any) -> Any:
+            nonlocal first
             start = time.perf_counter()
             try:
                 out = compiled(*args)
             except (RuntimeError, OSError) as exc:  # no C++ compiler, a kernel it cannot build
                 reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
                 warnings.warn(
-                    f"compile: torch.compile of the planner failed ({reason}); planning "
-                    "eagerly (compile=false skips the attempt)",
+                    f"{flag}: torch.compile of the {what} failed ({reason}); "
+                    f"{_DOING[what]} eagerly ({flag}=false skips the attempt)",
                     RunWarning,
                     stacklevel=2,
                 )
-                self._score = fn
+                setattr(self, attr, fn)
                 return fn(*args)
-            self.compile_seconds = time.perf_counter() - start
-            self._score = compiled
+            if first:
+                first = False
+                seconds = time.perf_counter() - start
+                setattr(self, timer, (getattr(self, timer) or 0.0) + seconds)
             return out
 
-        return first_call
+        return call
 
     def _estimate_value(self, z: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         value = torch.zeros(z.shape[0], 1, device=z.device)
@@ -385,26 +405,84 @@ class Demo3Agent:
         term, ``pi_bc_coef``). ``disc_batch``: class-balanced discriminator examples
         (:func:`demo3_agent.buffer.sample_stage_states`); without it the discriminators
         train on the reached states of ``batch``."""
-        cfg = self.cfg
+        cfg, m = self.cfg, self.model
         data = self._batch(batch)
+        disc = self._disc_batch(disc_batch) if cfg.learned_reward and disc_batch else {}
+        # before the gate, random discriminators would only add noise to the targets; a
+        # tensor, so that a compiled update is one graph on both sides of it
+        gated = torch.tensor(bool(cfg.learned_reward and self.disc_updates >= cfg.disc_gate))
+
+        # the world model, the discriminators and the encoder; no loss here trains the prior
+        m.pi.requires_grad_(False)
+        losses = self._model_losses(data, disc, num_demo, gated)
+        m.pi.requires_grad_(True)
+        grad_norm = self._model_step(losses["total_loss"])
+        if cfg.learned_reward:
+            self.disc_updates += 1
+
+        # the policy prior and the target Q
+        action = data["action"].float()
+        demo_action = action[:, :num_demo] if num_demo and cfg.pi_bc_coef > 0 else None
+        m.Qs.requires_grad_(False)
+        pi_losses = self._pi_losses(losses["zs"], demo_action)
+        m.Qs.requires_grad_(True)
+        self.pi_optim.zero_grad(set_to_none=True)
+        pi_losses["pi_loss"].backward()
+        torch.nn.utils.clip_grad_norm_(m.pi.parameters(), cfg.grad_clip_norm)
+        self.pi_optim.step()
+        m.soft_update_target()
+
+        horizon = action.shape[0]
+        per_step = ("consistency_loss", "reward_loss", "value_loss")
+        metrics = {f"train/{k}": float(v.detach() / horizon if k in per_step else v.detach())
+                   for k, v in losses.items() if k != "zs"}  # fmt: skip
+        metrics["train/grad_norm"] = float(grad_norm)
+        metrics.update({f"train/{k}": float(v.detach()) for k, v in pi_losses.items()})
+        metrics["train/pi_scale"] = float(self.scale.value)
+        return metrics
+
+    def _disc_batch(self, disc_batch: Mapping[str, Any]) -> dict[str, Any]:
+        """A discriminator batch's arrays (observations, stages, targets and, when sampled
+        with them, the successors) as tensors on the device."""
+
+        def tensor(value: Any) -> torch.Tensor:
+            x = torch.as_tensor(np.asarray(value), device=self.device)
+            if self.cfg.compile_update:
+                # its size follows the stage classes present: one compiled graph for all
+                torch._dynamo.maybe_mark_dynamic(x, 0)
+            return x
+
+        return {
+            key: {k: tensor(v) for k, v in value.items()} if isinstance(value, Mapping)
+            else tensor(value)
+            for key, value in disc_batch.items()
+        }  # fmt: skip
+
+    def _model_losses(
+        self,
+        data: Mapping[str, torch.Tensor],
+        disc: Mapping[str, Any],
+        num_demo: int,
+        gated: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """The world model's weighted total loss and its parts, and the rollout's latents
+        ``zs`` (detached, for the policy loss); compiled with the update."""
+        cfg = self.cfg
         horizon = data["action"].shape[0]
         obs = {k: data[k] for k in self.obs_keys}
         next_obs = {k: v[1:] for k, v in obs.items()}
         action, stage = data["action"].float(), data["reward"].float()
-        disc_obs = {}
-        if cfg.learned_reward and disc_batch:
-            disc_obs = {k: torch.as_tensor(disc_batch[k], device=self.device)
-                        for k in self.obs_keys}  # fmt: skip
+        disc_obs = {k: disc[k] for k in self.obs_keys} if disc else {}
 
         # latents and targets
         z0, next_z, disc_z = self._encode(obs, next_obs, disc_obs)
-        metrics: dict[str, float] = {}
+        out: dict[str, torch.Tensor] = {}
         if cfg.learned_reward:
             disc_loss, reward = self._learned_reward(
-                data, disc_batch, disc_obs, disc_z, z0, next_z, next_obs
+                data, disc, disc_obs, disc_z, z0, next_z, next_obs, gated
             )
-            metrics["train/disc_loss"] = float(disc_loss.detach())
-            metrics["train/learned_reward"] = float((reward - stage).abs().mean())
+            out["disc_loss"] = disc_loss
+            out["learned_reward"] = (reward - stage).abs().mean()
         else:
             disc_loss, reward = torch.zeros((), device=self.device), stage
         td_target = self._td_target(next_z, reward)
@@ -420,21 +498,13 @@ class Demo3Agent:
         if num_demo and cfg.pi_bc_coef > 0 and cfg.pi_bc_encoder:
             encoder_bc = self._encoder_bc_loss(z0[:num_demo], action[0, :num_demo])
             total = total + cfg.pi_bc_coef * encoder_bc
-            metrics["train/encoder_bc_loss"] = float(encoder_bc.detach())
-        grad_norm = self._model_step(total)
-
-        # the policy prior and the target Q
-        demo_action = action[:, :num_demo] if num_demo and cfg.pi_bc_coef > 0 else None
-        metrics.update(self._update_pi(torch.stack(zs).detach(), demo_action))
-        self.model.soft_update_target()
-        metrics.update({
-            "train/consistency_loss": float(consistency.detach() / horizon),
-            "train/reward_loss": float(reward_loss.detach() / horizon),
-            "train/value_loss": float(value_loss.detach() / horizon),
-            "train/total_loss": float(total.detach()),
-            "train/grad_norm": float(grad_norm),
+            out["encoder_bc_loss"] = encoder_bc
+        out.update({
+            "consistency_loss": consistency, "reward_loss": reward_loss,
+            "value_loss": value_loss, "total_loss": total,
+            "zs": torch.stack(zs).detach(),
         })  # fmt: skip
-        return metrics
+        return out
 
     def _encode(
         self,
@@ -518,12 +588,9 @@ class Demo3Agent:
     def _encoder_bc_loss(self, z_demo: torch.Tensor, demo_action: torch.Tensor) -> torch.Tensor:
         """Squared error of the prior's mean action on the demo rows' latents, a loss of the
         encoder only: the world-model losses alone rewrite the BC-trained encoder within a
-        few hundred updates (the prior's gradients would be discarded: not computed)."""
-        m = self.model
-        m.pi.requires_grad_(False)
+        few hundred updates (the prior's weights take no gradient here: the caller freezes them)."""
         with self._autocast():
-            demo_mean = m.policy(z_demo, deterministic=True)[0].float()
-        m.pi.requires_grad_(True)
+            demo_mean = self.model.policy(z_demo, deterministic=True)[0].float()
         return F.mse_loss(demo_mean, demo_action)
 
     def _model_step(self, loss: torch.Tensor) -> torch.Tensor:
@@ -540,17 +607,18 @@ class Demo3Agent:
     def _learned_reward(
         self,
         data: Mapping[str, torch.Tensor],
-        disc_batch: Mapping[str, np.ndarray] | None,
+        disc_batch: Mapping[str, Any],
         disc_obs: Mapping[str, torch.Tensor],
         disc_z: torch.Tensor | None,
         z0: torch.Tensor,
         next_z: torch.Tensor,
         next_obs: Mapping[str, torch.Tensor],
+        gated: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The discriminators' loss and the reward targets of the reached states,
         ``r + beta tanh(delta_r)`` or with ``term_shaping="potential"`` that term's change
-        (the stage reward alone until ``disc_gate`` updates have run), the term scored by
-        the discriminators' copy that lags them at ``term_tau``.
+        (the stage reward alone until ``gated``, a boolean tensor: ``disc_gate`` updates have
+        run), the term scored by the discriminators' copy that lags them at ``term_tau``.
 
         The discriminators train on ``disc_batch`` (class-balanced examples) where there is
         one, else on the batch's reached states; they read the observations or, with
@@ -558,12 +626,8 @@ class Demo3Agent:
         the encoder)."""
         cfg, m = self.cfg, self.model
         stage = data["reward"].long()
-        # before the gate, random discriminators would only add noise to the targets
-        gated = self.disc_updates >= cfg.disc_gate
-        logits = None
         if disc_batch:
-            disc_stage = torch.as_tensor(disc_batch["stage"], device=self.device).long()
-            disc_target = torch.as_tensor(disc_batch["target"], device=self.device)
+            disc_stage, disc_target = disc_batch["stage"].long(), disc_batch["target"]
             if cfg.disc_bootstrap:
                 disc_target = self._bootstrapped(disc_stage, disc_target, disc_batch)
             if cfg.disc_input == "latent" and cfg.disc_encoder_grad:
@@ -571,27 +635,23 @@ class Demo3Agent:
                     disc_z = m.encode(disc_obs).float()
             # two passes: one over both batches would backpropagate through the reward's rows
             disc_loss = m.disc_loss(disc_stage, disc_target, disc_z, disc_obs)
-            if gated:
-                logits = m.term_logits(stage, next_z, next_obs)
+            logits = m.term_logits(stage, next_z, next_obs)
         else:
             progress = cfg.disc_target == "progress"
             disc_target = data["stage_target"] if progress else data["stage_label"].long()
             disc_loss, logits = m.disc_loss_and_logits(stage, disc_target, disc_z, next_obs)
-            if gated and m.term_discriminators is not None:
+            if m.term_discriminators is not None:
                 logits = m.term_logits(stage, next_z, next_obs)
-        if gated and cfg.term_shaping == "potential":
+        if cfg.term_shaping == "potential":
             stage_before, logits_before = self._logits_before(data, z0, next_z)
             target_reward = potential_shaped_reward(
                 stage_before, logits_before, stage, logits, self.num_stages, cfg.beta,
                 self.discount,
             )  # fmt: skip
-        elif gated:
+        else:
             target_reward = dense_reward(data["reward"].float(), logits, self.num_stages,
                                          cfg.beta)  # fmt: skip
-        else:
-            target_reward = data["reward"].float()
-        self.disc_updates += 1
-        return disc_loss, target_reward
+        return disc_loss, torch.where(gated, target_reward, data["reward"].float())
 
     @torch.no_grad()
     def _logits_before(
@@ -613,29 +673,28 @@ class Demo3Agent:
         """:func:`~stagegym.reward.discriminators.bootstrapped_targets` of a discriminator
         batch sampled with its successors, read from the slowly updated discriminators."""
         m = self.model
-        next_obs = {k: torch.as_tensor(disc_batch["next_obs"][k], device=self.device)
-                    for k in self.obs_keys}  # fmt: skip
+        next_obs = {k: disc_batch["next_obs"][k] for k in self.obs_keys}
         next_z = None
         if m.disc_encoder is None:
             with torch.no_grad(), self._autocast():
                 next_z = m.encode(next_obs).float()
         return bootstrapped_targets(
             stage,
-            torch.as_tensor(disc_batch["next_stage"], device=self.device).long(),
-            torch.as_tensor(disc_batch["continues"], device=self.device),
+            disc_batch["next_stage"].long(),
+            disc_batch["continues"],
             stored,
             m.disc_target_probability(stage, next_z, next_obs),
             self.cfg.disc_progress_discount,
         )
 
-    def _update_pi(
+    def _pi_losses(
         self, zs: torch.Tensor, demo_action: torch.Tensor | None = None
-    ) -> dict[str, float]:
-        """Maximise scaled Q (+ entropy) along the model rollout ``zs`` ``(H + 1, B, L)``;
-        with ``demo_action`` ``(H, D, A)`` also pull the prior's mean towards the demo
-        actions of the batch's first ``D`` rows (``pi_bc_coef``)."""
+    ) -> dict[str, torch.Tensor]:
+        """The policy prior's loss, scaled Q (+ entropy) along the model rollout ``zs``
+        ``(H + 1, B, L)`` (the Q ensemble frozen by the caller); with ``demo_action``
+        ``(H, D, A)`` also the pull of the prior's mean towards the demo actions of the
+        batch's first ``D`` rows (``pi_bc_coef``). Updates the Q scale."""
         m, cfg = self.model, self.cfg
-        m.Qs.requires_grad_(False)
         with self._autocast():
             action, info = m.policy(zs)
             q = m.Q_value(zs, action).float()
@@ -649,15 +708,8 @@ class Demo3Agent:
             error = (info["mean"][:horizon, :num_demo].float() - demo_action).pow(2).mean((1, 2))
             bc = (error * rho[:horizon]).sum() / rho[:horizon].sum()
             loss = loss + cfg.pi_bc_coef * bc
-            out["train/pi_bc_loss"] = float(bc.detach())
-        self.pi_optim.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(m.pi.parameters(), cfg.grad_clip_norm)
-        self.pi_optim.step()
-        m.Qs.requires_grad_(True)
-        out.update(
-            {"train/pi_loss": float(loss.detach()), "train/pi_scale": float(self.scale.value)}
-        )
+            out["pi_bc_loss"] = bc
+        out["pi_loss"] = loss
         return out
 
     @torch.no_grad()

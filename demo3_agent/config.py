@@ -65,7 +65,8 @@ MODEL_SIZES: dict[str, dict[str, int]] = {
 #:   iterations, batch 256, 20,000 BC steps), a GPU job.
 #:
 #: ``cpu`` and ``paper`` compile the planner and the activations (their seconds of
-#: compilation pay back within a few thousand steps); ``smoke`` stays eager.
+#: compilation pay back within a few thousand steps), ``cpu`` from state observations at
+#: 10k steps or more the update too; ``smoke`` stays eager.
 SIZE_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"obs": "rgb", "model_size": "5M", "num_q": 5, "num_samples": 512, "iterations": 6,
               "num_elites": 64, "num_pi_trajs": 24, "batch_size": 256, "bc_steps": 20_000,
@@ -146,8 +147,8 @@ SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
 #: resume must repeat (``stagegym.training.check_same_run``)
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "eval_side_by_side",
                               "checkpoint_every", "save_video", "device", "bf16", "threads",
-                              "compile", "keep_freed_memory", "run_dir", "run_name", "extra",
-                              "preset"})  # fmt: skip
+                              "compile", "compile_update", "keep_freed_memory", "run_dir",
+                              "run_name", "extra", "preset"})  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
@@ -441,6 +442,10 @@ class Demo3Config:
     """``torch.compile`` the planner's trajectory scoring and the model's Mish activations
     (``None``: from ``preset``); where compilation fails (on CPU it needs a C++ compiler) the
     run warns and runs that part eagerly."""
+    compile_update: bool | None = None
+    """``torch.compile`` the update's losses, forward and backward (``None``: with ``compile``
+    in the ``cpu`` preset from state at 10k steps or more); a failed compilation warns and
+    updates eagerly."""
     keep_freed_memory: bool = True
     """On CPU, let the process reuse the memory it frees
     (:func:`stagegym.devices.keep_freed_memory`)."""
@@ -453,6 +458,12 @@ class Demo3Config:
 
     def __post_init__(self) -> None:
         self._apply_preset()
+        if self.compile_update is None:
+            # it pays where the update is per-operation overhead (the cpu preset's small
+            # model; at the 1M / 5M widths it is level, with images slower), once a budget
+            # repays its first compilation with a cold kernel cache
+            small = self.preset == "cpu" and self.obs == "state"
+            self.compile_update = bool(self.compile) and small and self.steps >= 10_000
         if self.mode not in _MODES:
             raise ValueError(f"mode must be one of {list(_MODES)}, got {self.mode!r}")
         defaults = _MODES[self.mode]

@@ -230,21 +230,37 @@ class SparseDropout(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0.0:
             return x
-        n = x.numel()
-        mean = n * self.p
-        draws = int(mean + 6 * math.sqrt(mean * (1 - self.p)) + 16)
-        gaps = torch.empty(draws, device=x.device, dtype=torch.float64).geometric_(self.p)
-        positions = gaps.cumsum(0).sub_(1)
-        while positions[-1] < n - 1:  # not past the end yet (~1e-9 chance): draw more
-            more = torch.empty(draws, device=x.device, dtype=torch.float64).geometric_(self.p)
-            positions = torch.cat([positions, positions[-1] + more.cumsum(0)])
-        positions = positions[positions < n].long()
-        scale = torch.full((n,), 1.0 / (1.0 - self.p), device=x.device, dtype=x.dtype)
-        scale[positions] = 0
-        return x * scale.view_as(x)
+        return x * sparse_dropout_scale(x.detach(), self.p).view_as(x)
 
     def extra_repr(self) -> str:
         return f"p={self.p}"
+
+
+# an operator of its own, opaque to torch.compile: the dropped positions are data-dependent
+# (a graph break otherwise), and as a seeded op it is drawn where eager draws it
+@torch.library.custom_op(
+    "demo3::sparse_dropout_scale", mutates_args=(), tags=(torch.Tag.nondeterministic_seeded,)
+)
+def sparse_dropout_scale(like: torch.Tensor, p: float) -> torch.Tensor:
+    """:class:`SparseDropout`'s factors for the ``like.numel()`` elements of ``like``, 0
+    where dropped, else ``1 / (1 - p)``."""
+    n, device, dtype = like.numel(), like.device, like.dtype
+    mean = n * p
+    draws = int(mean + 6 * math.sqrt(mean * (1 - p)) + 16)
+    gaps = torch.empty(draws, device=device, dtype=torch.float64).geometric_(p)
+    positions = gaps.cumsum(0).sub_(1)
+    while positions[-1] < n - 1:  # not past the end yet (~1e-9 chance): draw more
+        more = torch.empty(draws, device=device, dtype=torch.float64).geometric_(p)
+        positions = torch.cat([positions, positions[-1] + more.cumsum(0)])
+    positions = positions[positions < n].long()
+    scale = torch.full((n,), 1.0 / (1.0 - p), device=device, dtype=dtype)
+    scale[positions] = 0
+    return scale
+
+
+@sparse_dropout_scale.register_fake
+def _sparse_dropout_scale_shape(like: torch.Tensor, p: float) -> torch.Tensor:
+    return like.new_empty(like.numel())
 
 
 class SimNorm(nn.Module):

@@ -675,6 +675,7 @@ class Trainer:
             "bc_best": state["bc_best"],
             "bc_eval": state.get("bc_eval"),
             "compile_seconds": self.agent.compile_seconds,
+            "update_compile_seconds": self.agent.update_compile_seconds,
             "activation_compile_seconds": fused_compile_seconds() if cfg.compile else None,
         }
 

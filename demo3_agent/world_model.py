@@ -314,11 +314,19 @@ def _follow(follower: nn.Module, trained: nn.Module, rate: float) -> None:
         tb.copy_(b)
 
 
-@torch.compiler.disable
+# an operator of its own, opaque to torch.compile: a compiled caller would otherwise
+# specialise on each draw, or mis-compile the slice
+@torch.library.custom_op(
+    "demo3::draw_members", mutates_args=(), tags=(torch.Tag.nondeterministic_seeded,)
+)
 def _draw_members(num_q: int, count: int) -> torch.Tensor:
-    """``count`` distinct ensemble members at random, drawn eagerly also in a compiled
-    caller (which would otherwise specialise on each draw, or mis-compile the slice)."""
+    """``count`` distinct ensemble members at random."""
     return torch.randperm(num_q)[:count]
+
+
+@_draw_members.register_fake
+def _draw_members_shape(num_q: int, count: int) -> torch.Tensor:
+    return torch.empty(count, dtype=torch.long)
 
 
 def _obs_space(obs_shapes: Mapping[str, Sequence[int]]) -> spaces.Dict:

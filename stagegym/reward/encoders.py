@@ -81,10 +81,11 @@ class _RunningNorm(nn.Module):
         self.count.fill_(total)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if float(self.count) == 0.0:
-            return x
         std = self.var.clamp_min(1e-8).sqrt().to(x.dtype)
-        return ((x - self.mean.to(x.dtype)) / std).clamp(-10.0, 10.0)
+        normed = ((x - self.mean.to(x.dtype)) / std).clamp(-10.0, 10.0)
+        # x itself before any update; a select, not a branch, so that a compiled caller
+        # traces one graph
+        return torch.where(self.count == 0, x, normed)
 
 
 class StageEncoder(nn.Module):

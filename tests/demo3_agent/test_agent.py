@@ -246,7 +246,8 @@ def _reward_targets(
     obs = {k: data[k] for k in agent.obs_keys}
     next_obs = {k: v[1:] for k, v in obs.items()}
     z0, next_z, disc_z = agent._encode(obs, next_obs, {})
-    _, target = agent._learned_reward(data, None, {}, disc_z, z0, next_z, next_obs)
+    gated = torch.tensor(True)  # the tests' configs gate at 0 updates
+    _, target = agent._learned_reward(data, {}, {}, disc_z, z0, next_z, next_obs, gated)
     return data, next_z, next_obs, target
 
 
@@ -445,3 +446,71 @@ def test_the_presets_compile_the_planner_except_smoke() -> None:
     compiled = {p: Demo3Config(task="ToyPickPlace", preset=p).compile for p in SIZE_PRESETS}
     assert compiled == {"paper": True, "cpu": True, "smoke": False}
     assert Demo3Config(task="ToyPickPlace", preset="cpu", compile=False).compile is False
+
+
+def _updated(cfg: Demo3Config, updates: int = 3) -> tuple[list[dict], torch.Tensor, Demo3Agent]:
+    """``updates`` updates of a fresh agent (seed 0) on one replay: their metrics, the
+    weights after them and the agent."""
+    torch.manual_seed(0)
+    agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(np.random.default_rng(0), {"state": (10,)}) for _ in range(3))
+    metrics = [agent.update(buf.sample(16, 3), num_demo=4) for _ in range(updates)]
+    return metrics, torch.cat([p.detach().flatten() for p in agent.model.parameters()]), agent
+
+
+def test_the_compiled_update_updates_as_the_eager_one() -> None:
+    """``compile_update``: the same losses, weights and Q scale to float rounding after a few
+    updates on both sides of the learned reward's gate (the random draws, dropout and
+    ensemble members, made where eager makes them)."""
+    runs = []
+    for compiled in (False, True):
+        cfg = Demo3Config(**{**TINY, "compile_update": compiled}, obs="state", disc_gate=2)
+        runs.append(_updated(cfg, updates=4))
+    (eager, eager_weights, eager_agent), (fused, fused_weights, fused_agent) = runs
+    assert eager_agent.update_compile_seconds is None and fused_agent.update_compile_seconds > 0
+    for before, after in zip(eager, fused, strict=True):
+        assert before.keys() == after.keys()
+        np.testing.assert_allclose(
+            list(after.values()), list(before.values()), rtol=1e-4, atol=1e-5
+        )
+    torch.testing.assert_close(fused_weights, eager_weights, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(fused_agent.scale.value, eager_agent.scale.value)
+
+
+def test_a_failed_update_compilation_warns_and_updates_eagerly(monkeypatch) -> None:
+    def broken(fn, **kwargs):
+        def call(*args):
+            raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found\nmore")
+
+        return call
+
+    monkeypatch.setattr(torch, "compile", broken)
+    eager, eager_weights, _ = _updated(Demo3Config(**TINY, obs="state"), updates=2)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cfg = Demo3Config(**{**TINY, "compile_update": True}, obs="state")
+        metrics, weights, agent = _updated(cfg, updates=2)
+    message = (
+        "compile_update: torch.compile of the update failed (InvalidCxxCompiler: No working C++ "
+        "compiler found); updating eagerly (compile_update=false skips the attempt)"
+    )
+    # one warning per compiled part (the world model's losses, the policy's), once each
+    assert [str(w.message) for w in caught] == [message, message]
+    assert all(issubclass(w.category, RunWarning) for w in caught)
+    assert agent.update_compile_seconds is None
+    assert metrics == eager
+    assert torch.equal(weights, eager_weights)
+
+
+def test_the_cpu_preset_compiles_the_update_from_state_for_long_runs() -> None:
+    def compiled(**kwargs: object) -> bool:
+        cfg = Demo3Config(task="ToyPickPlace", **{"steps": 10_000, **kwargs})
+        return bool(cfg.compile_update)
+
+    assert compiled(preset="cpu")
+    assert not compiled(preset="cpu", steps=6_000)  # make run: its compilation would not pay
+    assert not compiled(preset="cpu", obs="rgb")
+    assert not compiled(preset="cpu", compile=False)
+    assert not compiled(preset="paper") and not compiled(preset="smoke")
+    assert compiled(preset="smoke", compile_update=True)

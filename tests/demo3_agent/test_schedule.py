@@ -440,7 +440,7 @@ def test_bootstrapped_targets_read_the_slow_discriminators_on_the_next_state() -
         is None  # fmt: skip
     stage = torch.as_tensor(disc["stage"]).long()
     stored = torch.as_tensor(disc["target"])
-    target = agent._bootstrapped(stage, stored, disc)
+    target = agent._bootstrapped(stage, stored, agent._disc_batch(disc))
     next_obs = {"state": torch.as_tensor(disc["next_obs"]["state"])}
     probability = m.disc_target_probability(stage, None, next_obs)
     passes = torch.as_tensor(disc["next_stage"]).long() > stage
