@@ -1,5 +1,6 @@
 # StageGym developer commands. `make test` and `make run` work on a fresh Debian 12 machine:
-# they install the system packages (root or sudo), create .venv and install the project.
+# they create .venv and install the project (`make test` with every simulator and their
+# system packages, root or sudo; `make run` on a built-in task what the agent needs).
 PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -28,6 +29,13 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q "torch==2.13.0" -e ".[all,dev,cluster]"
 	# robomimic's loader for the export tests, without its torchvision (see pyproject.toml)
 	$(BIN)/pip install -q --no-deps "robomimic==0.3.0" "termcolor>=2"
+	touch $@ $(VENV)/.installed-agent
+
+# DEMO3 on a built-in task needs torch and the agent's extra only: no simulator, no system
+# package (a third of `setup`'s time on a fresh machine)
+$(VENV)/.installed-agent: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q "torch==2.13.0"
+	$(BIN)/pip install -q "torch==2.13.0" -e ".[agent]"
 	touch $@
 
 system-deps:
@@ -58,13 +66,17 @@ demos: setup
 	$(BIN)/stagegym demos ship
 
 # The README's main job: generate demos with the task's scripted expert, then train DEMO3 on
-# them (phase 1 BC, phase 2 interaction with the learned stage reward). A second `make run`
+# them (phase 1 BC, phase 2 interaction with the learned stage reward); on a built-in task it
+# installs the agent alone, on a simulator's task everything `setup` does. A second `make run`
 # resumes an interrupted run. Results: $(RUN_DIR)/<task>-demo3-s1/{success.png,results.json,
 # videos/,learned_reward_*.png} (+ TensorBoard logs).
-$(RUN_DIR)/demos/$(TASK).hdf5: | $(VENV)/.installed
+BUILTIN_TASKS := ToyPickPlace ToyStack
+RUN_SETUP := $(if $(filter $(TASK),$(BUILTIN_TASKS)),$(VENV)/.installed-agent,setup)
+
+$(RUN_DIR)/demos/$(TASK).hdf5: | $(RUN_SETUP)
 	$(BIN)/stagegym demos generate $(TASK) -n $(DEMOS) --compact --out $@
 
-run: setup $(RUN_DIR)/demos/$(TASK).hdf5
+run: $(RUN_SETUP) $(RUN_DIR)/demos/$(TASK).hdf5
 	$(BIN)/python -m demo3_agent.train --task $(TASK) --demos $(RUN_DIR)/demos/$(TASK).hdf5 \
 		--steps $(RUN_STEPS) --run-dir $(RUN_DIR) --checkpoint-every 1000 --resume $(RUN_ARGS)
 
