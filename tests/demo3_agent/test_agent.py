@@ -410,14 +410,17 @@ def test_the_compiled_activations_update_as_the_eager_ones(monkeypatch) -> None:
     torch.testing.assert_close(weights[1], weights[0], rtol=1e-4, atol=1e-5)
 
 
+def _without_a_cxx_compiler(fn, **kwargs):
+    """``torch.compile`` on a machine without a C++ compiler: the first call fails."""
+
+    def call(*args):
+        raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found\nmore")
+
+    return call
+
+
 def test_a_failed_compilation_warns_and_plans_eagerly(monkeypatch) -> None:
-    def broken(fn, **kwargs):
-        def call(*args):
-            raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found\nmore")
-
-        return call
-
-    monkeypatch.setattr(torch, "compile", broken)
+    monkeypatch.setattr(torch, "compile", _without_a_cxx_compiler)
     monkeypatch.setattr(layers, "_FUSED", layers._FusedKernels())  # nothing compiled yet
     monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # the tiny model's tensors too
     actions = []
@@ -479,13 +482,7 @@ def test_the_compiled_update_updates_as_the_eager_one() -> None:
 
 
 def test_a_failed_update_compilation_warns_and_updates_eagerly(monkeypatch) -> None:
-    def broken(fn, **kwargs):
-        def call(*args):
-            raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found\nmore")
-
-        return call
-
-    monkeypatch.setattr(torch, "compile", broken)
+    monkeypatch.setattr(torch, "compile", _without_a_cxx_compiler)
     eager, eager_weights, _ = _updated(Demo3Config(**TINY, obs="state"), updates=2)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
