@@ -410,7 +410,9 @@ class Demo3Agent:
         disc = self._disc_batch(disc_batch) if cfg.learned_reward and disc_batch else {}
         # before the gate, random discriminators would only add noise to the targets; a
         # tensor, so that a compiled update is one graph on both sides of it
-        gated = torch.tensor(bool(cfg.learned_reward and self.disc_updates >= cfg.disc_gate))
+        gated = torch.tensor(
+            bool(cfg.learned_reward and self.disc_updates >= cfg.disc_gate), device=self.device
+        )
 
         # the world model, the discriminators and the encoder; no loss here trains the prior
         m.pi.requires_grad_(False)
@@ -432,14 +434,15 @@ class Demo3Agent:
         self.pi_optim.step()
         m.soft_update_target()
 
+        # the log's columns in a fixed order: the learned reward's, the prior's, the model's
         horizon = action.shape[0]
         per_step = ("consistency_loss", "reward_loss", "value_loss")
-        metrics = {f"train/{k}": float(v.detach() / horizon if k in per_step else v.detach())
-                   for k, v in losses.items() if k != "zs"}  # fmt: skip
-        metrics["train/grad_norm"] = float(grad_norm)
-        metrics.update({f"train/{k}": float(v.detach()) for k, v in pi_losses.items()})
-        metrics["train/pi_scale"] = float(self.scale.value)
-        return metrics
+        first = ("disc_loss", "learned_reward", "encoder_bc_loss")
+        model = {k: v.detach() / horizon if k in per_step else v.detach()
+                 for k, v in losses.items() if k != "zs"}  # fmt: skip
+        values = {**{k: model.pop(k) for k in first if k in model}, **pi_losses,
+                  "pi_scale": self.scale.value, **model, "grad_norm": grad_norm}  # fmt: skip
+        return {f"train/{k}": float(v.detach()) for k, v in values.items()}
 
     def _disc_batch(self, disc_batch: Mapping[str, Any]) -> dict[str, Any]:
         """A discriminator batch's arrays (observations, stages, targets and, when sampled
