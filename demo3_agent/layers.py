@@ -230,7 +230,7 @@ class SparseDropout(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0.0:
             return x
-        return x * sparse_dropout_scale(x.detach(), self.p).view_as(x)
+        return x * _dropout_scale(x.detach(), self.p).view_as(x)
 
     def extra_repr(self) -> str:
         return f"p={self.p}"
@@ -241,7 +241,7 @@ class SparseDropout(nn.Module):
 @torch.library.custom_op(
     "demo3::sparse_dropout_scale", mutates_args=(), tags=(torch.Tag.nondeterministic_seeded,)
 )
-def sparse_dropout_scale(like: torch.Tensor, p: float) -> torch.Tensor:
+def _dropout_scale(like: torch.Tensor, p: float) -> torch.Tensor:
     """:class:`SparseDropout`'s factors for the ``like.numel()`` elements of ``like``, 0
     where dropped, else ``1 / (1 - p)``."""
     n, device, dtype = like.numel(), like.device, like.dtype
@@ -258,8 +258,8 @@ def sparse_dropout_scale(like: torch.Tensor, p: float) -> torch.Tensor:
     return scale
 
 
-@sparse_dropout_scale.register_fake
-def _sparse_dropout_scale_shape(like: torch.Tensor, p: float) -> torch.Tensor:
+@_dropout_scale.register_fake
+def _dropout_scale_shape(like: torch.Tensor, p: float) -> torch.Tensor:
     return like.new_empty(like.numel())
 
 
