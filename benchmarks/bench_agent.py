@@ -45,10 +45,11 @@ mode's step of the same repeat, minus 1 (median over repeats; the DEMO3 paper re
 DEMO3, target here < 5 %), ``ours/public`` = step over the public TD-MPC2's step (target for
 every mode: <= 0.5), ``h/100k`` = hours of compute per 100k env steps. Rows plan
 as the trainer's ``cpu`` and ``paper`` presets do, compiled (``demo3:compile=false``: an eager
-row); a row compiles in its first warm-up step, whose time is reported, not timed.
+row), and update eagerly (``demo3:compile_update=true``: the update's losses compiled); a row
+compiles in its first warm-up step, whose time is reported, not timed.
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_agent.py \\
-        [--configs state-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\
+        [--configs state-toy,pixel-toy,state-1M,state-5M,pixel-5M] [--modes tdmpc2,modem,demo3] \\
         [--threads 1,2] [--repeats 10] [--bf16] [--cpu] [--system-malloc] [--replay-episodes 500] \\
         [--reference shared/anchors/tdmpc2 [--kit-home DIR] [--reference-setup]]
 """
