@@ -395,9 +395,7 @@ def quality_table(
         rows["untrained"] = q.reward_quality(
             q.score_episodes(learner_scorer(fresh), held), held, spec.num_stages
         )
-    if all(e.progress is not None for e in held):
-        rows["progress"] = q.reward_quality([e.progress for e in held], held, spec.num_stages)
-    rows["dense"] = q.reward_quality([e.dense for e in held], held, spec.num_stages)
+    rows.update(_ceilings(held, spec.num_stages))
     table = {"task": spec.id, "num_stages": spec.num_stages, "rows": rows}
     if run is not None and planner_episodes:
         table["planner"] = planner_quality(cfg, agent, planner_episodes, f"run@{state['step']}")
@@ -425,15 +423,25 @@ def planner_quality(cfg: Any, agent: Any, episodes: int, name: str = "run") -> d
         env.close()
     n = agent.num_stages
     rows = {name: q.reward_quality(q.score_episodes(agent.learned_term, planned), planned, n)}
-    if all(e.progress is not None for e in planned):
-        rows["progress"] = q.reward_quality([e.progress for e in planned], planned, n)
-    rows["dense"] = q.reward_quality([e.dense for e in planned], planned, n)
+    rows.update(_ceilings(planned, n))
     return {
         "episodes": episodes,
         "successes": sum(e.success for e in planned),
         "highest_stage": float(np.mean([e.stage.max() for e in planned])),
         "rows": rows,
     }
+
+
+def _ceilings(episodes: list[Any], num_stages: int) -> dict[str, dict[str, Any]]:
+    """The rows a learned term is read against on ``episodes``: the task's own progress
+    (``progress``, where it has one) and its dense reward (``dense``)."""
+    from stagegym.reward import quality as q
+
+    rows = {}
+    if all(e.progress is not None for e in episodes):
+        rows["progress"] = q.reward_quality([e.progress for e in episodes], episodes, num_stages)
+    rows["dense"] = q.reward_quality([e.dense for e in episodes], episodes, num_stages)
+    return rows
 
 
 def parse_setting(text: str) -> tuple[str, Any]:

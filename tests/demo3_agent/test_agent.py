@@ -389,21 +389,31 @@ def test_how_a_run_evaluates_does_not_change_how_it_trains(tmp_path) -> None:
     assert len(losses["one"].splitlines()) > 2
 
 
+def _updated(
+    cfg: Demo3Config, updates: int = 3, num_demo: int = 4
+) -> tuple[list[dict], torch.Tensor, Demo3Agent]:
+    """``updates`` updates (the first ``num_demo`` rows demo slices) of a fresh agent (seed
+    0) on one replay: their metrics, the weights after them and the agent."""
+    torch.manual_seed(0)
+    agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+    buf = EpisodeBuffer(1000, seed=0)
+    buf.extend(_episode(np.random.default_rng(0), {"state": (10,)}) for _ in range(3))
+    metrics = [agent.update(buf.sample(16, 3), num_demo=num_demo) for _ in range(updates)]
+    return metrics, torch.cat([p.detach().flatten() for p in agent.model.parameters()]), agent
+
+
 def test_the_compiled_activations_update_as_the_eager_ones(monkeypatch) -> None:
     """``compile``'s fused Mish kernels in the update: the same losses and weights to float
     rounding after a few updates."""
     monkeypatch.setattr(layers, "_FUSED_MIN_ELEMENTS", 0)  # the tiny model's tensors too
     metrics, weights = [], []
     for compiled in (False, True):
-        torch.manual_seed(0)
         cfg = Demo3Config(**{**TINY, "compile": compiled}, obs="state")
-        agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
+        updates, after, agent = _updated(cfg, updates=3, num_demo=0)
         fused = [m.fused for m in agent.model.modules() if isinstance(m, layers.Mish)]
         assert fused and all(f == compiled for f in fused)
-        buf = EpisodeBuffer(1000, seed=0)
-        buf.extend(_episode(np.random.default_rng(0), {"state": (10,)}) for _ in range(3))
-        metrics.append([agent.update(buf.sample(16, 3)) for _ in range(3)])
-        weights.append(torch.cat([p.detach().flatten() for p in agent.model.parameters()]))
+        metrics.append(updates)
+        weights.append(after)
     for eager, fused in zip(*metrics, strict=True):
         assert eager.keys() == fused.keys()
         np.testing.assert_allclose(list(fused.values()), list(eager.values()), rtol=1e-4, atol=1e-5)
@@ -449,17 +459,6 @@ def test_the_presets_compile_the_planner_except_smoke() -> None:
     compiled = {p: Demo3Config(task="ToyPickPlace", preset=p).compile for p in SIZE_PRESETS}
     assert compiled == {"paper": True, "cpu": True, "smoke": False}
     assert Demo3Config(task="ToyPickPlace", preset="cpu", compile=False).compile is False
-
-
-def _updated(cfg: Demo3Config, updates: int = 3) -> tuple[list[dict], torch.Tensor, Demo3Agent]:
-    """``updates`` updates of a fresh agent (seed 0) on one replay: their metrics, the
-    weights after them and the agent."""
-    torch.manual_seed(0)
-    agent = Demo3Agent(cfg, {"state": (10,)}, action_dim=3, num_stages=2)
-    buf = EpisodeBuffer(1000, seed=0)
-    buf.extend(_episode(np.random.default_rng(0), {"state": (10,)}) for _ in range(3))
-    metrics = [agent.update(buf.sample(16, 3), num_demo=4) for _ in range(updates)]
-    return metrics, torch.cat([p.detach().flatten() for p in agent.model.parameters()]), agent
 
 
 def test_the_compiled_update_updates_as_the_eager_one() -> None:
