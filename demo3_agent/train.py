@@ -82,6 +82,12 @@ def _prior_and_bc(results: dict[str, Any]) -> str:
             f"; learned reward on held-out rollouts: Spearman {quality['pooled_rho']:+.2f} "
             f"with the dense reward, AUC {quality['auc']:.2f} (mean over stages)"
         )
+    planned = final.get("planner_reward_quality")
+    if planned:
+        text += (
+            f"; on its planner's evaluation states: Spearman {planned['pooled_rho']:+.2f} "
+            f"with the task's progress, AUC {planned['auc']:.2f}"
+        )
     return text
 
 

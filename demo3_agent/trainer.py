@@ -51,6 +51,7 @@ from stagegym.atomic import ensure_free_space, write_errors, write_json
 from stagegym.checkpoints import load_latest, reading
 from stagegym.core import is_image_key
 from stagegym.devices import configure_process
+from stagegym.episodes import EpisodeResult
 from stagegym.errors import CheckpointError, DifferentRunError
 from stagegym.evaluation import (
     evaluate_side_by_side,
@@ -60,7 +61,13 @@ from stagegym.evaluation import (
 )
 from stagegym.reward.cli import plot_env_kwargs
 from stagegym.reward.plot import plot_stage_rewards
-from stagegym.reward.quality import flat_metrics, heldout_rollouts, reward_quality, score_episodes
+from stagegym.reward.quality import (
+    HeldoutEpisode,
+    flat_metrics,
+    heldout_rollouts,
+    reward_quality,
+    score_episodes,
+)
 
 __all__ = [
     "Trainer",
@@ -110,12 +117,14 @@ def evaluate(
     use_bc: bool = False,
     plan: bool = True,
     video_path: Path | None = None,
+    record: list[EpisodeResult] | None = None,
 ) -> dict[str, Any]:
     """Success rate, max stage and return over ``episodes`` seeded evaluation episodes of
     the planner, the policy prior (``plan=False``) or the frozen BC policy (``use_bc``),
     ``len(envs)`` episodes side by side (one batched search per step). The planner's draws
     come from a stream seeded by ``seed`` and the caller's stream goes on after as if the
-    episodes had not been run: how a run evaluates never changes how it trains."""
+    episodes had not been run: how a run evaluates never changes how it trains. ``record``
+    gets the episodes (:func:`stagegym.evaluation.evaluate_side_by_side`)."""
     envs = [envs] if isinstance(envs, gym.Env) else list(envs)
     with _own_random_stream(agent.device, seed):
         return evaluate_side_by_side(
@@ -124,6 +133,7 @@ def evaluate(
             episodes,
             seed,
             video_path=video_path,
+            record=record,
         )
 
 
@@ -592,14 +602,20 @@ class Trainer:
         cfg, step = self.cfg, self.state["step"]
         video = self.run_dir / "videos" / f"eval_{step}.mp4" if cfg.save_video else None
         episodes = cfg.eval_episodes
-        result = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed, video_path=video)
+        planned: list[EpisodeResult] | None = [] if self._scores_quality() else None
+        result = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed,
+                          video_path=video, record=planned)  # fmt: skip
         prior = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed, plan=False)
         result.update({f"pi_{k}": v for k, v in prior.items()})
         result["step"] = step
-        quality = self.reward_quality() if cfg.learned_reward else None
+        quality = self.reward_quality() if self._scores_quality() else None
         if quality is not None:
             self.logger.log(step, flat_metrics(quality))
             result["reward_quality"] = {k: quality[k] for k in ("pooled_rho", "auc")}
+        on_planned = self.planner_reward_quality(planned or [])
+        if on_planned is not None:
+            self.logger.log(step, flat_metrics(on_planned, "reward/planner_quality"))
+            result["planner_reward_quality"] = {k: on_planned[k] for k in ("pooled_rho", "auc")}
         self.state["curve"].append(result)
         self.logger.log(step, scalar_metrics(result, "eval"))
         hours = self.clock.hours_per_100k(step)
@@ -612,6 +628,22 @@ class Trainer:
             _plot_learned_reward(
                 self.agent, plot_eps, self.run_dir / f"learned_reward_{step}.png", title
             )
+
+    def _scores_quality(self) -> bool:
+        """Whether evaluations score the learned reward (it is learned and
+        ``reward_quality_episodes`` is not 0)."""
+        return bool(self.cfg.learned_reward and self.cfg.reward_quality_episodes)
+
+    def planner_reward_quality(self, planned: list[EpisodeResult]) -> dict[str, Any] | None:
+        """The learned reward's quality figures on the states of the planner's evaluation
+        episodes ``planned``, ranked against the task's own progress measure (the episodes
+        ran on the stage reward): the term where the planner acts, not where the expert
+        does. ``None`` without episodes or for a task that defines no progress measure."""
+        episodes = [HeldoutEpisode.from_result(result) for result in planned]
+        if not episodes or any(e.progress is None for e in episodes):
+            return None
+        scores = score_episodes(self.agent.learned_term, episodes)
+        return reward_quality(scores, episodes, self.num_stages, reference="progress")
 
     def reward_quality(self) -> dict[str, Any] | None:
         """The learned reward's quality figures (:func:`stagegym.reward.quality.reward_quality`)

@@ -93,6 +93,9 @@ class EpisodeResult:
     frames: list[np.ndarray] | None = None
     #: with ``observations=True``: every observation, the reset's first (``length + 1``)
     observations: list[dict[str, np.ndarray]] | None = None
+    #: with ``progress=True``: the task's :meth:`~stagegym.core.StageEnv.stage_progress` after
+    #: each step (``length`` entries, ``None`` where the task defines none)
+    progress: list[float | None] | None = None
 
     @property
     def length(self) -> int:
@@ -117,15 +120,18 @@ class _Recording:
         *,
         frames: bool,
         observations: bool,
+        progress: bool = False,
     ) -> None:
         self.seed, self.frames, self.observations = seed, frames, observations
-        self.num_stages = env.unwrapped.num_stages
+        self.base = env.unwrapped
+        self.num_stages = self.base.num_stages
         self.cameras = frames and any(is_image_key(key) for key in obs)
         self.kept_frames = (
             [compose_frame(obs, info["stage"], self.num_stages)] if self.cameras else []
         )
         self.kept_obs = [obs] if observations else []
         self.stages, self.rewards = [int(info["stage"])], []
+        self.progress: list[float | None] | None = [] if progress else None
 
     @property
     def length(self) -> int:
@@ -140,6 +146,8 @@ class _Recording:
             self.kept_frames.append(compose_frame(obs, info["stage"], self.num_stages))
         if self.observations:
             self.kept_obs.append(obs)
+        if self.progress is not None:
+            self.progress.append(self.base.stage_progress())
 
     def result(self, info: dict[str, Any]) -> EpisodeResult:
         """The episode, given its last step's ``info``."""
@@ -151,6 +159,7 @@ class _Recording:
             rewards=self.rewards,
             frames=self.kept_frames if self.frames else None,
             observations=self.kept_obs if self.observations else None,
+            progress=self.progress,
         )
 
 
@@ -161,6 +170,7 @@ def run_episode(
     seed: int,
     frames: bool = False,
     observations: bool = False,
+    progress: bool = False,
     on_step: StepCallback | None = None,
 ) -> EpisodeResult:
     """Reset ``env`` with ``seed`` and step it until the episode ends (terminated or
@@ -169,14 +179,16 @@ def run_episode(
     ``policy`` is a callable ``obs -> action``, an :class:`EnvPolicy` (a scripted expert), or
     ``None`` for uniform random actions from ``env.action_space`` (seed it for repeatable
     ones). ``frames`` keeps a video frame of each observation (stage bar of ``info["stage"]``
-    underneath), ``observations`` the observations themselves; ``on_step`` sees each step
-    (a progress bar, extra ``info`` keys).
+    underneath), ``observations`` the observations themselves, ``progress`` the task's
+    progress measure after each step; ``on_step`` sees each step (a progress bar, extra
+    ``info`` keys).
     """
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
     if isinstance(policy, EnvPolicy):
         policy.reset(base)
-    recording = _Recording(env, seed, obs, info, frames=frames, observations=observations)
+    recording = _Recording(env, seed, obs, info, frames=frames, observations=observations,
+                           progress=progress)  # fmt: skip
     done = False
     while not done:
         if policy is None:
@@ -199,6 +211,8 @@ def run_episodes_side_by_side(
     seeds: Sequence[int],
     *,
     frames: bool = False,
+    observations: bool = False,
+    progress: bool = False,
 ) -> list[EpisodeResult]:
     """The episodes seeded ``seeds``, run ``len(envs)`` at a time in lockstep: one call of
     ``policy`` per step for all of them, as a planner that batches its search wants.
@@ -207,7 +221,8 @@ def run_episodes_side_by_side(
     and each env's step in its episode (``0`` at an episode's first step, ``-1`` once the
     env has no episode left, its last observation standing in so that the batch keeps its
     shape), and returns one action per env. An env whose episode ends starts the next
-    seed. ``frames`` keeps the frames of the first episode (``seeds[0]``). The results are
+    seed. ``frames`` keeps the frames of the first episode (``seeds[0]``); ``observations``
+    and ``progress`` keep every episode's, as :func:`run_episode` does. The results are
     in the order of ``seeds`` and, episode by episode, what :func:`run_episode` returns
     for the same env, seed and actions.
 
@@ -238,7 +253,7 @@ def run_episodes_side_by_side(
         obs, info = envs[j].reset(seed=seeds[index])
         keep = frames and index == 0
         slots[j] = (index, _Recording(envs[j], seeds[index], obs, info, frames=keep,
-                                      observations=False))  # fmt: skip
+                                      observations=observations, progress=progress))  # fmt: skip
         last_obs[j] = obs
 
     for j in range(len(envs)):

@@ -96,11 +96,14 @@ def evaluate_side_by_side(
     seed: int,
     *,
     video_path: str | Path | None = None,
+    record: list[EpisodeResult] | None = None,
 ) -> dict[str, Any]:
     """:func:`evaluate_policy` with ``len(envs)`` episodes at a time in lockstep
     (:func:`~stagegym.episodes.run_episodes_side_by_side`): ``act(obs, t)`` answers one
     batch of observations per step, so a planner searches for all of them in one call.
-    The same seeds, the same result keys.
+    The same seeds, the same result keys. ``record``: a list that gets the episodes, with
+    their observations and the task's progress after each step (to score a learned reward
+    on the states the policy reached).
 
     Example:
         >>> import gymnasium as gym, stagegym
@@ -111,7 +114,12 @@ def evaluate_side_by_side(
         [0, 0, 0]
     """
     seeds = [seed + episode for episode in range(episodes)]
-    results = run_episodes_side_by_side(envs, act, seeds, frames=video_path is not None)
+    keep = record is not None
+    results = run_episodes_side_by_side(
+        envs, act, seeds, frames=video_path is not None, observations=keep, progress=keep
+    )
+    if record is not None:
+        record.extend(results)
     return _summary(results, video_path)
 
 

@@ -86,8 +86,9 @@ def test_frames_observations_and_on_step() -> None:
 
 def test_side_by_side_episodes_are_the_one_by_one_episodes() -> None:
     """Two envs, five seeds, episodes of different lengths (ending at success): each
-    episode is the one :func:`run_episode` gives its seed, an env whose episode ends starts
-    the next seed, and only the first episode keeps frames."""
+    episode is the one :func:`run_episode` gives its seed (its observations and progress
+    too), an env whose episode ends starts the next seed, and only the first episode keeps
+    frames."""
     envs = [gym.make(TOY, terminate_on_success=True) for _ in range(2)]
     experts = [get_expert(TOY) for _ in envs]
     steps_seen = []
@@ -103,13 +104,23 @@ def test_side_by_side_episodes_are_the_one_by_one_episodes() -> None:
         return actions
 
     seeds = [3, 4, 5, 6, 7]
-    results = run_episodes_side_by_side(envs, experts_side_by_side, seeds, frames=True)
-    alone = [run_episode(_env(terminate_on_success=True), get_expert(TOY), seed=s) for s in seeds]
+    results = run_episodes_side_by_side(envs, experts_side_by_side, seeds, frames=True,
+                                        observations=True, progress=True)  # fmt: skip
+    single_env = gym.make(TOY, terminate_on_success=True)
+    alone = [run_episode(single_env, get_expert(TOY), seed=s, observations=True, progress=True)
+             for s in seeds]  # fmt: skip
     assert [r.seed for r in results] == seeds
     for together, single in zip(results, alone, strict=True):
         assert (together.success, together.max_stage, together.stages, together.rewards) == (
             single.success, single.max_stage, single.stages, single.rewards
         )  # fmt: skip
+        assert together.progress == single.progress and len(single.progress) == single.length
+        assert all(
+            np.array_equal(a[k], b[k])
+            for a, b in zip(together.observations, single.observations, strict=True)
+            for k in a
+        )
+    assert results[-1].progress[-1] == 0.0  # at success
     assert len({r.length for r in results}) > 1  # the envs ran out of step
     assert len(results[0].frames) == results[0].length + 1
     assert all(r.frames is None for r in results[1:])

@@ -28,7 +28,9 @@ trajectory gets closer to stage ``k + 1``. This module measures that without an 
 trainer logs the same figures as ``reward/quality/...`` at every evaluation. The expert's
 states are not the ones a learner's planner reaches: :func:`policy_rollouts` rolls out any
 policy (seeds from :data:`PLANNER_SEED` on) for the same figures on its own states
-(``stagegym reward quality TASK --run RUN --planner-episodes N``).
+(``stagegym reward quality TASK --run RUN --planner-episodes N``), and the trainer scores
+its planner's evaluation episodes, which ran on the stage reward, against the task's
+progress (``reference="progress"``) as ``reward/planner_quality/...``.
 
 Example:
     >>> eps = heldout_rollouts("ToyPickPlace", episodes=2, rates=(0.0, 0.6), progress=False)
@@ -55,6 +57,7 @@ try:
 except ImportError as exc:  # not in the core install
     raise missing_extra("scipy", "reward", __name__, exc) from exc
 
+from stagegym.episodes import EpisodeResult
 from stagegym.reward.stages import steps_to_next_stage
 
 __all__ = [
@@ -99,8 +102,9 @@ class HeldoutEpisode:
     """Observation key -> ``(T, ...)``: row ``t`` is the observation after step ``t``."""
     stage: np.ndarray
     """``(T,)`` stage rewards (``info["stage"]``) of those observations."""
-    dense: np.ndarray
-    """``(T,)`` the simulator's dense reward of each step (``reward_mode="dense"``)."""
+    dense: np.ndarray | None
+    """``(T,)`` the simulator's dense reward of each step (``reward_mode="dense"``), or
+    ``None`` for an episode rolled out on another reward (an agent's evaluation episodes)."""
     noise: float
     """The random-action rate it was rolled out with."""
     seed: int
@@ -110,6 +114,26 @@ class HeldoutEpisode:
     progress: np.ndarray | None = None
     """``(T,)`` the task's own progress measure of those states
     (:meth:`~stagegym.core.StageEnv.stage_progress`), or ``None`` where it defines none."""
+
+    @classmethod
+    def from_result(cls, result: EpisodeResult, noise: float = 0.0) -> HeldoutEpisode:
+        """The episode of ``result``, recorded with ``observations=True`` (and
+        ``progress=True`` for :attr:`progress`), without :attr:`dense`: the result's rewards
+        are whatever its env's ``reward_mode`` gave."""
+        if result.observations is None:
+            raise ValueError("HeldoutEpisode.from_result needs a result with observations")
+        rows = result.observations[1:]
+        progress = result.progress
+        return cls(
+            obs={k: np.stack([r[k] for r in rows]) for k in rows[0]},
+            stage=np.asarray(result.stages[1:], np.int64),
+            dense=None,
+            noise=noise,
+            seed=result.seed,
+            success=bool(result.success),
+            progress=None if progress is None or None in progress
+            else np.asarray(progress, np.float64),
+        )  # fmt: skip
 
 
 def heldout_rollouts(
@@ -175,24 +199,13 @@ def policy_rollouts(
 
 
 def _rollout(env: Any, policy: Any, seed: int, noise: float) -> HeldoutEpisode:
+    """One episode in ``env`` (made with ``reward_mode="dense"``), its rewards the dense ones."""
     from stagegym.episodes import run_episode
 
-    progress: list[float | None] = []
-
-    def record(*_: Any) -> None:
-        progress.append(env.unwrapped.stage_progress())
-
-    result = run_episode(env, policy, seed=seed, observations=True, on_step=record)
-    rows = result.observations[1:]
-    return HeldoutEpisode(
-        obs={k: np.stack([r[k] for r in rows]) for k in rows[0]},
-        stage=np.asarray(result.stages[1:], np.int64),
-        dense=np.asarray(result.rewards, np.float64),
-        noise=noise,
-        seed=seed,
-        success=bool(result.success),
-        progress=None if None in progress else np.asarray(progress, np.float64),
-    )
+    result = run_episode(env, policy, seed=seed, observations=True, progress=True)
+    episode = HeldoutEpisode.from_result(result, noise)
+    episode.dense = np.asarray(result.rewards, np.float64)
+    return episode
 
 
 def score_episodes(scorer: Scorer, episodes: Sequence[HeldoutEpisode]) -> list[np.ndarray]:
@@ -249,9 +262,15 @@ def _mean(values: list[float]) -> float:
 
 
 def reward_quality(
-    scores: Sequence[np.ndarray], episodes: Sequence[HeldoutEpisode], num_stages: int
+    scores: Sequence[np.ndarray],
+    episodes: Sequence[HeldoutEpisode],
+    num_stages: int,
+    reference: str = "dense",
 ) -> dict[str, Any]:
-    """The per-stage figures (module docstring) of ``scores`` (one array per episode).
+    """The per-stage figures (module docstring) of ``scores`` (one array per episode),
+    ranked against the episodes' ``reference``: ``"dense"``, the simulator's dense reward,
+    or ``"progress"``, the task's own progress measure (for episodes recorded on another
+    reward, e.g. an agent's evaluation episodes).
 
     Returns ``{"stages": [{"stage": k, "states": n, "segments": m, "pooled_rho": ..., ...}
     for k < N], "pooled_rho": mean over stages, "auc": mean over stages, "episodes": E,
@@ -259,17 +278,22 @@ def reward_quality(
     """
     if len(scores) != len(episodes):
         raise ValueError(f"{len(scores)} score arrays for {len(episodes)} episodes")
+    if reference not in ("dense", "progress"):
+        raise ValueError(f"reference must be 'dense' or 'progress', got {reference!r}")
+    refs = [getattr(e, reference) for e in episodes]
+    if any(r is None for r in refs):
+        raise ValueError(f"an episode has no {reference} to rank the scores against")
     stages = []
     for k in range(int(num_stages)):
         pool_s, pool_d = [], []
         within, ttn, dstep, seg_score, seg_pass = [], [], [], [], []
-        for s, e in zip(scores, episodes, strict=True):
+        for s, e, ref in zip(scores, episodes, refs, strict=True):
             if s.shape != e.stage.shape:
                 raise ValueError(f"scores {s.shape} do not match the episode's {e.stage.shape}")
             at = e.stage == k
             if not at.any():
                 continue
-            sk, dk = s[at], e.dense[at]
+            sk, dk = s[at], ref[at]
             pool_s.append(sk)
             pool_d.append(dk)
             if at.sum() >= _MIN_STATES:
@@ -280,7 +304,7 @@ def reward_quality(
                 ttn.append(_spearman(sk[passing], -to_next[passing]))
             both = np.flatnonzero(at[1:] & at[:-1])  # consecutive steps, both at stage k
             if len(both) >= _MIN_STATES:
-                dstep.append(_spearman(np.diff(s)[both], np.diff(e.dense)[both]))
+                dstep.append(_spearman(np.diff(s)[both], np.diff(ref)[both]))
             seg_score.append(float(sk.mean()))
             seg_pass.append(bool(passing.any()))
         all_s = np.concatenate(pool_s) if pool_s else np.zeros(0)

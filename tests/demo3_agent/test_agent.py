@@ -137,8 +137,10 @@ def test_tiny_run_on_the_three_stage_built_in_task(tmp_path, stages: int | None)
     config = json.loads((tmp_path / "stack" / "config.json").read_text())
     config = config.get("config", config)
     assert (config["anneal_steps"], config["mppi_prior_std"]) == (5_000, 0.5)
-    quality = (tmp_path / "stack" / "reward.csv").read_text().splitlines()[0]
-    assert quality.count("pooled_rho") == (stages or 3) + 1  # per stage below success + mean
+    header = (tmp_path / "stack" / "reward.csv").read_text().splitlines()[0].split(",")
+    for where in ("reward/quality/", "reward/planner_quality/"):  # held out, planner's states
+        columns = [c for c in header if c.startswith(where) and c.endswith("pooled_rho")]
+        assert len(columns) == (stages or 3) + 1  # per stage below success + mean
 
 
 def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
@@ -152,7 +154,9 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys) -> None:
     assert results["steps"] == 100 and results["final"]["success_rate"] >= 0
     assert (run / "eval.csv").exists() and (run / "train.csv").exists()
     assert "reward/quality/stage0/pooled_rho" in (run / "reward.csv").read_text()
-    assert set(results["final"]["reward_quality"]) == {"pooled_rho", "auc"}
+    assert "reward/planner_quality/stage0/auc" in (run / "reward.csv").read_text()
+    for figures in ("reward_quality", "planner_reward_quality"):
+        assert set(results["final"][figures]) == {"pooled_rho", "auc"}
     assert (run / "learned_reward_100.png").exists() and (run / "success.png").exists()
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 1
     listed = capsys.readouterr().out.splitlines()[-1]  # only what the run wrote: no videos/
