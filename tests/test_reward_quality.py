@@ -22,7 +22,10 @@ def test_an_episode_on_the_stage_reward_is_ranked_against_the_task_progress() ->
     assert episode.stage.shape == episode.progress.shape == (result.length,)
     with pytest.raises(ValueError, match="no dense to rank"):
         reward_quality([episode.progress], [episode], num_stages=2)
-    exact = reward_quality([episode.progress], [episode], num_stages=2, reference="progress")
+    more = [run_episode(env, get_expert(TOY), seed=s, observations=True, progress=True)
+            for s in (2, 3)]  # fmt: skip
+    episodes = [episode, *map(HeldoutEpisode.from_result, more)]  # the carry is short
+    exact = reward_quality([e.progress for e in episodes], episodes, 2, reference="progress")
     assert [row["pooled_rho"] for row in exact["stages"]] == pytest.approx([1.0, 1.0])
     # the same episode on the dense reward: the same states and progress, the dense reward too
     dense_env = gym.make(TOY, obs_mode="state", cameras=(), reward_mode="dense")

@@ -86,7 +86,8 @@ HELDOUT_SEED = 7_000_000
 PLANNER_SEED = 8_000_000
 #: the per-stage figures of :func:`reward_quality`, in table order
 METRICS: tuple[str, ...] = ("pooled_rho", "within_rho", "ttn_rho", "dstep_rho", "auc")
-#: fewest states of a stage inside one episode for its within-episode figures
+#: fewest states of a stage for its pooled figure, and inside one episode for its
+#: within-episode ones
 _MIN_STATES = 8
 
 Scorer = Callable[[Mapping[str, np.ndarray], np.ndarray], np.ndarray]
@@ -313,7 +314,7 @@ def reward_quality(
             "stage": k,
             "states": len(all_s),
             "segments": len(seg_pass),
-            "pooled_rho": _spearman(all_s, all_d),
+            "pooled_rho": _spearman(all_s, all_d) if len(all_s) >= _MIN_STATES else math.nan,
             "within_rho": _mean(within),
             "ttn_rho": _mean(ttn),
             "dstep_rho": _mean(dstep),
@@ -329,17 +330,18 @@ def reward_quality(
 
 
 def flat_metrics(quality: Mapping[str, Any], prefix: str = "reward/quality") -> dict[str, float]:
-    """``quality`` as flat log keys: ``{prefix}/stage{k}/{metric}`` and the two means.
+    """``quality`` as flat log keys: ``{prefix}/stage{k}/{metric}`` (with the stage's
+    ``states`` and ``segments``, what each figure rests on) and the two means.
 
     Example:
-        >>> q = {"stages": [{"stage": 0, "pooled_rho": 0.5, "auc": 0.9}], "pooled_rho": 0.5,
-        ...      "auc": 0.9}
+        >>> q = {"stages": [{"stage": 0, "states": 40, "pooled_rho": 0.5, "auc": 0.9}],
+        ...      "pooled_rho": 0.5, "auc": 0.9}
         >>> flat_metrics(q)
-        {'reward/quality/stage0/pooled_rho': 0.5, 'reward/quality/stage0/auc': 0.9, 'reward/quality/pooled_rho': 0.5, 'reward/quality/auc': 0.9}
+        {'reward/quality/stage0/states': 40.0, 'reward/quality/stage0/pooled_rho': 0.5, 'reward/quality/stage0/auc': 0.9, 'reward/quality/pooled_rho': 0.5, 'reward/quality/auc': 0.9}
     """  # noqa: E501
     out = {}
     for row in quality["stages"]:
-        for metric in METRICS:
+        for metric in ("states", "segments", *METRICS):
             if metric in row:
                 out[f"{prefix}/stage{row['stage']}/{metric}"] = float(row[metric])
     out[f"{prefix}/pooled_rho"] = float(quality["pooled_rho"])
