@@ -375,7 +375,8 @@ class Demo3Config:
     0: off)."""
     reward_quality_episodes: int = 10
     """Held-out expert rollouts per random-action rate on which every evaluation scores the
-    learned reward (:mod:`stagegym.reward.quality`; 0: none)."""
+    learned reward, beside the planner's own evaluation episodes (:mod:`stagegym.reward.quality`;
+    0: neither)."""
     disc_lr: float = 3e-4
     """Discriminator learning rate."""
     alpha0: float | None = None

@@ -57,7 +57,7 @@ try:
 except ImportError as exc:  # not in the core install
     raise missing_extra("scipy", "reward", __name__, exc) from exc
 
-from stagegym.episodes import EpisodeResult
+from stagegym.episodes import EpisodeResult, run_episode
 from stagegym.reward.stages import steps_to_next_stage
 
 __all__ = [
@@ -201,8 +201,6 @@ def policy_rollouts(
 
 def _rollout(env: Any, policy: Any, seed: int, noise: float) -> HeldoutEpisode:
     """One episode in ``env`` (made with ``reward_mode="dense"``), its rewards the dense ones."""
-    from stagegym.episodes import run_episode
-
     result = run_episode(env, policy, seed=seed, observations=True, progress=True)
     episode = HeldoutEpisode.from_result(result, noise)
     episode.dense = np.asarray(result.rewards, np.float64)
