@@ -602,17 +602,18 @@ class Trainer:
         cfg, step = self.cfg, self.state["step"]
         video = self.run_dir / "videos" / f"eval_{step}.mp4" if cfg.save_video else None
         episodes = cfg.eval_episodes
-        planned: list[EpisodeResult] | None = [] if self._scores_quality() else None
+        scoring = bool(cfg.learned_reward and cfg.reward_quality_episodes)
+        planned: list[EpisodeResult] = []
         result = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed,
-                          video_path=video, record=planned)  # fmt: skip
+                          video_path=video, record=planned if scoring else None)  # fmt: skip
         prior = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed, plan=False)
         result.update({f"pi_{k}": v for k, v in prior.items()})
         result["step"] = step
-        quality = self.reward_quality() if self._scores_quality() else None
+        quality = self.reward_quality() if scoring else None
         if quality is not None:
             self.logger.log(step, flat_metrics(quality))
             result["reward_quality"] = {k: quality[k] for k in ("pooled_rho", "auc")}
-        on_planned = self.planner_reward_quality(planned or [])
+        on_planned = self.planner_reward_quality(planned)
         if on_planned is not None:
             self.logger.log(step, flat_metrics(on_planned, "reward/planner_quality"))
             result["planner_reward_quality"] = {k: on_planned[k] for k in ("pooled_rho", "auc")}
@@ -628,11 +629,6 @@ class Trainer:
             _plot_learned_reward(
                 self.agent, plot_eps, self.run_dir / f"learned_reward_{step}.png", title
             )
-
-    def _scores_quality(self) -> bool:
-        """Whether evaluations score the learned reward (it is learned and
-        ``reward_quality_episodes`` is not 0)."""
-        return bool(self.cfg.learned_reward and self.cfg.reward_quality_episodes)
 
     def planner_reward_quality(self, planned: list[EpisodeResult]) -> dict[str, Any] | None:
         """The learned reward's quality figures on the states of the planner's evaluation
