@@ -25,13 +25,12 @@ unreadable.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import pickle
 import random
 import re
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +43,7 @@ import stagegym
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
+from demo3_agent.evaluator import EvaluationPoint, EvaluationProcess, Evaluator, evaluate
 from demo3_agent.layers import fused_compile_seconds
 from demo3_agent.logger import Logger
 from stagegym import training
@@ -51,22 +51,11 @@ from stagegym.atomic import ensure_free_space, write_errors, write_json
 from stagegym.checkpoints import load_latest, reading
 from stagegym.core import is_image_key
 from stagegym.devices import configure_process
-from stagegym.episodes import EpisodeResult
 from stagegym.errors import CheckpointError, DifferentRunError
 from stagegym.evaluation import (
-    evaluate_side_by_side,
     plot_success,
     scalar_metrics,
     write_results,
-)
-from stagegym.reward.cli import plot_env_kwargs
-from stagegym.reward.plot import plot_stage_rewards
-from stagegym.reward.quality import (
-    HeldoutEpisode,
-    flat_metrics,
-    heldout_rollouts,
-    reward_quality,
-    score_episodes,
 )
 
 __all__ = [
@@ -106,49 +95,6 @@ def load_demos(cfg: Demo3Config, keys: list[str], image_size: int | None) -> lis
             }
         )
     return episodes
-
-
-def evaluate(
-    agent: Demo3Agent,
-    envs: gym.Env | Sequence[gym.Env],
-    episodes: int,
-    seed: int,
-    *,
-    use_bc: bool = False,
-    plan: bool = True,
-    video_path: Path | None = None,
-    record: list[EpisodeResult] | None = None,
-) -> dict[str, Any]:
-    """Success rate, max stage and return over ``episodes`` seeded evaluation episodes of
-    the planner, the policy prior (``plan=False``) or the frozen BC policy (``use_bc``),
-    ``len(envs)`` episodes side by side (one batched search per step). The planner's draws
-    come from a stream seeded by ``seed`` and the caller's stream goes on after as if the
-    episodes had not been run: how a run evaluates never changes how it trains. ``record``
-    gets the episodes (:func:`stagegym.evaluation.evaluate_side_by_side`)."""
-    envs = [envs] if isinstance(envs, gym.Env) else list(envs)
-    with _own_random_stream(agent.device, seed):
-        return evaluate_side_by_side(
-            lambda obs, t: agent.act_batch(obs, t, eval_mode=True, use_bc=use_bc, plan=plan),
-            envs,
-            episodes,
-            seed,
-            video_path=video_path,
-            record=record,
-        )
-
-
-@contextlib.contextmanager
-def _own_random_stream(device: torch.device, seed: int) -> Iterator[None]:
-    """Torch's draws inside (on the CPU and on ``device``) from a state seeded by ``seed``;
-    the states before are restored on the way out."""
-    cuda = []
-    if device.type == "cuda":
-        cuda = [torch.cuda.current_device() if device.index is None else device.index]
-    with torch.random.fork_rng(devices=cuda):
-        torch.default_generator.manual_seed(seed)
-        for index in cuda:
-            torch.cuda.default_generators[index].manual_seed(seed)
-        yield
 
 
 def sample_batch(
@@ -270,20 +216,6 @@ def _restore_episodes(folder: Path, state: Mapping[str, Any]) -> list[dict[str, 
     return episodes
 
 
-def _plot_learned_reward(
-    agent: Demo3Agent, episodes: list[dict[str, Any]], path: Path, title: str
-) -> None:
-    curves = []
-    for i, ep in enumerate(episodes):
-        obs = {k: v[1:] for k, v in ep["obs"].items()}  # the states each reward was earned in
-        label = ep.get("label", f"episode {i}")
-        curves.append({"dense": agent.learned_reward(obs, ep["reward"]), "stage": ep["reward"],
-                       "label": label})  # fmt: skip
-    plot_stage_rewards(curves, path, num_stages=agent.num_stages, beta=agent.cfg.beta,
-                       title=title, xlabel="step", ylabel="stage reward + learned term",
-                       figsize=(6, 3.2), dpi=110, legend_size=7)  # fmt: skip
-
-
 class Trainer:
     """One DEMO3 run in ``run_dir``: :meth:`run` is :meth:`pretrain_bc` (unless done),
     :meth:`interact` and :meth:`finish`. The caller holds the folder's
@@ -325,12 +257,18 @@ class Trainer:
         self.eval_envs = [training.make_env(cfg) for _ in range(width)]
         self.spec = stagegym.get_spec(cfg.task)
         self.num_stages = self.env.unwrapped.num_stages  # the task's, or at cfg.stages
-        shapes = agent_obs_shapes(self.env, cfg)
-        self.keys = list(shapes)
-        action_dim = self.env.action_space.shape[0]
-        self.agent = Demo3Agent(cfg, shapes, action_dim, self.num_stages)
-        self._build_buffers(next((s[0] for k, s in shapes.items() if is_image_key(k)), None))
+        self.shapes = agent_obs_shapes(self.env, cfg)
+        self.keys = list(self.shapes)
+        self.agent = Demo3Agent(cfg, self.shapes, self.env.action_space.shape[0], self.num_stages)
+        image_size = next((s[0] for k, s in self.shapes.items() if is_image_key(k)), None)
+        self._build_buffers(image_size)
         self.eval_seed = training.eval_seed(cfg)
+        demo = self.demo_episodes[0] if self.demo_episodes else None
+        self.evaluator = Evaluator(
+            cfg, self.run_dir, self.num_stages, envs=self.eval_envs, demo=demo
+        )
+        #: phase 2's evaluation process (``eval_process``), started with phase 2
+        self._evaluations: EvaluationProcess | None = None
         self.seed_steps = int(cfg.seed_steps or 0)
         self.rng = np.random.default_rng(cfg.seed + 3)  # who acts, the BC policy's noise
         self.disc_rng = np.random.default_rng(cfg.seed + 4)  # the discriminators' batches
@@ -367,7 +305,6 @@ class Trainer:
         self._metrics: dict[str, float] = {}
         self.clock = self._run_clock()
         self._bar: tqdm | None = None
-        self._heldout: list[Any] | None = None  # the reward-quality rollouts, made once
 
     def _check_budget(self) -> None:
         """A resume cannot undo steps: a ``--steps`` budget below the checkpoint's step is a
@@ -473,16 +410,26 @@ class Trainer:
         self._bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                          disable=not self.progress)  # fmt: skip
         self.clock = self._run_clock()  # phase 2's speed: phase 1 not counted
+        if cfg.eval_process and self._evaluations is None and state["step"] < cfg.steps:
+            self._evaluations = EvaluationProcess(
+                cfg, self.run_dir, self.shapes, self.env.action_space.shape[0],
+                self.num_stages, self.evaluator.demo,
+            )  # fmt: skip
         while state["step"] < cfg.steps:
             episode, info = self.collect_episode()
             self._bar.set_postfix(success=info["success"], stage=info["max_stage"])
-            if state["step"] >= next_eval or state["step"] >= cfg.steps:
+            self._record_finished()
+            done = state["step"] >= cfg.steps
+            if state["step"] >= next_eval or done:
                 while next_eval <= state["step"]:  # one evaluation, however long the episode
                     next_eval += cfg.eval_every
                 state["next_eval"] = next_eval
                 self.record_evaluation(episode)
+            self._record_finished(wait=done)
+            # a checkpoint holds every evaluation before it: one due while an evaluation
+            # runs in its process waits for it (the same steps, a later episode end)
             due = state["step"] - self._last_checkpoint >= cfg.checkpoint_every
-            if due or state["step"] >= cfg.steps:
+            if (due or done) and not self._evaluating():
                 self.save_checkpoint()
         self._bar.close()
 
@@ -596,77 +543,38 @@ class Trainer:
 
     # ---------------------------------------------------------------- evaluation and files
     def record_evaluation(self, latest_episode: dict[str, Any]) -> None:
-        """Evaluate the planner (with a video if ``save_video``) and the policy prior, add
-        the point to the curve, log it, rewrite ``results.json`` (not complete yet) and, with
-        the learned reward, plot it on a demo and ``latest_episode``."""
-        cfg, step = self.cfg, self.state["step"]
-        video = self.run_dir / "videos" / f"eval_{step}.mp4" if cfg.save_video else None
-        episodes = cfg.eval_episodes
-        scoring = bool(cfg.learned_reward and cfg.reward_quality_episodes)
-        planned: list[EpisodeResult] = []
-        result = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed,
-                          video_path=video, record=planned if scoring else None)  # fmt: skip
-        prior = evaluate(self.agent, self.eval_envs, episodes, self.eval_seed, plan=False)
-        result.update({f"pi_{k}": v for k, v in prior.items()})
-        result["step"] = step
-        quality = self.reward_quality() if scoring else None
-        if quality is not None:
-            self.logger.log(step, flat_metrics(quality))
-            result["reward_quality"] = {k: quality[k] for k in ("pooled_rho", "auc")}
-        on_planned = self.planner_reward_quality(planned)
-        if on_planned is not None:
-            self.logger.log(step, flat_metrics(on_planned, "reward/planner_quality"))
-            result["planner_reward_quality"] = {k: on_planned[k] for k in ("pooled_rho", "auc")}
-        self.state["curve"].append(result)
-        self.logger.log(step, scalar_metrics(result, "eval"))
-        hours = self.clock.hours_per_100k(step)
+        """Evaluate the agent at this step (:class:`~demo3_agent.evaluator.Evaluator`: the
+        planner, the policy prior, the learned reward's quality and plot on a demo and
+        ``latest_episode``) and :meth:`record` it; with ``eval_process``, start it in the
+        evaluation process instead, the one before it recorded first."""
+        step = self.state["step"]
+        if self._evaluations is None:
+            self.record(self.evaluator(self.agent, step, latest_episode))
+            return
+        if self._evaluations.pending is not None:  # one at a time
+            self.record(self._evaluations.collect())
+        self._evaluations.submit(self.agent, step, latest_episode)
+
+    def record(self, point: EvaluationPoint) -> None:
+        """Add an evaluation to the curve, log it and rewrite ``results.json`` (not complete
+        yet)."""
+        if point.metrics:
+            self.logger.log(point.step, point.metrics)
+        self.state["curve"].append(point.result)
+        self.logger.log(point.step, scalar_metrics(point.result, "eval"))
+        hours = self.clock.hours_per_100k(self.state["step"])
         self.state["hours_per_100k"] = hours
         write_results(self.run_dir, self.results(hours))
-        if cfg.learned_reward and self.demo_episodes:
-            plot_eps = [dict(self.demo_episodes[0], label="demo (success)"),
-                        dict(latest_episode, label="latest rollout")]  # fmt: skip
-            title = f"{self.spec.name}: learned reward after {step} interactions"
-            _plot_learned_reward(
-                self.agent, plot_eps, self.run_dir / f"learned_reward_{step}.png", title
-            )
 
-    def planner_reward_quality(self, planned: list[EpisodeResult]) -> dict[str, Any] | None:
-        """The learned reward's quality figures on the states of the planner's evaluation
-        episodes ``planned``, ranked against the task's own progress measure (the episodes
-        ran on the stage reward): the term where the planner acts, not where the expert
-        does. ``None`` without episodes or for a task that defines no progress measure."""
-        episodes = [HeldoutEpisode.from_result(result) for result in planned]
-        if not episodes or any(e.progress is None for e in episodes):
-            return None
-        scores = score_episodes(self.agent.learned_term, episodes)
-        return reward_quality(scores, episodes, self.num_stages, reference="progress")
+    def _record_finished(self, wait: bool = False) -> None:
+        """Record the evaluation under way in the evaluation process once it has finished
+        (``wait``: waiting for it)."""
+        evaluations = self._evaluations
+        if evaluations is not None and (evaluations.ready() or (wait and evaluations.pending)):
+            self.record(evaluations.collect())
 
-    def reward_quality(self) -> dict[str, Any] | None:
-        """The learned reward's quality figures (:func:`stagegym.reward.quality.reward_quality`)
-        on the task's held-out expert rollouts, rolled out once per run; ``None`` for a task
-        without a scripted expert, or with ``reward_quality_episodes=0``."""
-        if not self.cfg.reward_quality_episodes:
-            return None
-        if self._heldout is None:
-            from stagegym.experts import get_expert
-
-            try:
-                expert = get_expert(self.spec.id)
-            except LookupError:
-                self._heldout = []
-                return None
-            # the agent's observations, with the privileged state the expert reads
-            kwargs = plot_env_kwargs(expert.env_kwargs, self.cfg.obs, self.cfg.image_size)
-            if self.cfg.stages is not None:
-                kwargs["stages"] = self.cfg.stages
-            self._heldout = heldout_rollouts(
-                self.spec.id, episodes=self.cfg.reward_quality_episodes, env_kwargs=kwargs,
-                progress=False,
-            )  # fmt: skip
-        if not self._heldout:
-            return None
-        scores = score_episodes(self.agent.learned_term, self._heldout)
-        return reward_quality(scores, self._heldout, self.num_stages)
+    def _evaluating(self) -> bool:
+        return self._evaluations is not None and self._evaluations.pending is not None
 
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
@@ -731,6 +639,9 @@ class Trainer:
             env.close()
 
     def close(self) -> None:
-        """Close the logs and the envs."""
+        """Close the logs, the envs and the evaluation process."""
         self.logger.close()
         self.close_envs()
+        if self._evaluations is not None:
+            self._evaluations.close()
+            self._evaluations = None
