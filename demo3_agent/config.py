@@ -146,10 +146,9 @@ SIMULATOR_DEFAULTS: dict[str, SimulatorDefaults] = {
 #: values are compared field by field); every other field is the run's identity, which a
 #: resume must repeat (``stagegym.training.check_same_run``)
 RESUMABLE_FIELDS = frozenset({"steps", "eval_every", "eval_episodes", "eval_side_by_side",
-                              "eval_process", "checkpoint_every", "save_video", "device",
-                              "bf16", "threads", "compile", "compile_update",
-                              "keep_freed_memory", "run_dir", "run_name", "extra",
-                              "preset"})  # fmt: skip
+                              "checkpoint_every", "save_video", "device", "bf16", "threads",
+                              "compile", "compile_update", "keep_freed_memory", "run_dir",
+                              "run_name", "extra", "preset"})  # fmt: skip
 #: the switches ``schedule`` fills (besides the seeding and annealing ones)
 _SWITCHES = ("alpha0", "pi_bc_coef", "disc_gate", "disc_balanced", "disc_encoder_grad",
              "disc_input", "disc_target", "disc_dim", "disc_layers", "disc_activation",
@@ -429,10 +428,6 @@ class Demo3Config:
     eval_side_by_side: int | None = None
     """Evaluation episodes run at once, one env each and one batched search per step
     (``None``: all of ``eval_episodes`` on the built-in tasks, 1 on the simulators)."""
-    eval_process: bool = False
-    """Run phase 2's evaluations in a process of their own, one torch thread, while the
-    training goes on (the same figures; a checkpoint due meanwhile waits for it): for a
-    machine with a core to spare."""
     checkpoint_every: int = 5_000
     """Save a resumable checkpoint every this many env steps (and at every episode end
     after it)."""

@@ -1,26 +1,19 @@
-"""Phase 2's evaluations: :class:`Evaluator` scores the agent at a step, in the training
-process or, as :class:`EvaluationProcess`, in a process of its own beside the training.
+"""DEMO3's evaluations: :func:`evaluate` runs seeded episodes of the planner, the policy
+prior or the BC policy; :class:`Evaluator` is phase 2's evaluation at a step.
 
-An evaluation is the planner's and the policy prior's seeded episodes (with a video of the
-first), the learned reward's quality on the task's held-out expert rollouts and on the
+Phase 2's evaluation is the planner's and the policy prior's seeded episodes (with a video of
+the first), the learned reward's quality on the task's held-out expert rollouts and on the
 planner's own evaluation states, and the learned reward plotted on a demo and the latest
 training episode. It reads the agent and nothing of the training loop, and draws from its
-own random streams, so the figures depend on the agent's parameters alone: the same in
-either process.
-
-:class:`EvaluationProcess` hands each evaluation the agent's state (its ``state_dict``) and
-runs it in a spawned child with one torch thread, so that on a machine with a core to spare
-the training does not wait for its evaluations (``Demo3Config.eval_process``).
+own random streams: the figures depend on the agent's parameters alone, and the training
+goes on as if it had not run.
 """
 
 from __future__ import annotations
 
 import contextlib
-import io
-import multiprocessing
-import traceback
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +24,6 @@ import stagegym
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.config import Demo3Config
 from stagegym import training
-from stagegym.devices import configure_process
 from stagegym.episodes import EpisodeResult
 from stagegym.evaluation import evaluate_side_by_side
 from stagegym.reward.cli import plot_env_kwargs
@@ -44,7 +36,7 @@ from stagegym.reward.quality import (
     score_episodes,
 )
 
-__all__ = ["EvaluationPoint", "EvaluationProcess", "Evaluator", "evaluate", "plot_learned_reward"]
+__all__ = ["EvaluationPoint", "Evaluator", "evaluate", "plot_learned_reward"]
 
 
 def evaluate(
@@ -211,106 +203,3 @@ class Evaluator:
     def close(self) -> None:
         for env in self.envs:
             env.close()
-
-
-class EvaluationProcess:
-    """An :class:`Evaluator` in a spawned child process with one torch thread: one
-    evaluation at a time, handed the agent's state by :meth:`submit` and collected by
-    :meth:`collect`. The child builds its own agent (``shapes``, ``action_dim``) and envs; an
-    evaluation that fails there is raised here as a ``RuntimeError`` with its traceback."""
-
-    def __init__(
-        self,
-        cfg: Demo3Config,
-        run_dir: Path,
-        shapes: dict[str, tuple[int, ...]],
-        action_dim: int,
-        num_stages: int,
-        demo: dict[str, Any] | None,
-    ) -> None:
-        context = multiprocessing.get_context("spawn")  # fork would copy torch's thread pools
-        self._conn, child = context.Pipe()
-        args = (child, replace(cfg, threads=1), str(run_dir), shapes, action_dim, num_stages, demo)
-        self._process = context.Process(target=_serve, args=args, daemon=True)
-        self._process.start()
-        child.close()
-        #: the step of the evaluation under way, ``None`` when there is none
-        self.pending: int | None = None
-
-    def submit(self, agent: Demo3Agent, step: int, latest_episode: dict[str, Any]) -> None:
-        """Start the evaluation at ``step`` of ``agent`` as it is now (at most one runs)."""
-        if self.pending is not None:
-            raise RuntimeError(f"the evaluation at step {self.pending} is still under way")
-        if not self._process.is_alive():
-            raise RuntimeError(self._died(step))
-        # bytes, not tensors: a tensor sent through a pipe is shared with the child, which
-        # would then read parameters that the training goes on changing
-        state = io.BytesIO()
-        torch.save(agent.state_dict(), state)
-        try:
-            self._conn.send((step, state.getvalue(), latest_episode))
-        except (BrokenPipeError, ConnectionResetError):
-            raise RuntimeError(self._died(step)) from None
-        self.pending = step
-
-    def ready(self) -> bool:
-        """Whether the evaluation under way has finished (``False`` when there is none)."""
-        return self.pending is not None and self._conn.poll()
-
-    def collect(self) -> EvaluationPoint:
-        """The evaluation under way, waiting for it to finish."""
-        if self.pending is None:
-            raise RuntimeError("no evaluation under way")
-        step, self.pending = self.pending, None
-        try:
-            kind, payload = self._conn.recv()
-        except (EOFError, ConnectionResetError):
-            raise RuntimeError(self._died(step)) from None
-        if kind == "error":
-            raise RuntimeError(f"the evaluation at step {step} failed in its process:\n{payload}")
-        return payload
-
-    def _died(self, step: int) -> str:
-        self._process.join(timeout=5)
-        return (
-            f"the evaluation process died before the evaluation at step {step} was done "
-            f"(exit code {self._process.exitcode})"
-        )
-
-    def close(self) -> None:
-        """Stop the child (an evaluation under way is dropped)."""
-        if self._process.is_alive():
-            with contextlib.suppress(BrokenPipeError, OSError):
-                self._conn.send(None)
-            self._process.join(timeout=10)
-        if self._process.is_alive():
-            self._process.terminate()
-            self._process.join()
-        self._conn.close()
-
-
-def _serve(
-    conn: Any,
-    cfg: Demo3Config,
-    run_dir: str,
-    shapes: dict[str, tuple[int, ...]],
-    action_dim: int,
-    num_stages: int,
-    demo: dict[str, Any] | None,
-) -> None:
-    """The child of :class:`EvaluationProcess`: evaluate each agent state it is sent."""
-    configure_process(cfg.device, threads=cfg.threads, keep_memory=cfg.keep_freed_memory)
-    agent = Demo3Agent(cfg, shapes, action_dim, num_stages)
-    evaluator = Evaluator(cfg, Path(run_dir), num_stages, demo=demo)
-    try:
-        while (message := conn.recv()) is not None:
-            step, state, latest_episode = message
-            try:
-                agent.load_state_dict(torch.load(io.BytesIO(state), weights_only=True))
-                conn.send(("point", evaluator(agent, step, latest_episode)))
-            except Exception:  # noqa: BLE001 -- whatever it is, the trainer raises it
-                conn.send(("error", traceback.format_exc()))
-    except EOFError:  # the trainer is gone
-        pass
-    finally:
-        evaluator.close()

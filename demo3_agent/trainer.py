@@ -43,7 +43,7 @@ import stagegym
 from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer, sample_stage_states
 from demo3_agent.config import Demo3Config
-from demo3_agent.evaluator import EvaluationPoint, EvaluationProcess, Evaluator, evaluate
+from demo3_agent.evaluator import Evaluator, evaluate
 from demo3_agent.layers import fused_compile_seconds
 from demo3_agent.logger import Logger
 from stagegym import training
@@ -141,7 +141,10 @@ def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
         raise CheckpointError(
             f"{path}: does not fit this agent (another model size or task?): {exc}"
         ) from exc
-    return ckpt["state"]
+    state = dict(ckpt["state"])
+    if "random" in ckpt:  # a checkpoint of an earlier version has none
+        state["random"] = ckpt["random"]
+    return state
 
 
 #: what torch's weights-only unpickler says of an object it will not build (a corrupt file
@@ -252,6 +255,7 @@ class Trainer:
 
         # the training env pays the reward the agent learns from; evaluations count success
         self.env = training.make_env(cfg, reward_mode=cfg.reward_mode)
+        self.env.action_space.seed(cfg.seed + 5)  # random seeding's actions
         # the evaluation episodes run side by side, one env each
         width = min(cfg.eval_side_by_side, cfg.eval_episodes)
         self.eval_envs = [training.make_env(cfg) for _ in range(width)]
@@ -267,8 +271,6 @@ class Trainer:
         self.evaluator = Evaluator(
             cfg, self.run_dir, self.num_stages, envs=self.eval_envs, demo=demo
         )
-        #: phase 2's evaluation process (``eval_process``), started with phase 2
-        self._evaluations: EvaluationProcess | None = None
         self.seed_steps = int(cfg.seed_steps or 0)
         self.rng = np.random.default_rng(cfg.seed + 3)  # who acts, the BC policy's noise
         self.disc_rng = np.random.default_rng(cfg.seed + 4)  # the discriminators' batches
@@ -284,8 +286,10 @@ class Trainer:
         loaded = resume and any(p.exists() for p in checkpoints)
         if resume and not loaded:
             training.nothing_to_resume(self.run_dir)
+        random_state = None
         if loaded:
             self.state.update(load_latest(self.checkpoint_file, self._load_checkpoint)[0])
+            random_state = self.state.pop("random", None)
             self._check_budget()
         # after the checks: a refused resume leaves the run's configuration as it was
         write_json(self.run_dir / "config.json", cfg.to_dict())
@@ -305,6 +309,8 @@ class Trainer:
         self._metrics: dict[str, float] = {}
         self.clock = self._run_clock()
         self._bar: tqdm | None = None
+        if random_state is not None:  # last: building the trainer draws nothing after this
+            self._restore_random_state(random_state)
 
     def _check_budget(self) -> None:
         """A resume cannot undo steps: a ``--steps`` budget below the checkpoint's step is a
@@ -410,26 +416,16 @@ class Trainer:
         self._bar = tqdm(total=cfg.steps, initial=state["step"], desc=f"phase 2: {cfg.mode}",
                          disable=not self.progress)  # fmt: skip
         self.clock = self._run_clock()  # phase 2's speed: phase 1 not counted
-        if cfg.eval_process and self._evaluations is None and state["step"] < cfg.steps:
-            self._evaluations = EvaluationProcess(
-                cfg, self.run_dir, self.shapes, self.env.action_space.shape[0],
-                self.num_stages, self.evaluator.demo,
-            )  # fmt: skip
         while state["step"] < cfg.steps:
             episode, info = self.collect_episode()
             self._bar.set_postfix(success=info["success"], stage=info["max_stage"])
-            self._record_finished()
-            done = state["step"] >= cfg.steps
-            if state["step"] >= next_eval or done:
+            if state["step"] >= next_eval or state["step"] >= cfg.steps:
                 while next_eval <= state["step"]:  # one evaluation, however long the episode
                     next_eval += cfg.eval_every
                 state["next_eval"] = next_eval
                 self.record_evaluation(episode)
-            self._record_finished(wait=done)
-            # a checkpoint holds every evaluation before it: one due while an evaluation
-            # runs in its process waits for it (the same steps, a later episode end)
             due = state["step"] - self._last_checkpoint >= cfg.checkpoint_every
-            if (due or done) and not self._evaluating():
+            if due or state["step"] >= cfg.steps:
                 self.save_checkpoint()
         self._bar.close()
 
@@ -545,19 +541,9 @@ class Trainer:
     def record_evaluation(self, latest_episode: dict[str, Any]) -> None:
         """Evaluate the agent at this step (:class:`~demo3_agent.evaluator.Evaluator`: the
         planner, the policy prior, the learned reward's quality and plot on a demo and
-        ``latest_episode``) and :meth:`record` it; with ``eval_process``, start it in the
-        evaluation process instead, the one before it recorded first."""
-        step = self.state["step"]
-        if self._evaluations is None:
-            self.record(self.evaluator(self.agent, step, latest_episode))
-            return
-        if self._evaluations.pending is not None:  # one at a time
-            self.record(self._evaluations.collect())
-        self._evaluations.submit(self.agent, step, latest_episode)
-
-    def record(self, point: EvaluationPoint) -> None:
-        """Add an evaluation to the curve, log it and rewrite ``results.json`` (not complete
-        yet)."""
+        ``latest_episode``), add the point to the curve, log it and rewrite ``results.json``
+        (not complete yet)."""
+        point = self.evaluator(self.agent, self.state["step"], latest_episode)
         if point.metrics:
             self.logger.log(point.step, point.metrics)
         self.state["curve"].append(point.result)
@@ -566,15 +552,34 @@ class Trainer:
         self.state["hours_per_100k"] = hours
         write_results(self.run_dir, self.results(hours))
 
-    def _record_finished(self, wait: bool = False) -> None:
-        """Record the evaluation under way in the evaluation process once it has finished
-        (``wait``: waiting for it)."""
-        evaluations = self._evaluations
-        if evaluations is not None and (evaluations.ready() or (wait and evaluations.pending)):
-            self.record(evaluations.collect())
+    def _random_streams(self) -> dict[str, np.random.Generator]:
+        return {
+            "acting": self.rng,
+            "discriminator_batches": self.disc_rng,
+            "demo_batches": self.demo_buffer._rng,
+            "replay_batches": self.replay._rng,
+            "random_actions": self.env.action_space.np_random,
+        }
 
-    def _evaluating(self) -> bool:
-        return self._evaluations is not None and self._evaluations.pending is not None
+    def random_state(self) -> dict[str, Any]:
+        """Where the training's random streams stand (numpy's and torch's), and the updates
+        owed: what a resume needs to go on as the run would have."""
+        state: dict[str, Any] = {
+            "numpy": {k: g.bit_generator.state for k, g in self._random_streams().items()},
+            "torch": torch.get_rng_state(),
+            "updates_owed": self._updates_owed,
+        }
+        if torch.cuda.is_available() and self.agent.device.type == "cuda":
+            state["cuda"] = torch.cuda.get_rng_state_all()
+        return state
+
+    def _restore_random_state(self, state: Mapping[str, Any]) -> None:
+        for name, generator in self._random_streams().items():
+            generator.bit_generator.state = state["numpy"][name]
+        torch.set_rng_state(state["torch"])
+        if "cuda" in state and self.agent.device.type == "cuda":
+            torch.cuda.set_rng_state_all(state["cuda"])
+        self._updates_owed = float(state["updates_owed"])
 
     def save_checkpoint(self) -> None:
         """Write ``checkpoint.pt`` (agent + loop state) atomically; the one it replaces
@@ -589,7 +594,8 @@ class Trainer:
         what = f"the checkpoint at step {self.state['step']}"
         with training.checkpoint_path(self.checkpoint_file) as tmp:
             # plain values beside the tensors: the file loads with weights_only=True
-            ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state)}
+            ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state),
+                    "random": self.random_state()}  # fmt: skip
             ensure_free_space(self.checkpoint_file, _tensor_bytes(ckpt), what)
             # a file object: torch's own writer would hide the OSError it meets
             with write_errors(self.checkpoint_file, what), open(tmp, "wb") as f:
@@ -639,9 +645,6 @@ class Trainer:
             env.close()
 
     def close(self) -> None:
-        """Close the logs, the envs and the evaluation process."""
+        """Close the logs and the envs."""
         self.logger.close()
         self.close_envs()
-        if self._evaluations is not None:
-            self._evaluations.close()
-            self._evaluations = None

@@ -86,6 +86,24 @@ def test_resume_after_a_kill_between_evaluation_and_checkpoint(tmp_path: Path) -
     assert len(list((run / "episodes").glob("episode_*.npz"))) == 3
 
 
+@pytest.mark.parametrize("mode", ["tdmpc2", "demo3"])
+def test_a_seed_fixes_the_run_and_a_resume_goes_on_as_it_would_have(tmp_path: Path, mode) -> None:
+    """Two runs of a seed train alike to the last digit (random seeding's actions too), and
+    one stopped at its checkpoint and resumed trains on as the run without the stop: the
+    checkpoint holds the random streams (acting, batches, torch's) and the updates owed."""
+    args = [f"--mode={mode}", "--checkpoint-every=100"]
+    if mode == "demo3":  # BC seeding, the learned reward, half an update per step
+        args += ["--bc-steps=20", "--bc-eval-every=20", "--disc-gate=0", "--utd=0.5",
+                 "--seed-steps=100", "--reward-quality-episodes=0"]  # fmt: skip
+    whole = _run(tmp_path / "whole", *args, "--steps=300")
+    again = _run(tmp_path / "again", *args, "--steps=300")
+    stopped = _run(tmp_path / "stopped", *args, "--steps=200")
+    _run(tmp_path / "stopped", *args, "--steps=300", "--resume")
+    for log in ("train.csv", "eval.csv"):
+        assert (again / log).read_bytes() == (whole / log).read_bytes(), log
+        assert (stopped / log).read_bytes() == (whole / log).read_bytes(), log
+
+
 def test_a_resumed_run_keeps_its_learned_reward_log(tmp_path: Path) -> None:
     """reward.csv (the learned reward's quality at each evaluation) lost every row before
     the checkpoint when a run was resumed."""
