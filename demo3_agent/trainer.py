@@ -10,7 +10,8 @@ policy, or random actions without pretraining), optionally runs a burst of
 stage discriminators (``Demo3Config.schedule`` sets how).
 
 A resumed trainer continues from the last checkpoint, exactly: its agent, its step and
-episode count, its evaluation curve; its configuration must repeat the run's in every field
+episode count, its evaluation curve and its random streams, so that it trains on as the run
+would have without the stop; its configuration must repeat the run's in every field
 but the budget, logging and hardware ones (``config.RESUMABLE_FIELDS``), else a
 :class:`~stagegym.errors.DifferentRunError` names the fields. The agent is checkpointed at
 episode ends (every ``checkpoint_every`` steps, after phase 1 and at the end of the budget)
