@@ -143,8 +143,9 @@ def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
             f"{path}: does not fit this agent (another model size or task?): {exc}"
         ) from exc
     state = dict(ckpt["state"])
-    if "random" in ckpt:  # a checkpoint of an earlier version has none
-        state["random"] = ckpt["random"]
+    for extra in ("random", "bc_best_model"):  # a checkpoint of an earlier version has none
+        if extra in ckpt:
+            state[extra] = ckpt[extra]
     return state
 
 
@@ -288,9 +289,12 @@ class Trainer:
         if resume and not loaded:
             training.nothing_to_resume(self.run_dir)
         random_state = None
+        #: phase 1's best BC model so far (its parameters), while phase 1 runs
+        self._bc_best_model: dict[str, torch.Tensor] | None = None
         if loaded:
             self.state.update(load_latest(self.checkpoint_file, self._load_checkpoint)[0])
             random_state = self.state.pop("random", None)
+            self._bc_best_model = self.state.pop("bc_best_model", None)
             self._check_budget()
         # after the checks: a refused resume leaves the run's configuration as it was
         write_json(self.run_dir / "config.json", cfg.to_dict())
@@ -355,10 +359,11 @@ class Trainer:
 
     def _kept_log_steps(self, loaded: bool) -> dict[str, int | None]:
         """What the CSV logs keep of a resumed run: what its checkpoint saw (phase 1 whole
-        once it is done, phase 2 up to the checkpoint's step)."""
+        once it is done, else up to the checkpoint's BC step; phase 2 up to its step)."""
         if not loaded:
             return {}
-        keep: dict[str, int | None] = {"bc": None} if self.state["phase1_done"] else {}
+        bc_step = (self.state.get("bc_progress") or {}).get("step", 0)
+        keep: dict[str, int | None] = {"bc": None if self.state["phase1_done"] else bc_step}
         step = self.state["step"]
         return {**keep, "train": step, "eval": step, "misc": step, "reward": step}
 
@@ -374,10 +379,14 @@ class Trainer:
         """Phase 1: ``bc_steps`` BC updates on the demos; every ``bc_eval_every`` the BC
         policy is evaluated and the best one kept, stopping after ``bc_patience``
         evaluations without a better one. Then the policy is frozen as the BC policy and a
-        checkpoint taken."""
-        cfg, agent = self.cfg, self.agent
-        best, best_state, stale = -1.0, None, 0
-        bar = tqdm(range(1, cfg.bc_steps + 1), desc="phase 1: BC", disable=not self.progress)
+        checkpoint taken; one after each evaluation before that lets a stopped phase 1
+        resume from there (a pixel run's phase 1 can take an hour on a CPU)."""
+        cfg, agent, state = self.cfg, self.agent, self.state
+        progress = state.get("bc_progress") or {"step": 0, "best": -1.0, "stale": 0}
+        best, stale = progress["best"], progress["stale"]
+        done = progress["step"]
+        bar = tqdm(range(done + 1, cfg.bc_steps + 1), desc="phase 1: BC", total=cfg.bc_steps,
+                   initial=done, disable=not self.progress)  # fmt: skip
         for step in bar:
             metrics = agent.bc_update(self.demo_buffer.sample(cfg.batch_size, 1))
             if step % 100 == 0:
@@ -392,8 +401,8 @@ class Trainer:
                 score = result["success_rate"] + 1e-3 * result["max_stage"]
                 if score > best:
                     best, stale = score, 0
-                    self.state["bc_eval"] = result
-                    best_state = {
+                    state["bc_eval"] = result
+                    self._bc_best_model = {
                         k: v.detach().clone() for k, v in agent.model.state_dict().items()
                     }
                 else:
@@ -401,10 +410,15 @@ class Trainer:
                 bar.set_postfix(loss=f"{metrics['bc/loss']:.3f}", success=result["success_rate"])
                 if stale >= cfg.bc_patience:
                     break
-        if best_state is not None:
-            agent.model.load_state_dict(best_state)
+                if step < cfg.bc_steps:
+                    state["bc_progress"] = {"step": step, "best": best, "stale": stale}
+                    self.save_checkpoint()
+        if self._bc_best_model is not None:
+            agent.model.load_state_dict(self._bc_best_model)
         agent.freeze_bc_policy()
-        self.state["phase1_done"], self.state["bc_best"] = True, best
+        state.pop("bc_progress", None)
+        self._bc_best_model = None
+        state["phase1_done"], state["bc_best"] = True, best
         self.save_checkpoint()
 
     def interact(self) -> None:
@@ -597,6 +611,8 @@ class Trainer:
             # plain values beside the tensors: the file loads with weights_only=True
             ckpt = {"agent": self.agent.state_dict(), "state": plain_state(self.state),
                     "random": self.random_state()}  # fmt: skip
+            if self._bc_best_model is not None:  # phase 1 under way
+                ckpt["bc_best_model"] = self._bc_best_model
             ensure_free_space(self.checkpoint_file, _tensor_bytes(ckpt), what)
             # a file object: torch's own writer would hide the OSError it meets
             with write_errors(self.checkpoint_file, what), open(tmp, "wb") as f:

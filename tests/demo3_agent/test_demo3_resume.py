@@ -23,6 +23,7 @@ import torch
 from tiny_agent import TINY  # tests/demo3_agent is on sys.path (pytest prepend import mode)
 
 from demo3_agent import trainer as trainer_module
+from demo3_agent.agent import Demo3Agent
 from demo3_agent.buffer import EpisodeBuffer
 from demo3_agent.config import Demo3Config
 from demo3_agent.logger import Logger
@@ -102,6 +103,41 @@ def test_a_seed_fixes_the_run_and_a_resume_goes_on_as_it_would_have(tmp_path: Pa
     for log in ("train.csv", "eval.csv"):
         assert (again / log).read_bytes() == (whole / log).read_bytes(), log
         assert (stopped / log).read_bytes() == (whole / log).read_bytes(), log
+
+
+def test_a_run_stopped_in_phase_1_resumes_there(tmp_path: Path, monkeypatch) -> None:
+    """Phase 1 checkpoints after each BC evaluation (its best model so far with it): a run
+    stopped between two resumes at the last one and ends as the run without the stop."""
+    args = ["--mode=demo3", "--bc-steps=60", "--bc-eval-every=20", "--bc-patience=5",
+            "--disc-gate=0", "--seed-steps=100", "--reward-quality-episodes=0",
+            "--steps=100"]  # fmt: skip
+    whole = _run(tmp_path / "whole", *args)
+    updates = []
+    bc_update = Demo3Agent.bc_update
+
+    def stopped_at_the_50th(self, batch):
+        updates.append(1)
+        if len(updates) == 50:
+            raise KeyboardInterrupt
+        return bc_update(self, batch)
+
+    monkeypatch.setattr(Demo3Agent, "bc_update", stopped_at_the_50th)
+    argv = [*FAST, f"--run-dir={tmp_path / 'stopped'}", "--run-name=toy", *args]
+    assert main(argv) == 130
+    state = torch.load(tmp_path / "stopped" / "toy" / "checkpoint.pt", weights_only=True)
+    assert state["state"]["bc_progress"]["step"] == 40 and "bc_best_model" in state
+    resumed = []
+
+    def counted(self, batch):
+        resumed.append(1)
+        return bc_update(self, batch)
+
+    monkeypatch.setattr(Demo3Agent, "bc_update", counted)
+    stopped = _run(tmp_path / "stopped", *args, "--resume")
+    assert len(resumed) == 20  # from BC step 40 on
+    for log in ("bc.csv", "train.csv", "eval.csv"):
+        assert (stopped / log).read_bytes() == (whole / log).read_bytes(), log
+    assert "bc_progress" not in torch.load(stopped / "checkpoint.pt", weights_only=True)["state"]
 
 
 def test_a_resumed_run_keeps_its_learned_reward_log(tmp_path: Path) -> None:
