@@ -115,7 +115,9 @@ def sample_batch(
 
 def load_checkpoint(agent: Demo3Agent, path: Path) -> dict[str, Any]:
     """Load the DEMO3 checkpoint ``path`` (``{"agent": ..., "state": ...}``, as
-    :meth:`Trainer.save_checkpoint` writes it) into ``agent``; returns its loop state. A
+    :meth:`Trainer.save_checkpoint` writes it) into ``agent``; returns its loop state, with
+    the training's random streams under ``"random"`` and, in phase 1, the best BC model so
+    far under ``"bc_best_model"`` where the checkpoint has them. A
     missing, unreadable or foreign file, or one of another agent, is a
     :class:`~stagegym.checkpoints.CheckpointError` naming it.
 
