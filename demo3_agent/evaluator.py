@@ -84,9 +84,9 @@ def _own_random_stream(device: torch.device, seed: int) -> Iterator[None]:
 
 @dataclass
 class EvaluationPoint:
-    """One evaluation: the curve's point (``results.json``) and the metrics it logs."""
+    """One evaluation: the curve's point (``results.json``, its ``step`` included) and the
+    metrics it logs."""
 
-    step: int
     result: dict[str, Any]
     metrics: dict[str, float] = field(default_factory=dict)
 
@@ -108,22 +108,19 @@ def plot_learned_reward(
 
 
 class Evaluator:
-    """Phase 2's evaluation of an agent of run ``cfg``, writing its video and plot into
-    ``run_dir``; ``envs`` (one per side-by-side episode) are made when not given, and
-    ``demo`` (a buffer episode) is the demo the learned reward is plotted on."""
+    """Phase 2's evaluation of an agent of run ``cfg`` on ``envs`` (one per side-by-side
+    episode; the caller closes them), writing its video and plot into ``run_dir``; ``demo``
+    (a buffer episode) is the demo the learned reward is plotted on."""
 
     def __init__(
         self,
         cfg: Demo3Config,
         run_dir: Path,
         num_stages: int,
-        *,
-        envs: list[gym.Env] | None = None,
+        envs: list[gym.Env],
         demo: dict[str, Any] | None = None,
     ) -> None:
-        self.cfg, self.run_dir, self.num_stages = cfg, Path(run_dir), num_stages
-        width = min(cfg.eval_side_by_side, cfg.eval_episodes)
-        self.envs = envs if envs is not None else [training.make_env(cfg) for _ in range(width)]
+        self.cfg, self.run_dir, self.num_stages, self.envs = cfg, Path(run_dir), num_stages, envs
         self.seed = training.eval_seed(cfg)
         self.spec = stagegym.get_spec(cfg.task)
         self.demo = demo
@@ -144,7 +141,7 @@ class Evaluator:
         prior = evaluate(agent, self.envs, cfg.eval_episodes, self.seed, plan=False)
         result.update({f"pi_{k}": v for k, v in prior.items()})
         result["step"] = step
-        point = EvaluationPoint(step, result)
+        point = EvaluationPoint(result)
         quality = self.reward_quality(agent) if scoring else None
         if quality is not None:
             point.metrics.update(flat_metrics(quality))
@@ -199,7 +196,3 @@ class Evaluator:
             return None
         scores = score_episodes(agent.learned_term, self._heldout)
         return reward_quality(scores, self._heldout, self.num_stages)
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()

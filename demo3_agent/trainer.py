@@ -265,16 +265,14 @@ class Trainer:
         self.eval_envs = [training.make_env(cfg) for _ in range(width)]
         self.spec = stagegym.get_spec(cfg.task)
         self.num_stages = self.env.unwrapped.num_stages  # the task's, or at cfg.stages
-        self.shapes = agent_obs_shapes(self.env, cfg)
-        self.keys = list(self.shapes)
-        self.agent = Demo3Agent(cfg, self.shapes, self.env.action_space.shape[0], self.num_stages)
-        image_size = next((s[0] for k, s in self.shapes.items() if is_image_key(k)), None)
-        self._build_buffers(image_size)
+        shapes = agent_obs_shapes(self.env, cfg)
+        self.keys = list(shapes)
+        action_dim = self.env.action_space.shape[0]
+        self.agent = Demo3Agent(cfg, shapes, action_dim, self.num_stages)
+        self._build_buffers(next((s[0] for k, s in shapes.items() if is_image_key(k)), None))
         self.eval_seed = training.eval_seed(cfg)
         demo = self.demo_episodes[0] if self.demo_episodes else None
-        self.evaluator = Evaluator(
-            cfg, self.run_dir, self.num_stages, envs=self.eval_envs, demo=demo
-        )
+        self.evaluator = Evaluator(cfg, self.run_dir, self.num_stages, self.eval_envs, demo=demo)
         self.seed_steps = int(cfg.seed_steps or 0)
         self.rng = np.random.default_rng(cfg.seed + 3)  # who acts, the BC policy's noise
         self.disc_rng = np.random.default_rng(cfg.seed + 4)  # the discriminators' batches
@@ -560,12 +558,13 @@ class Trainer:
         planner, the policy prior, the learned reward's quality and plot on a demo and
         ``latest_episode``), add the point to the curve, log it and rewrite ``results.json``
         (not complete yet)."""
-        point = self.evaluator(self.agent, self.state["step"], latest_episode)
+        step = self.state["step"]
+        point = self.evaluator(self.agent, step, latest_episode)
         if point.metrics:
-            self.logger.log(point.step, point.metrics)
+            self.logger.log(step, point.metrics)
         self.state["curve"].append(point.result)
-        self.logger.log(point.step, scalar_metrics(point.result, "eval"))
-        hours = self.clock.hours_per_100k(self.state["step"])
+        self.logger.log(step, scalar_metrics(point.result, "eval"))
+        hours = self.clock.hours_per_100k(step)
         self.state["hours_per_100k"] = hours
         write_results(self.run_dir, self.results(hours))
 
